@@ -1,0 +1,191 @@
+"""Quadrotor model of Section II: nonlinear dynamics (3-14), hover linearisation (15),
+zero-order-hold discretisation (22) and the Riccati terminal weight (24).
+
+Table I, eq. (13) and eq. (15) were lost from the paper's text; the values and the rotor
+layout here are the project's reconstruction (``shared/paper/RECONSTRUCTION.md``): Quanser
+Qball-X4 parameters, plus configuration with rotors 1/2 on the body y axis (roll pair) and
+rotors 3/4 on the body x axis (pitch pair).
+
+State ``x = [x y z phi theta psi vx vy vz wx wy wz]``, input ``u = [u1 u2 u3 u4]`` (rotor
+"voltages", thrust ``T_i = eta_i K u_i`` with the rotor effectiveness ``eta_i`` in (0, 1]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+NX = 12
+NU = 4
+
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "wx", "wy", "wz")
+INPUT_NAMES = ("u1", "u2", "u3", "u4")
+
+
+@dataclass(frozen=True)
+class QuadrotorParams:
+    """Table I (reconstructed), plus the sampling time and flight altitude.
+
+    Attributes
+    ----------
+    m : float
+        Mass [kg].
+    Ix, Iy, Iz : float
+        Moments of inertia about the body axes [kg m^2].
+    l : float
+        Arm length [m].
+    K : float
+        Motor gain: thrust ``T_i = K u_i`` [N per unit input].
+    K_psi : float
+        Yaw torque per unit input [N m]; thrust-to-moment ratio ``c = K_psi / K``.
+    tau_m : float
+        Motor time constant [s]; neglected by the controller (eq. 14).
+    g : float
+        Gravitational acceleration [m s^-2].
+    Ts : float
+        Sampling time [s] (not in the paper's text; see RECONSTRUCTION.md).
+    z_bar : float
+        Flight altitude [m].
+    """
+
+    m: float = 1.4
+    Ix: float = 0.03
+    Iy: float = 0.03
+    Iz: float = 0.04
+    l: float = 0.2
+    K: float = 120.0
+    K_psi: float = 4.0
+    tau_m: float = 1.0 / 15.0
+    g: float = 9.81
+    Ts: float = 0.2
+    z_bar: float = 1.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value)):
+                raise ValueError(f"QuadrotorParams.{field.name} must be a finite number, got {value!r}")
+            if field.name != "z_bar" and value <= 0:
+                raise ValueError(f"QuadrotorParams.{field.name} must be positive, got {value!r}")
+
+    @property
+    def c(self) -> float:
+        """Thrust-to-moment ratio ``K_psi / K`` [m]."""
+        return self.K_psi / self.K
+
+    def hover_input(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
+        """Rotor inputs ``u_bar`` that hover, ``m g / (4 K eta_i)`` (Section II-C)."""
+        eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
+        return self.m * self.g / (4.0 * self.K * eta)
+
+    def to_dict(self) -> dict[str, float]:
+        return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    def digest(self) -> str:
+        """SHA-256 of the parameters, stored in the generated solvers' manifest."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def mixer(p: QuadrotorParams) -> np.ndarray:
+    """Eq. (13) with (14): ``[Ft, tau_x, tau_y, tau_z] = mixer @ (eta * u)``."""
+    B1 = np.array(
+        [
+            [1.0, 1.0, 1.0, 1.0],
+            [p.l, -p.l, 0.0, 0.0],
+            [0.0, 0.0, -p.l, p.l],
+            [p.c, p.c, -p.c, -p.c],
+        ]
+    )
+    return p.K * B1
+
+
+def dynamics(
+    x: np.ndarray, u: np.ndarray, p: QuadrotorParams, effectiveness: np.ndarray | None = None
+) -> np.ndarray:
+    """Nonlinear dynamics, eqs. (3)-(12) with (13)-(14), vectorised over leading axes.
+
+    Parameters
+    ----------
+    x : (..., 12) array
+        Absolute states.
+    u : (..., 4) array
+        Absolute rotor inputs.
+    p : QuadrotorParams
+    effectiveness : (..., 4) array, optional
+        Rotor effectiveness ``eta`` (1 = healthy, 0.6 = 40 % loss).
+
+    Returns
+    -------
+    (..., 12) array
+        ``dx/dt``.
+    """
+    eta = 1.0 if effectiveness is None else effectiveness
+    wrench = (eta * u) @ mixer(p).T
+    ft, tx, ty, tz = np.moveaxis(wrench, -1, 0)
+    phi, theta, psi = x[..., 3], x[..., 4], x[..., 5]
+    wx, wy, wz = x[..., 9], x[..., 10], x[..., 11]
+    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    spsi, cpsi = np.sin(psi), np.cos(psi)
+    dx = np.empty(np.broadcast_shapes(x.shape, wrench.shape[:-1] + (NX,)))
+    dx[..., 0:3] = x[..., 6:9]
+    dx[..., 3] = wx + (wy * sphi + wz * cphi) * sth / cth
+    dx[..., 4] = wy * cphi - wz * sphi
+    dx[..., 5] = (wy * sphi + wz * cphi) / cth
+    dx[..., 6] = ft * (cphi * sth * cpsi + sphi * spsi) / p.m
+    dx[..., 7] = ft * (cphi * sth * spsi - sphi * cpsi) / p.m
+    dx[..., 8] = ft * cphi * cth / p.m - p.g
+    dx[..., 9] = ((p.Iy - p.Iz) * wy * wz + tx) / p.Ix
+    dx[..., 10] = ((p.Iz - p.Ix) * wx * wz + ty) / p.Iy
+    dx[..., 11] = ((p.Ix - p.Iy) * wx * wy + tz) / p.Iz
+    return dx
+
+
+def linearize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time hover linearisation, eq. (15), with ``psi = 0``.
+
+    Returns
+    -------
+    A : (12, 12) array
+    B : (12, 4) array
+        For deviations ``x - x_bar`` and ``u - u_bar`` of a healthy agent.
+    """
+    A = np.zeros((NX, NX))
+    A[0:3, 6:9] = np.eye(3)
+    A[3:6, 9:12] = np.eye(3)
+    A[6:9, 3:6] = [[0.0, p.g, 0.0], [-p.g, 0.0, 0.0], [0.0, 0.0, 0.0]]  # A1 at psi = 0
+    B = np.zeros((NX, NU))
+    wrench = mixer(p)
+    B[8] = wrench[0] / p.m
+    B[9:12] = wrench[1:] / np.array([[p.Ix], [p.Iy], [p.Iz]])
+    return A, B
+
+
+def discretize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation at ``Ts``, eq. (22): ``(F, G)``."""
+    A, B = linearize(p)
+    block = np.zeros((NX + NU, NX + NU))
+    block[:NX, :NX] = A
+    block[:NX, NX:] = B
+    phi = scipy.linalg.expm(block * p.Ts)
+    return phi[:NX, :NX], phi[:NX, NX:]
+
+
+def riccati_terminal_weight(
+    F: np.ndarray, G: np.ndarray, Q: np.ndarray, R1: np.ndarray
+) -> np.ndarray:
+    """Terminal weight ``P`` solving the discrete algebraic Riccati equation (24)."""
+    P = scipy.linalg.solve_discrete_are(F, G, Q, R1)
+    return 0.5 * (P + P.T)
+
+
+def hover_state(position: np.ndarray, p: QuadrotorParams) -> np.ndarray:
+    """Hover state ``[x y z_bar 0 ... 0]`` at a 2-D ``position``."""
+    x = np.zeros(NX)
+    x[0:2] = position
+    x[2] = p.z_bar
+    return x
