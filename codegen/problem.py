@@ -1,0 +1,326 @@
+"""The MPC QP of eq. (23) and the Chebyshev LP of eq. (21), built symbolically in CasADi.
+
+Decision variables of the sparse QP: effective inputs ``v_l = eta * u_tilde_l`` (the faulty
+agent's modified ``G`` of eq. 23c is absorbed into them, so every matrix stays constant),
+predicted states ``x_1 .. x_Np`` and three soft-constraint slacks (state bounds X, workspace
+W, terminal cell). Every inequality row is a combination of at most three *basis values*
+(a predicted state, an input or a slack) with parameter-dependent coefficients; the condensed
+form replaces the predicted states by their expressions in the inputs. The generated solver
+works on the condensed form; ``MpcSolver.qp_data`` returns either form from the same
+expressions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from uavmpc.design import BOUNDED_STATES, MpcDesign
+from uavmpc.model import NU, NX, discretize, riccati_terminal_weight
+
+#: Slack groups: which constraints each soft-constraint slack relaxes.
+SLACK_GROUPS = ("state_bounds", "workspace", "terminal_cell")
+TERMS = 3  # basis values per row
+
+
+@dataclass(frozen=True)
+class RowGroup:
+    """A block of inequality rows ``lo <= sum_t coef_t * y[basis_t] <= hi``."""
+
+    name: str
+    start: int
+    count: int
+    slack: int  # index into SLACK_GROUPS, or -1 for hard rows
+    per_step: int  # rows per prediction step (rows ordered by step), 0 if not step-indexed
+
+    def shifted(self, i: int) -> int:
+        """Row of the same constraint one prediction step earlier (-1 if none): what a row
+        active at time k becomes at time k+1."""
+        if self.per_step == 0:
+            return i
+        return i - self.per_step if i - self.start >= self.per_step else -1
+
+
+def param_layout(design: MpcDesign) -> list[tuple[str, tuple[int, ...]]]:
+    """Names and shapes of the solver parameters, in the order of the flat vector."""
+    E, M = design.max_workspace_edges, design.max_faces
+    nb = len(BOUNDED_STATES)
+    return [
+        ("x0", (NX,)),
+        ("x_obj", (NX,)),
+        ("u_obj", (NU,)),
+        ("u_prev", (NU,)),
+        ("u_min", (NU,)),
+        ("u_max", (NU,)),
+        ("x_min", (nb,)),
+        ("x_max", (nb,)),
+        ("workspace_H", (E, 2)),
+        ("workspace_theta", (E,)),
+        ("cell_H", (M, 2)),
+        ("cell_theta", (M,)),
+        ("cell_center", (2,)),
+        ("lam", (1,)),
+        ("slack_max", (len(SLACK_GROUPS),)),
+    ]
+
+
+def _split_params(design: MpcDesign) -> tuple[ca.SX, dict[str, ca.SX]]:
+    layout = param_layout(design)
+    p = ca.SX.sym("p", sum(int(np.prod(s)) for _, s in layout))
+    parts, offset = {}, 0
+    for name, shape in layout:
+        size = int(np.prod(shape))
+        flat = p[offset : offset + size]
+        # row-major matrices, as numpy lays them out
+        parts[name] = ca.reshape(flat, shape[1], shape[0]).T if len(shape) == 2 else flat
+        offset += size
+    return p, parts
+
+
+def _finite_or_inf(theta: ca.SX, value: ca.SX) -> ca.SX:
+    """Keep +inf (a padded, disabled row) as +inf instead of letting 0 * inf become NaN."""
+    return ca.if_else(theta == ca.inf, ca.inf, value)
+
+
+class QpProblem:
+    """Symbolic eq. (23) for one ``MpcDesign``; see the module docstring."""
+
+    def __init__(self, design: MpcDesign) -> None:
+        self.design = design
+        self.N = N = design.horizon
+        self.F, self.G = discretize(design.params)
+        self.P = riccati_terminal_weight(self.F, self.G, design.Q, design.R1)
+        self.p, self.par = _split_params(design)
+        self.nz = NU * N + len(SLACK_GROUPS)
+        self.nbasis = (NX + NU) * N + len(SLACK_GROUPS)
+        self._build_rows()
+
+    # --- basis values: x_1..x_N, v_0..v_{N-1}, slacks -------------------------------------
+    def basis_index_state(self, l: int, j: int) -> int:
+        """Basis index of state j of x_{l+1}."""
+        return NX * l + j
+
+    def basis_index_input(self, l: int, j: int) -> int:
+        return NX * self.N + NU * l + j
+
+    def basis_index_slack(self, g: int) -> int:
+        return (NX + NU) * self.N + g
+
+    def predicted_states(self, v: ca.SX, x0: ca.SX) -> ca.SX:
+        """Eq. (23c) rolled out: columns x_1..x_N for inputs v (NU x N)."""
+        F, G = ca.DM(self.F), ca.DM(self.G)
+        x, cols = x0, []
+        for l in range(self.N):
+            x = ca.mtimes(F, x) + ca.mtimes(G, v[:, l])
+            cols.append(x)
+        return ca.horzcat(*cols)
+
+    def basis_values(self, X: ca.SX, V: ca.SX, s: ca.SX) -> ca.SX:
+        return ca.vertcat(ca.vec(X), ca.vec(V), s)
+
+    # --- inequality rows --------------------------------------------------------------------
+    def _build_rows(self) -> None:
+        par, N, d = self.par, self.N, self.design
+        basis: list[list[int]] = []
+        coef: list[list[ca.SX]] = []
+        lo: list[ca.SX] = []
+        hi: list[ca.SX] = []
+        self.groups: list[RowGroup] = []
+
+        def group(name: str, slack: int, per_step: int, rows: list) -> None:
+            self.groups.append(RowGroup(name, len(lo), len(rows), slack, per_step))
+            for b, c, lo_i, hi_i in rows:
+                pad = TERMS - len(b)
+                basis.append(b + [b[0]] * pad)
+                coef.append(list(c) + [ca.SX(0)] * pad)
+                lo.append(lo_i)
+                hi.append(hi_i)
+
+        inf = ca.SX(ca.inf)
+        one, minus_one = ca.SX(1), ca.SX(-1)
+        # (23e) input set U, hard
+        group(
+            "inputs",
+            -1,
+            NU,
+            [
+                ([self.basis_index_input(l, j)], [one], par["u_min"][j], par["u_max"][j])
+                for l in range(N)
+                for j in range(NU)
+            ],
+        )
+        # slack bounds 0 <= s_g <= slack_max_g (0 makes the group hard)
+        group(
+            "slacks",
+            -1,
+            0,
+            [
+                ([self.basis_index_slack(g)], [one], ca.SX(0), par["slack_max"][g])
+                for g in range(len(SLACK_GROUPS))
+            ],
+        )
+        s_x = self.basis_index_slack(0)
+        # (16)-(17) state bounds X on x_1..x_N, one-sided rows so each side has its slack sign
+        for side, sign in (("upper", one), ("lower", minus_one)):
+            rows = []
+            for l in range(N):
+                for k, j in enumerate(BOUNDED_STATES):
+                    bound = par["x_max"][k] if side == "upper" else -par["x_min"][k]
+                    rows.append(
+                        ([self.basis_index_state(l, j), s_x], [sign, minus_one], -inf, bound)
+                    )
+            group(f"state_{side}", 0, len(BOUNDED_STATES), rows)
+        # (23d) workspace W on the predicted positions x_1..x_N
+        s_w = self.basis_index_slack(1)
+        H, th = par["workspace_H"], par["workspace_theta"]
+        rows = []
+        for l in range(N):
+            for e in range(d.max_workspace_edges):
+                b = [self.basis_index_state(l, 0), self.basis_index_state(l, 1), s_w]
+                rows.append((b, [H[e, 0], H[e, 1], minus_one], -inf, th[e]))
+        group("workspace", 1, d.max_workspace_edges, rows)
+        # (23f) terminal set V_lambda = c + lam (V - c)
+        s_c = self.basis_index_slack(2)
+        H, th, c, lam = par["cell_H"], par["cell_theta"], par["cell_center"], par["lam"]
+        rows = []
+        for f in range(d.max_faces):
+            theta_lam = _finite_or_inf(th[f], lam * th[f] + (1 - lam) * ca.dot(H[f, :].T, c))
+            b = [self.basis_index_state(N - 1, 0), self.basis_index_state(N - 1, 1), s_c]
+            rows.append((b, [H[f, 0], H[f, 1], minus_one], -inf, theta_lam))
+        group("terminal_cell", 2, 0, rows)
+
+        self.row_basis = np.array(basis, dtype=np.int32)
+        self.row_shift = np.array(
+            [g.shifted(i) for g in self.groups for i in range(g.start, g.start + g.count)]
+        )
+        self.row_coef = ca.vertcat(*[ca.vertcat(*c) for c in coef])  # row-major m x TERMS
+        self.row_lo = ca.vertcat(*lo)
+        self.row_hi = ca.vertcat(*hi)
+        self.nrows = len(lo)
+
+    def row_values(self, y: ca.SX) -> ca.SX:
+        c = ca.reshape(self.row_coef, TERMS, self.nrows).T
+        return ca.vertcat(
+            *[
+                sum(c[i, t] * y[int(self.row_basis[i, t])] for t in range(TERMS))
+                for i in range(self.nrows)
+            ]
+        )
+
+    # --- objective (23a) --------------------------------------------------------------------
+    def cost(self, X: ca.SX, V: ca.SX, s: ca.SX) -> ca.SX:
+        par, d = self.par, self.design
+        Q, R1, R2, P = (ca.DM(a) for a in (d.Q, d.R1, d.R2, self.P))
+        J = 0
+        v_prev = par["u_prev"]
+        for l in range(self.N):
+            ex = X[:, l] - par["x_obj"]
+            eu = V[:, l] - par["u_obj"]
+            du = V[:, l] - v_prev
+            J += ca.bilin(Q, ex) + ca.bilin(R1, eu) + ca.bilin(R2, du)
+            v_prev = V[:, l]
+        eN = X[:, -1] - par["x_obj"]
+        J += ca.bilin(P, eN)
+        J += d.slack_weight * ca.sum1(s) + 0.5 * d.slack_quadratic * ca.sumsqr(s)
+        return J
+
+    # --- the two standard forms ---------------------------------------------------------------
+    def sparse_form(self) -> ca.Function:
+        """``min 1/2 w'Pw + q'w + offset  s.t.  l <= A w <= u``,
+        ``w = [v_0, x_1, ..., v_{N-1}, x_N, s]``.
+
+        Rows: the dynamics (23c) as equalities, then the inequality rows of ``self.groups``.
+        """
+        N = self.N
+        V = ca.SX.sym("v", NU, N)
+        X = ca.SX.sym("x", NX, N)
+        s = ca.SX.sym("s", len(SLACK_GROUPS))
+        w = ca.vertcat(*[ca.vertcat(V[:, l], X[:, l]) for l in range(N)], s)
+        x_prev = self.par["x0"]
+        dyn = []
+        for l in range(N):
+            dyn.append(
+                X[:, l] - ca.mtimes(ca.DM(self.F), x_prev) - ca.mtimes(ca.DM(self.G), V[:, l])
+            )
+            x_prev = X[:, l]
+        g = ca.vertcat(*dyn, self.row_values(self.basis_values(X, V, s)))
+        zeros = ca.DM.zeros(NX * N)
+        return self._standard_form(
+            "uavmpc_qp_sparse",
+            self.cost(X, V, s),
+            g,
+            w,
+            ca.vertcat(zeros, self.row_lo),
+            ca.vertcat(zeros, self.row_hi),
+        )
+
+    def condensed_variables(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        z = ca.SX.sym("z", self.nz)
+        V = ca.reshape(z[: NU * self.N], NU, self.N)
+        s = z[NU * self.N :]
+        return z, V, s, self.predicted_states(V, self.par["x0"])
+
+    def condensed_form(self) -> ca.Function:
+        """The same QP with the states eliminated: z = [v_0, ..., v_{N-1}, s]."""
+        z, V, s, X = self.condensed_variables()
+        g = self.row_values(self.basis_values(X, V, s))
+        return self._standard_form(
+            "uavmpc_qp_condensed", self.cost(X, V, s), g, z, self.row_lo, self.row_hi
+        )
+
+    def _standard_form(self, name, J, g, w, lo, hi) -> ca.Function:
+        H, grad = ca.hessian(J, w)
+        zero = ca.DM.zeros(w.shape)
+        q = ca.substitute(grad, w, zero)
+        A = ca.jacobian(g, w)
+        g0 = ca.substitute(g, w, zero)
+        offset = ca.substitute(J, w, zero)
+        names = ["P", "q", "A", "l", "u", "offset"]
+        # P is constant; keep its upper triangle's structure as CasADi reports it
+        return ca.Function(name, [self.p], [H, q, A, lo - g0, hi - g0, offset], ["p"], names)
+
+    # --- what the generated solver needs -----------------------------------------------------
+    def condensed_hessian(self) -> np.ndarray:
+        z, V, s, X = self.condensed_variables()
+        H = ca.Function("H", [self.p], [ca.hessian(self.cost(X, V, s), z)[0]])
+        return np.array(H(np.zeros(self.p.shape[0])))
+
+    def row_data_function(self) -> ca.Function:
+        """``(coef, lo, hi) = row_data(p)``: the rows' coefficients and bounds (eq. 23d-f)."""
+        return ca.Function(
+            "uavmpc_qp_row_data",
+            [self.p],
+            [self.row_coef, self.row_lo, self.row_hi],
+            ["p"],
+            ["coef", "lo", "hi"],
+        )
+
+    def linear_maps(self, H: np.ndarray) -> dict[str, np.ndarray]:
+        """Constant matrices of the condensed QP, evaluated from the symbolic problem.
+
+        ``z* = Kz p + kz0`` is the unconstrained minimiser (the gradient is affine in p);
+        ``S`` maps z to the basis values (at x0 = 0).
+        """
+        z, V, s, X = self.condensed_variables()
+        J = self.cost(X, V, s)
+        zero_z, zero_p = ca.DM.zeros(self.nz), np.zeros(self.p.shape[0])
+        grad = ca.substitute(ca.gradient(J, z), z, zero_z)
+        y = self.basis_values(X, V, s)
+        maps = ca.Function("maps", [self.p], [ca.jacobian(grad, self.p), grad, ca.jacobian(y, z)])
+        Jp, g0, S = (np.array(a) for a in maps(zero_p))
+        Hinv = np.linalg.inv(H)
+        return {"Kz": -Hinv @ Jp, "kz0": (-Hinv @ g0).ravel(), "S": S}
+
+
+def chebyshev_lp_form(max_faces: int) -> ca.Function:
+    """Eq. (21) as ``min c'x  s.t.  A x <= b``, x = [center, radius], for up to M rows
+    (the last row is ``-r <= 0``); padded rows (zero normal, theta = +inf) stay disabled."""
+    H = ca.SX.sym("H", max_faces, 2)
+    theta = ca.SX.sym("theta", max_faces)
+    norms = ca.sqrt(ca.sum2(H * H))
+    A = ca.vertcat(ca.horzcat(H, norms), ca.DM([[0, 0, -1]]))
+    b = ca.vertcat(theta, 0)
+    cost = ca.DM([0, 0, -1])
+    return ca.Function("uavmpc_lp_form", [H, theta], [cost, A, b], ["H", "theta"], ["c", "A", "b"])

@@ -1,0 +1,421 @@
+/* uavmpc: dual active-set solver for the condensed MPC QP; see qp_solver.h.
+ *
+ * Working set W with sides s_k (+1 upper, -1 lower); multipliers lam_k with s_k lam_k >= 0.
+ * Each iteration solves M_W M_W' lam* = -b_W. If lam* has the right signs, u = -M_W' lam*
+ * and the most violated row (by distance |viol| / |M_i|) joins W; otherwise lam moves
+ * towards lam* until a multiplier reaches zero and that row leaves W. A row that is linearly
+ * dependent on W (zero pivot) enters through a dual step that keeps u fixed; if no
+ * multiplier blocks that step the constraints are infeasible. The violation check works
+ * in z-space: w = R^-1 u, then the basis values by simulating the sparse dynamics, far
+ * fewer flops than forming every row of M.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include "qp_solver.h"
+
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#include "uavmpc_casadi.h"
+#include "uavmpc_qp_data.h"
+
+#define NZ UAVMPC_NZ
+#define NB UAVMPC_NBASIS
+#define NR UAVMPC_NROWS
+#define NT UAVMPC_TERMS
+
+size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
+
+const char *uavmpc_design_digest(void) { return UAVMPC_DESIGN_DIGEST; }
+
+void uavmpc_qp_reset(uavmpc_qp_work *work) { work->prev_nw = 0; }
+
+void uavmpc_qp_init(uavmpc_qp_work *work) {
+    memset(work, 0, sizeof(*work));
+    work->settings.max_iter = 200;
+    work->settings.primal_tol = 1e-9;
+    work->settings.dual_tol = 1e-12;
+    work->settings.zero_tol = 1e-11;
+    work->settings.hot_start = 2;
+}
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double dot(const double *a, const double *b, int n) {
+    double s = 0.0;
+    for (int j = 0; j < n; ++j) s += a[j] * b[j];
+    return s;
+}
+
+/* ---- per-solve data ------------------------------------------------------------------- */
+
+static int call_row_data(uavmpc_qp_work *work, const double *p) {
+    work->cas_arg[0] = p;
+    work->cas_res[0] = work->coef;
+    work->cas_res[1] = work->lo;
+    work->cas_res[2] = work->hi;
+    return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+}
+
+/* Sparse y = F x + G v + y (row-major CSR tables), one step of the prediction (23c). */
+static void csr_axpy(const int *ptr, const int *col, const double *val, const double *x, double *y,
+                     int rows) {
+    for (int i = 0; i < rows; ++i) {
+        double acc = 0.0;
+        for (int k = ptr[i]; k < ptr[i + 1]; ++k) acc += val[k] * x[col[k]];
+        y[i] += acc;
+    }
+}
+
+/* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s] for z = [v, s] and initial state x0
+ * (NULL: zero, which gives the increments of a change of z). */
+static void basis_values(const double *z, const double *x0, double *y) {
+    static const double zero[UAVMPC_NX] = {0};
+    const double *x = x0 != NULL ? x0 : zero;
+    for (int l = 0; l < UAVMPC_HORIZON; ++l) {
+        double *next = y + l * UAVMPC_NX;
+        memset(next, 0, UAVMPC_NX * sizeof(double));
+        csr_axpy(uavmpc_qp_F_ptr, uavmpc_qp_F_col, uavmpc_qp_F_val, x, next, UAVMPC_NX);
+        csr_axpy(uavmpc_qp_G_ptr, uavmpc_qp_G_col, uavmpc_qp_G_val, z + l * UAVMPC_NU, next,
+                 UAVMPC_NX);
+        x = next;
+    }
+    memcpy(y + UAVMPC_HORIZON * UAVMPC_NX, z, NZ * sizeof(double));
+}
+
+static double row_value(const uavmpc_qp_work *work, int i, const double *y) {
+    const double *c = work->coef + i * NT;
+    const int *b = uavmpc_qp_row_basis + i * NT;
+    double v = 0.0;
+    for (int t = 0; t < NT; ++t) v += c[t] * y[b[t]];
+    return v;
+}
+
+static int setup(uavmpc_qp_work *work, const double *p) {
+    for (int k = 0; k < UAVMPC_NP; ++k)
+        if (isnan(p[k])) return UAVMPC_QP_INVALID;
+    if (call_row_data(work, p) != 0) return UAVMPC_QP_INVALID;
+    for (int i = 0; i < NR; ++i)
+        if (!(work->lo[i] <= work->hi[i])) return UAVMPC_QP_INVALID;
+    /* z* = Kz p[Kz_params] + kz0 */
+    double pk[UAVMPC_NKP];
+    for (int q = 0; q < UAVMPC_NKP; ++q) pk[q] = p[uavmpc_qp_Kz_params[q]];
+    for (int j = 0; j < NZ; ++j) {
+        const double *k = uavmpc_qp_Kz + j * UAVMPC_NKP;
+        double acc = uavmpc_qp_kz0[j];
+        for (int q = 0; q < UAVMPC_NKP; ++q) acc += k[q] * pk[q];
+        work->zstar[j] = acc;
+    }
+    basis_values(work->zstar, p + UAVMPC_P_X0, work->y0);
+    for (int i = 0; i < NR; ++i) {
+        double g = row_value(work, i, work->y0);
+        work->dlo[i] = work->lo[i] - g;
+        work->dhi[i] = work->hi[i] - g;
+        work->nrm[i] = -1.0;
+        work->in_ws[i] = 0;
+    }
+    return UAVMPC_QP_OPTIMAL;
+}
+
+/* ---- rows of M = A R^-1 ---------------------------------------------------------------- */
+
+static void form_row(const uavmpc_qp_work *work, int i, double *m) {
+    memset(m, 0, NZ * sizeof(double));
+    for (int t = 0; t < NT; ++t) {
+        double c = work->coef[i * NT + t];
+        if (c == 0.0) continue;
+        int b = uavmpc_qp_row_basis[i * NT + t];
+        const double *row = uavmpc_qp_B + b * NZ;
+        for (int j = uavmpc_qp_B_start[b]; j < NZ; ++j) m[j] += c * row[j];
+    }
+}
+
+static double row_norm(uavmpc_qp_work *work, int i) {
+    if (work->nrm[i] < 0.0) {
+        const double *c = work->coef + i * NT;
+        const double *g = uavmpc_qp_row_gram + i * NT * NT;
+        double s = 0.0;
+        for (int a = 0; a < NT; ++a)
+            for (int b = 0; b < NT; ++b) s += c[a] * c[b] * g[a * NT + b];
+        work->nrm[i] = sqrt(s > 0.0 ? s : 0.0);
+    }
+    return work->nrm[i];
+}
+
+/* ---- LDL' of M_W M_W' ------------------------------------------------------------------ */
+
+/* Pivot of appending work->mnew to W; fills row nw of L (not yet counted in nw). */
+static double ldl_append(uavmpc_qp_work *work) {
+    int n = work->nw;
+    double *l = work->L + n * NZ;
+    double d = dot(work->mnew, work->mnew, NZ);
+    for (int k = 0; k < n; ++k) {
+        double r = dot(work->Mw + k * NZ, work->mnew, NZ);
+        const double *Lk = work->L + k * NZ;
+        for (int c = 0; c < k; ++c) r -= Lk[c] * l[c] * work->D[c];
+        l[k] = r / work->D[k];
+        d -= l[k] * l[k] * work->D[k];
+    }
+    return d;
+}
+
+static void ws_push(uavmpc_qp_work *work, int row, int side, double pivot, double lam) {
+    int n = work->nw;
+    memcpy(work->Mw + n * NZ, work->mnew, NZ * sizeof(double));
+    work->D[n] = pivot;
+    work->ws_row[n] = row;
+    work->ws_side[n] = (signed char)side;
+    work->lam[n] = lam;
+    work->in_ws[row] = (signed char)side;
+    work->nw = n + 1;
+}
+
+/* Remove entry j of W: rank-one update of the trailing factor, then shift. */
+static void ws_remove(uavmpc_qp_work *work, int j) {
+    int n = work->nw;
+    double *L = work->L, *D = work->D, *z = work->tmp;
+    double alpha = D[j];
+    for (int r = j + 1; r < n; ++r) z[r] = L[r * NZ + j];
+    for (int k = j + 1; k < n; ++k) {
+        double p = z[k], dbar = D[k] + alpha * p * p;
+        double beta = p * alpha / dbar;
+        alpha = D[k] * alpha / dbar;
+        D[k] = dbar;
+        for (int r = k + 1; r < n; ++r) {
+            z[r] -= p * L[r * NZ + k];
+            L[r * NZ + k] += beta * z[r];
+        }
+    }
+    work->in_ws[work->ws_row[j]] = 0;
+    for (int r = j; r < n - 1; ++r) {
+        double *dst = L + r * NZ;
+        const double *src = L + (r + 1) * NZ;
+        for (int c = 0; c < j; ++c) dst[c] = src[c];
+        for (int c = j; c < r; ++c) dst[c] = src[c + 1];
+        D[r] = D[r + 1];
+        memcpy(work->Mw + r * NZ, work->Mw + (r + 1) * NZ, NZ * sizeof(double));
+        work->ws_row[r] = work->ws_row[r + 1];
+        work->ws_side[r] = work->ws_side[r + 1];
+        work->lam[r] = work->lam[r + 1];
+    }
+    work->nw = n - 1;
+}
+
+/* x = (L D L')^-1 rhs, for the current working set */
+static void ldl_solve(const uavmpc_qp_work *work, const double *rhs, double *x) {
+    int n = work->nw;
+    for (int k = 0; k < n; ++k) {
+        const double *Lk = work->L + k * NZ;
+        double s = rhs[k];
+        for (int c = 0; c < k; ++c) s -= Lk[c] * x[c];
+        x[k] = s;
+    }
+    for (int k = 0; k < n; ++k) x[k] /= work->D[k];
+    for (int k = n - 1; k >= 0; --k) {
+        double s = x[k];
+        for (int r = k + 1; r < n; ++r) s -= work->L[r * NZ + k] * x[r];
+        x[k] = s;
+    }
+}
+
+static double active_bound(const uavmpc_qp_work *work, int row, int side) {
+    return side > 0 ? work->dhi[row] : work->dlo[row];
+}
+
+/* ---- primal check ---------------------------------------------------------------------- */
+
+static void primal_point(uavmpc_qp_work *work) {
+    memset(work->u, 0, NZ * sizeof(double));
+    for (int k = 0; k < work->nw; ++k) {
+        const double *m = work->Mw + k * NZ;
+        double lk = work->lam[k];
+        for (int j = 0; j < NZ; ++j) work->u[j] -= lk * m[j];
+    }
+    /* w = R^-1 u (upper triangular) */
+    for (int i = 0; i < NZ; ++i) {
+        const double *r = uavmpc_qp_Rinv + i * NZ;
+        double acc = 0.0;
+        for (int j = i; j < NZ; ++j) acc += r[j] * work->u[j];
+        work->w[i] = acc;
+    }
+    basis_values(work->w, NULL, work->dy);
+}
+
+/* Most violated row not in W; returns its index (side in *side) or -1 if none. */
+static int most_violated(uavmpc_qp_work *work, int *side) {
+    int best = -1;
+    double best_dist = 0.0, tol = work->settings.primal_tol;
+    for (int i = 0; i < NR; ++i) {
+        if (work->in_ws[i]) continue;
+        double v = row_value(work, i, work->dy);
+        double viol_hi = v - work->dhi[i], viol_lo = work->dlo[i] - v;
+        double viol = viol_hi > viol_lo ? viol_hi : viol_lo;
+        if (viol <= tol) continue;
+        double nrm = row_norm(work, i);
+        if (nrm <= 0.0) continue;
+        double dist = viol / nrm;
+        if (dist > best_dist) {
+            best_dist = dist;
+            best = i;
+            *side = viol_hi > viol_lo ? 1 : -1;
+        }
+    }
+    return best;
+}
+
+/* ---- the dual iterations --------------------------------------------------------------- */
+
+/* Step t in [0, 1) from lam towards lam* at which the first wrong-signed multiplier of
+ * lam* reaches zero; returns its entry, or -1 if lam* has the right signs. */
+static int ratio_test(const uavmpc_qp_work *work, double *t_out) {
+    int block = -1;
+    double t_min = 1.0;
+    for (int k = 0; k < work->nw; ++k) {
+        double s = work->ws_side[k], target = s * work->lam_star[k];
+        if (target >= -work->settings.dual_tol) continue;
+        double now = s * work->lam[k];
+        double t = now / (now - target);
+        if (t < t_min) {
+            t_min = t;
+            block = k;
+        }
+    }
+    *t_out = t_min;
+    return block;
+}
+
+/* Add row (new, side) whose M-row is in mnew. Returns status. */
+static int add_row(uavmpc_qp_work *work, int row, int side) {
+    double nrm2 = dot(work->mnew, work->mnew, NZ);
+    double lam_new = 0.0;
+    for (;;) {
+        double pivot = ldl_append(work);
+        if (work->nw < NZ && pivot > work->settings.zero_tol * nrm2) {
+            ws_push(work, row, side, pivot, lam_new);
+            return UAVMPC_QP_OPTIMAL;
+        }
+        /* dependent: mnew = M_W' q; move lam_new by side * t and lam_W by -side * t q */
+        int n = work->nw;
+        double *q = work->lam_star, *dir = work->tmp;
+        for (int k = 0; k < n; ++k) q[k] = dot(work->Mw + k * NZ, work->mnew, NZ);
+        ldl_solve(work, q, dir);
+        for (int k = 0; k < n; ++k) dir[k] *= -side;
+        double t = 0.0;
+        int block = -1;
+        double t_min = INFINITY;
+        for (int k = 0; k < n; ++k) {
+            double sd = work->ws_side[k] * dir[k];
+            if (sd >= -work->settings.dual_tol) continue;
+            double tk = -(work->ws_side[k] * work->lam[k]) / sd;
+            if (tk < t_min) {
+                t_min = tk;
+                block = k;
+            }
+        }
+        if (block < 0) return UAVMPC_QP_INFEASIBLE;
+        t = t_min < 0.0 ? 0.0 : t_min;
+        for (int k = 0; k < n; ++k) work->lam[k] += t * dir[k];
+        lam_new += side * t;
+        work->lam[block] = 0.0;
+        ws_remove(work, block);
+    }
+}
+
+static void hot_start(uavmpc_qp_work *work) {
+    for (int k = 0; k < work->prev_nw; ++k) {
+        int row = work->prev_row[k], side = work->prev_side[k];
+        if (work->settings.hot_start == 2) row = uavmpc_qp_row_shift[row];
+        if (row < 0 || !isfinite(active_bound(work, row, side)) || work->in_ws[row]) continue;
+        form_row(work, row, work->mnew);
+        double nrm2 = dot(work->mnew, work->mnew, NZ);
+        if (nrm2 <= 0.0) continue;
+        double pivot = ldl_append(work);
+        if (work->nw < NZ && pivot > work->settings.zero_tol * nrm2)
+            ws_push(work, row, side, pivot, 0.0);
+    }
+}
+
+static int iterate(uavmpc_qp_work *work, int *iterations) {
+    double *b = work->tmp;
+    for (int it = 0; it < work->settings.max_iter; ++it) {
+        int n = work->nw;
+        for (int k = 0; k < n; ++k) b[k] = -active_bound(work, work->ws_row[k], work->ws_side[k]);
+        ldl_solve(work, b, work->lam_star);
+        double t;
+        int block = ratio_test(work, &t);
+        *iterations = it;
+        if (block >= 0) {
+            for (int k = 0; k < n; ++k) work->lam[k] += t * (work->lam_star[k] - work->lam[k]);
+            ws_remove(work, block);
+            continue;
+        }
+        memcpy(work->lam, work->lam_star, n * sizeof(double));
+        primal_point(work);
+        int side = 0, row = most_violated(work, &side);
+        if (row < 0) return UAVMPC_QP_OPTIMAL;
+        form_row(work, row, work->mnew);
+        int status = add_row(work, row, side);
+        if (status != UAVMPC_QP_OPTIMAL) return status;
+    }
+    *iterations = work->settings.max_iter;
+    return UAVMPC_QP_MAX_ITER;
+}
+
+int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
+                    uavmpc_qp_info *info) {
+    double t0 = now_s();
+    int iterations = 0;
+    int status = setup(work, p);
+    work->nw = 0;
+    if (status == UAVMPC_QP_OPTIMAL) {
+        if (work->settings.hot_start) hot_start(work);
+        status = iterate(work, &iterations);
+    }
+    if (status == UAVMPC_QP_OPTIMAL) {
+        for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
+        if (y != NULL)
+            for (int b = 0; b < NB; ++b) y[b] = work->y0[b] + work->dy[b];
+        work->prev_nw = work->nw;
+        memcpy(work->prev_row, work->ws_row, work->nw * sizeof(int));
+        memcpy(work->prev_side, work->ws_side, work->nw * sizeof(signed char));
+    } else {
+        uavmpc_qp_reset(work); /* a failed working set would poison the next hot start */
+    }
+    if (info != NULL) {
+        info->status = status;
+        info->iterations = iterations;
+        info->n_active = work->nw;
+        info->solve_time_s = now_s() - t0;
+    }
+    return status;
+}
+
+/* ---- standard forms -------------------------------------------------------------------- */
+
+static int call_form(uavmpc_qp_work *work,
+                     int (*fn)(const double **, double **, UAVMPC_CASADI_INT *, double *, int),
+                     const double *p, double *P, double *q, double *A, double *l, double *u,
+                     double *offset) {
+    work->cas_arg[0] = p;
+    work->cas_res[0] = P;
+    work->cas_res[1] = q;
+    work->cas_res[2] = A;
+    work->cas_res[3] = l;
+    work->cas_res[4] = u;
+    work->cas_res[5] = offset;
+    return fn(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+}
+
+int uavmpc_qp_sparse_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
+                          double *A, double *l, double *u, double *offset) {
+    return call_form(work, uavmpc_qp_sparse, p, P, q, A, l, u, offset);
+}
+
+int uavmpc_qp_condensed_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
+                             double *A, double *l, double *u, double *offset) {
+    return call_form(work, uavmpc_qp_condensed, p, P, q, A, l, u, offset);
+}

@@ -1,0 +1,104 @@
+/* uavmpc: dual active-set solver for the condensed MPC QP of eq. (23).
+ *
+ * Problem (sizes fixed at code generation, see uavmpc_config.h):
+ *     min_z 1/2 z'Hz + f(p)'z   s.t.  lo_i(p) <= sum_t coef_it(p) y_b(it)(z) <= hi_i(p)
+ * where y(z) = S z + T p are the basis values (predicted states, inputs, slacks).
+ * H = R'R is factorised at code generation; with u = R (z - z*) the problem becomes the
+ * least-distance problem min 1/2 |u|^2 s.t. dlo <= M u <= dhi, solved by a dual active-set
+ * method with a recursive LDL' factorisation of M_W M_W' (the method of DAQP, Arnstrom,
+ * Bemporad and Axehill, IEEE TAC 2022), hot-started from the previous solve's working set.
+ *
+ * No heap: all memory is in uavmpc_qp_work, which the caller allocates once.
+ * Not thread-safe per workspace; use one workspace per agent or thread.
+ */
+#ifndef UAVMPC_QP_SOLVER_H
+#define UAVMPC_QP_SOLVER_H
+
+#include <stddef.h>
+
+#include "uavmpc_config.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Solver status, also in uavmpc_qp_info.status. */
+#define UAVMPC_QP_OPTIMAL 0
+#define UAVMPC_QP_INFEASIBLE 1 /* the (hard) constraints admit no solution */
+#define UAVMPC_QP_MAX_ITER 2   /* iteration limit reached */
+#define UAVMPC_QP_INVALID 3    /* NaN in the parameters, or a row with lo > hi */
+#define UAVMPC_QP_NUMERICAL 4  /* numerical breakdown */
+
+typedef struct {
+    int status;
+    int iterations;     /* active-set changes */
+    int n_active;       /* size of the final working set */
+    double solve_time_s; /* wall time inside uavmpc_qp_solve, CLOCK_MONOTONIC */
+} uavmpc_qp_info;
+
+typedef struct {
+    int max_iter;
+    double primal_tol;  /* allowed row violation, in the rows' units */
+    double dual_tol;    /* allowed wrong-sign multiplier */
+    double zero_tol;    /* relative pivot below which a row counts as dependent */
+    int hot_start;      /* 0: cold, 1: previous working set, 2: shifted one step */
+} uavmpc_qp_settings;
+
+typedef struct {
+    uavmpc_qp_settings settings;
+    /* per-solve data */
+    double zstar[UAVMPC_NZ];
+    double y0[UAVMPC_NBASIS];  /* basis values at z* */
+    double dy[UAVMPC_NBASIS];  /* basis increments for the current u */
+    double coef[UAVMPC_NROWS * UAVMPC_TERMS];
+    double lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
+    double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS];
+    double nrm[UAVMPC_NROWS];  /* |M_i|, computed lazily (< 0: not yet) */
+    double u[UAVMPC_NZ], w[UAVMPC_NZ];
+    /* working set */
+    int nw;
+    int ws_row[UAVMPC_NZ];
+    signed char ws_side[UAVMPC_NZ]; /* +1 upper bound active, -1 lower */
+    signed char in_ws[UAVMPC_NROWS];
+    double Mw[UAVMPC_NZ * UAVMPC_NZ];
+    double L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
+    double D[UAVMPC_NZ + 1];
+    double lam[UAVMPC_NZ], lam_star[UAVMPC_NZ], tmp[UAVMPC_NZ], mnew[UAVMPC_NZ];
+    /* hot start: the last optimal working set */
+    int prev_nw;
+    int prev_row[UAVMPC_NZ];
+    signed char prev_side[UAVMPC_NZ];
+    /* CasADi function work */
+    const double *cas_arg[UAVMPC_CASADI_SZ_ARG];
+    double *cas_res[UAVMPC_CASADI_SZ_RES];
+    UAVMPC_CASADI_INT cas_iw[UAVMPC_CASADI_SZ_IW];
+    double cas_w[UAVMPC_CASADI_SZ_W];
+} uavmpc_qp_work;
+
+size_t uavmpc_qp_work_size(void);
+void uavmpc_qp_init(uavmpc_qp_work *work);
+/* Forget the hot-start working set (done automatically after any failed solve). */
+void uavmpc_qp_reset(uavmpc_qp_work *work);
+
+/* Solve for parameters p (layout in manifest.json / UAVMPC_P_*). On UAVMPC_QP_OPTIMAL writes
+ * z (UAVMPC_NZ: inputs v_0..v_{Np-1} then slacks) and, if y is not NULL, the basis values
+ * (UAVMPC_NBASIS: x_1..x_Np, v_0..v_{Np-1}, slacks). On any other status z and y are
+ * left untouched. info may be NULL. Returns the status. */
+int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
+                    uavmpc_qp_info *info);
+
+/* The same QP in standard form (for other solvers), nonzeros in the CSC patterns of the
+ * manifest: sparse (states kept, dynamics as equalities) and condensed. */
+int uavmpc_qp_sparse_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
+                          double *A, double *l, double *u, double *offset);
+int uavmpc_qp_condensed_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
+                             double *A, double *l, double *u, double *offset);
+
+/* SHA-256 of the model and design this code was generated for. */
+const char *uavmpc_design_digest(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,34 @@
+"""uavmpc: Voronoi-based decentralized MPC for UAV swarms (Chevet et al., ICUAS 2018),
+with generated, self-contained C solvers."""
+
+from uavmpc.design import MpcDesign
+from uavmpc.model import QuadrotorParams
+from uavmpc.solvers import (
+    ChebyshevResult,
+    LpStatus,
+    MpcSolution,
+    MpcSolver,
+    QpData,
+    QpStatus,
+    SolverError,
+    StaleSolverError,
+    chebyshev_center,
+    load_library,
+    solve_chebyshev,
+)
+
+__all__ = [
+    "ChebyshevResult",
+    "LpStatus",
+    "MpcDesign",
+    "MpcSolution",
+    "MpcSolver",
+    "QpData",
+    "QpStatus",
+    "QuadrotorParams",
+    "SolverError",
+    "StaleSolverError",
+    "chebyshev_center",
+    "load_library",
+    "solve_chebyshev",
+]

@@ -1,0 +1,100 @@
+"""Compiles the committed generated C into a shared library, once, into a cache keyed by
+the hash of the sources and the compiler command (so a stale library is never loaded)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+LIBRARY_NAME = "libuavmpc.so"
+CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall")
+#: Sources that only build problem data for other solvers: compiled fast, not optimised.
+SLOW_SOURCES = {"uavmpc_casadi.c": ("-O1",)}
+
+
+class BuildError(RuntimeError):
+    """The generated C could not be compiled."""
+
+
+def generated_dir() -> Path:
+    """Directory of the generated sources: ``$UAVMPC_GENERATED_DIR`` or the packaged copy."""
+    env = os.environ.get("UAVMPC_GENERATED_DIR")
+    if env:
+        return Path(env)
+    import uavmpc_generated  # a namespace package (no __init__), mapped onto generated/
+
+    for entry in uavmpc_generated.__path__:
+        if (Path(entry) / "manifest.json").is_file():
+            return Path(entry)
+    raise BuildError("the packaged generated/ directory has no manifest.json; run `uavmpc-codegen`")
+
+
+def cache_root() -> Path:
+    env = os.environ.get("UAVMPC_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "uavmpc"
+
+
+def compiler() -> list[str]:
+    cc = shlex.split(os.environ.get("CC", "cc"))
+    if shutil.which(cc[0]) is None:
+        raise BuildError(
+            f"no C compiler found (tried {cc[0]!r}); install gcc or clang, or set CC "
+            "to build the generated solvers"
+        )
+    return cc
+
+
+def _sources(src: Path) -> list[Path]:
+    files = sorted(src.glob("*.c"))
+    if not files:
+        raise BuildError(f"no generated C sources in {src}; run `uavmpc-codegen`")
+    return files
+
+
+def source_digest(src: Path) -> str:
+    """Hash of every generated file and of the compiler command."""
+    h = hashlib.sha256(" ".join(compiler() + list(CFLAGS)).encode())
+    for path in sorted(src.glob("*.[ch]")) + sorted(src.glob("*.json")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:24]
+
+
+def _compile(cc: list[str], source: Path, obj: Path) -> None:
+    flags = list(CFLAGS) + list(SLOW_SOURCES.get(source.name, ()))
+    cmd = [*cc, *flags, "-c", str(source), "-o", str(obj)]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0:
+        raise BuildError(f"compiling {source} failed:\n{shlex.join(cmd)}\n{run.stderr[-4000:]}")
+
+
+def build_library(src: Path | None = None, out_dir: Path | None = None) -> Path:
+    """Compile ``src`` (default: :func:`generated_dir`) into ``out_dir`` (default: the cache
+    entry for the sources' hash) and return the library path; reuses a cached build."""
+    src = generated_dir() if src is None else Path(src)
+    out_dir = cache_root() / source_digest(src) if out_dir is None else Path(out_dir)
+    lib = out_dir / LIBRARY_NAME
+    if lib.exists():
+        return lib
+    cc = compiler()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        objs = [Path(tmp) / (s.stem + ".o") for s in _sources(src)]
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            list(pool.map(lambda so: _compile(cc, *so), zip(_sources(src), objs, strict=True)))
+        tmp_lib = Path(tmp) / LIBRARY_NAME
+        cmd = [*cc, "-shared", "-o", str(tmp_lib), *map(str, objs), "-lm"]
+        run = subprocess.run(cmd, capture_output=True, text=True)
+        if run.returncode != 0:
+            raise BuildError(f"linking failed:\n{shlex.join(cmd)}\n{run.stderr[-4000:]}")
+        os.replace(tmp_lib, lib)  # atomic: concurrent builders never see a partial file
+    return lib

@@ -1,0 +1,523 @@
+"""Python access to the generated solvers (ctypes): the MPC QP of eq. (23) and the
+Chebyshev LP of eq. (21).
+
+The library is compiled from ``generated/`` on first use (see ``uavmpc._build``) and its
+manifest is checked against the model and design the caller expects.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+from dataclasses import dataclass
+from enum import IntEnum
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from uavmpc import _build
+from uavmpc.design import MpcDesign
+from uavmpc.model import NU, NX, discretize
+from uavmpc.model import QuadrotorParams as _Params
+
+_dbl_p = ctypes.POINTER(ctypes.c_double)
+_int_p = ctypes.POINTER(ctypes.c_int)
+
+
+class SolverError(RuntimeError):
+    """A generated solver could not be loaded or did not solve."""
+
+
+class StaleSolverError(SolverError):
+    """The generated solver was built for another model, design or code version."""
+
+
+class QpStatus(IntEnum):
+    OPTIMAL = 0
+    INFEASIBLE = 1
+    MAX_ITER = 2
+    INVALID = 3
+    NUMERICAL = 4
+
+
+class LpStatus(IntEnum):
+    OPTIMAL = 0
+    INFEASIBLE = 1
+    UNBOUNDED = 2
+    INVALID = 3
+
+
+class _QpInfo(ctypes.Structure):
+    _fields_ = [
+        ("status", ctypes.c_int),
+        ("iterations", ctypes.c_int),
+        ("n_active", ctypes.c_int),
+        ("solve_time_s", ctypes.c_double),
+    ]
+
+
+def _ptr(a: np.ndarray) -> ctypes._Pointer:
+    return a.ctypes.data_as(_dbl_p)
+
+
+# --- the library ---------------------------------------------------------------------------
+class SolverLibrary:
+    """A compiled copy of ``generated/`` and its manifest. Use :func:`load_library`."""
+
+    def __init__(self, src: Path) -> None:
+        manifest_path = src / "manifest.json"
+        if not manifest_path.exists():
+            raise StaleSolverError(f"{manifest_path} is missing; run `uavmpc-codegen`")
+        self.manifest = json.loads(manifest_path.read_text())
+        self.src = src
+        self.path = _build.build_library(src)
+        self.lib = ctypes.CDLL(str(self.path))
+        self._declare()
+        digest = self.lib.uavmpc_design_digest().decode()
+        if digest != self.manifest["design_digest"]:
+            raise StaleSolverError(
+                f"{self.path} was built for design {digest[:12]} but {manifest_path} "
+                f"describes {self.manifest['design_digest'][:12]}; run `uavmpc-codegen`"
+            )
+        self.design = _design_from_manifest(self.manifest)
+        if self.design.digest() != self.manifest["design_digest"]:
+            raise StaleSolverError(
+                f"{manifest_path} was written by another version of uavmpc (its design "
+                "hashes differently here); run `uavmpc-codegen`"
+            )
+        self.params = {p["name"]: p for p in self.manifest["params"]}
+        self.dims = self.manifest["dims"]
+
+    def _declare(self) -> None:
+        lib = self.lib
+        lib.uavmpc_design_digest.restype = ctypes.c_char_p
+        lib.uavmpc_qp_work_size.restype = ctypes.c_size_t
+        lib.uavmpc_qp_init.argtypes = [ctypes.c_void_p]
+        lib.uavmpc_qp_reset.argtypes = [ctypes.c_void_p]
+        lib.uavmpc_qp_solve.argtypes = [
+            ctypes.c_void_p,
+            _dbl_p,
+            _dbl_p,
+            _dbl_p,
+            ctypes.POINTER(_QpInfo),
+        ]
+        lib.uavmpc_qp_solve.restype = ctypes.c_int
+        for name in ("uavmpc_qp_sparse_form", "uavmpc_qp_condensed_form"):
+            getattr(lib, name).argtypes = [ctypes.c_void_p] + [_dbl_p] * 7
+            getattr(lib, name).restype = ctypes.c_int
+        lib.uavmpc_chebyshev_center.argtypes = [
+            _dbl_p,
+            _dbl_p,
+            ctypes.c_int,
+            _dbl_p,
+            _dbl_p,
+            _int_p,
+        ]
+        lib.uavmpc_chebyshev_center.restype = ctypes.c_int
+
+    def check_model(self, params: _Params) -> None:
+        """Refuse a library generated for other quadrotor parameters than ``params``."""
+        if params.digest() != self.manifest["model_digest"]:
+            built = self.manifest["design"]["params"]
+            diff = {k: (built[k], v) for k, v in params.to_dict().items() if built.get(k) != v}
+            detail = ", ".join(f"{k}: built {a}, wanted {b}" for k, (a, b) in diff.items())
+            raise StaleSolverError(
+                f"the generated solver in {self.src} was built for another model ({detail}); "
+                "run `uavmpc-codegen` with the wanted parameters"
+            )
+
+
+def _design_from_manifest(manifest: dict) -> MpcDesign:
+    d = dict(manifest["design"])
+    d["params"] = _Params(**d["params"])
+    return MpcDesign(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+@cache
+def _load(src: str) -> SolverLibrary:
+    # cached for the life of the process: unloading a ctypes library is unsafe
+    return SolverLibrary(Path(src))
+
+
+def load_library(src: Path | str | None = None) -> SolverLibrary:
+    """The compiled solvers of ``src`` (default: the packaged ``generated/``)."""
+    return _load(str(Path(src) if src is not None else _build.generated_dir()))
+
+
+# --- the Chebyshev LP ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class ChebyshevResult:
+    """Result of the Chebyshev LP (21).
+
+    Attributes
+    ----------
+    center : (2,) array
+        Chebyshev center (NaN unless optimal).
+    radius : float
+        Radius of the largest inscribed ball (NaN unless optimal).
+    status : LpStatus
+    iterations : int
+        Work done by the LP solver.
+    """
+
+    center: np.ndarray
+    radius: float
+    status: LpStatus
+    iterations: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status == LpStatus.OPTIMAL
+
+
+def _polygon(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: str):
+    H = np.ascontiguousarray(H, dtype=float)
+    theta = np.ascontiguousarray(theta, dtype=float)
+    if H.ndim != 2 or H.shape[1] != 2 or theta.shape != (H.shape[0],):
+        raise ValueError(
+            f"{what}: H must have shape (m, 2) and theta shape (m,), "
+            f"got {H.shape} and {theta.shape}"
+        )
+    if H.shape[0] > limit:
+        raise ValueError(
+            f"{what} has {H.shape[0]} rows but the generated solver allows at most {limit}; "
+            f"regenerate with `uavmpc-codegen {option} {H.shape[0]}`"
+        )
+    if not np.all(np.isfinite(H)) or np.any(np.isnan(theta)) or np.any(theta == -np.inf):
+        raise ValueError(f"{what}: H must be finite and theta finite or +inf")
+    return H, theta
+
+
+def solve_chebyshev(
+    H: np.ndarray, theta: np.ndarray, library: SolverLibrary | None = None
+) -> ChebyshevResult:
+    """Solve eq. (21) for the polygon ``{w : H w <= theta}`` and report the status."""
+    lib = library or load_library()
+    H, theta = _polygon(H, theta, lib.dims["max_faces"], "--max-faces", "the polygon")
+    center = np.empty(2)
+    radius = ctypes.c_double()
+    iters = ctypes.c_int()
+    status = lib.lib.uavmpc_chebyshev_center(
+        _ptr(H), _ptr(theta), H.shape[0], _ptr(center), ctypes.byref(radius), ctypes.byref(iters)
+    )
+    return ChebyshevResult(center, radius.value, LpStatus(status), iters.value)
+
+
+def chebyshev_center(H: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, float]:
+    """Chebyshev center and radius of the 2-D polygon ``{w : H w <= theta}`` (eq. 21).
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, NaN, or more rows than the generated solver's ``max_faces``.
+    SolverError
+        The polygon is empty or unbounded.
+    """
+    res = solve_chebyshev(H, theta)
+    if not res.ok:
+        raise SolverError(f"Chebyshev LP: {_LP_FAILURES[res.status]}")
+    return res.center, res.radius
+
+
+_LP_FAILURES = {
+    LpStatus.INFEASIBLE: "the polygon {w : H w <= theta} is empty",
+    LpStatus.UNBOUNDED: "the polygon {w : H w <= theta} is unbounded, so it has no largest ball",
+    LpStatus.INVALID: "the solver rejected the input (this is a bug: please report it)",
+}
+
+
+# --- the MPC QP ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MpcSolution:
+    """Result of one MPC solve.
+
+    Attributes
+    ----------
+    u : (4,) array
+        First rotor input deviation ``u_tilde(k)`` to apply (NaN unless optimal).
+    inputs : (Np, 4) array
+        Predicted rotor input deviations ``u_tilde(k) .. u_tilde(k+Np-1)``.
+    states : (Np, 12) array
+        Predicted states ``x(k+1) .. x(k+Np)`` in model coordinates (position absolute,
+        altitude relative to ``z_bar``).
+    slacks : (3,) array
+        Soft-constraint slacks (state bounds, workspace, terminal cell); zero when the hard
+        constraints hold.
+    status : QpStatus
+    iterations : int
+        Active-set changes.
+    n_active : int
+        Size of the final working set.
+    solve_time : float
+        Seconds spent inside the C solve.
+    """
+
+    u: np.ndarray
+    inputs: np.ndarray
+    states: np.ndarray
+    slacks: np.ndarray
+    status: QpStatus
+    iterations: int
+    n_active: int
+    solve_time: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == QpStatus.OPTIMAL
+
+
+@dataclass(frozen=True)
+class QpData:
+    """``min 1/2 z'Pz + q'z + offset  s.t.  l <= A z <= u`` (sparse CSC matrices).
+
+    ``offset`` is the constant part of the cost (23a), so that the optimal value equals it.
+    Equality rows have ``l == u``.
+    """
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+    offset: float
+
+
+class MpcSolver:
+    """The generated MPC QP (23) for one agent, with its own warm-start memory.
+
+    Parameters
+    ----------
+    library : SolverLibrary, optional
+        Default: the packaged generated solvers.
+    params : QuadrotorParams, optional
+        The model the caller simulates; refused if the library was built for another.
+
+    Notes
+    -----
+    States and inputs are deviations from hover (eq. 2), except that positions are absolute:
+    ``x_model = x - [0, 0, z_bar, 0, ..., 0]``. The objective ``x_obj`` must be an
+    equilibrium with ``u_obj`` (eq. 23b); hover states with ``u_obj = 0`` are. A faulty agent
+    passes its rotor ``effectiveness``; the solver then works on the effective inputs
+    ``eta * u_tilde`` (eq. 23c with the modified G), so R1 and R2 weigh effective thrust.
+    """
+
+    def __init__(self, library: SolverLibrary | None = None, params: _Params | None = None) -> None:
+        self.library = lib = library or load_library()
+        if params is not None:
+            lib.check_model(params)
+        self.design = lib.design
+        self.horizon = lib.dims["horizon"]
+        self.F, self.G = discretize(self.design.params)
+        self._work = ctypes.create_string_buffer(lib.lib.uavmpc_qp_work_size())
+        lib.lib.uavmpc_qp_init(self._work)
+        self._p = np.zeros(lib.dims["nparams"])
+        self._z = np.zeros(lib.dims["nz"])
+        self._y = np.zeros(lib.dims["nbasis"])
+        self._info = _QpInfo()
+        self._views = {
+            name: self._p[e["offset"] : e["offset"] + int(np.prod(e["shape"]))].reshape(e["shape"])
+            for name, e in lib.params.items()
+        }
+
+    def reset(self) -> None:
+        """Forget the warm-start working set."""
+        self.library.lib.uavmpc_qp_reset(self._work)
+
+    # --- parameters ----------------------------------------------------------------------
+    def _set(self, name: str, value, what: str) -> None:
+        view = self._views[name]
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != view.shape:
+            raise ValueError(f"{what} must have shape {view.shape}, got {arr.shape}")
+        view[...] = arr
+
+    def _set_polygon(self, name: str, polygon, option: str, what: str) -> None:
+        H_view, th_view = self._views[f"{name}_H"], self._views[f"{name}_theta"]
+        H_view[...] = 0.0
+        th_view[...] = np.inf  # disabled rows
+        if polygon is None:
+            return
+        H, theta = _polygon(*polygon, limit=H_view.shape[0], option=option, what=what)
+        if not np.all(np.isfinite(theta)):
+            raise ValueError(f"{what}: theta must be finite")
+        H_view[: H.shape[0]] = H
+        th_view[: H.shape[0]] = theta
+
+    def pack(
+        self,
+        x0: np.ndarray,
+        x_obj: np.ndarray,
+        *,
+        u_prev: np.ndarray | None = None,
+        u_obj: np.ndarray | None = None,
+        cell: tuple[np.ndarray, np.ndarray] | None = None,
+        cell_center: np.ndarray | None = None,
+        lam: float = 0.9,
+        workspace: tuple[np.ndarray, np.ndarray] | None = None,
+        u_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        x_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        effectiveness: np.ndarray | None = None,
+        soft: bool = True,
+    ) -> np.ndarray:
+        """Validate the arguments of :meth:`solve` and return the flat parameter vector.
+
+        Parameters
+        ----------
+        x0, x_obj : (12,) arrays
+            Current state and objective state (model coordinates, see the class notes).
+        u_prev : (4,) array, optional
+            Rotor input deviation applied at the previous step (R2 term); default 0.
+        u_obj : (4,) array, optional
+            Objective input deviation; default 0.
+        cell : (H, theta), optional
+            The agent's cell ``{w : H w <= theta}`` for the terminal constraint (23f), at
+            most ``max_faces`` rows. None: no terminal constraint (Sections IV-B, IV-C).
+        cell_center : (2,) array
+            Chebyshev center of the cell (the contraction center of V_lambda); required
+            with ``cell``.
+        lam : float
+            Contraction factor of V_lambda, ``0 <= lam < 1``.
+        workspace : (H, theta), optional
+            Workspace polygon W for (23d), at most ``max_workspace_edges`` rows. None: W is
+            replaced by X (Sections IV-B, IV-C).
+        u_bounds : (lo, hi), optional
+            Bounds on the rotor input deviations; default ``+-input_bound``.
+        x_bounds : (lo, hi), optional
+            Bounds on phi, theta, psi, vx, vy, vz (16-17); default ``+-state_bounds``.
+        effectiveness : (4,) array, optional
+            Rotor effectiveness in (0, 1]; default 1.
+        soft : bool
+            Soft state, workspace and terminal constraints (exact penalty); False makes
+            them hard, which can be infeasible.
+        """
+        d = self.design
+        eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
+        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
+            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        for name, value in (("x0", x0), ("x_obj", x_obj)):
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != (NX,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be 12 finite numbers, got shape {arr.shape}")
+        u_prev = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
+        u_obj = np.zeros(NU) if u_obj is None else np.asarray(u_obj, dtype=float)
+        for name, value in (("u_prev", u_prev), ("u_obj", u_obj)):
+            if value.shape != (NU,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} must be 4 finite numbers, got {value!r}")
+        if np.max(np.abs(self.F @ x_obj + self.G @ (eta * u_obj) - x_obj)) > 1e-9 * (
+            1 + np.max(np.abs(x_obj))
+        ):
+            raise ValueError(
+                "x_obj and u_obj must be an equilibrium: x_obj = F x_obj + G u_obj (23b)"
+            )
+        self._set("x0", x0, "x0")
+        self._set("x_obj", x_obj, "x_obj")
+        self._set("u_prev", eta * u_prev, "u_prev")
+        self._set("u_obj", eta * u_obj, "u_obj")
+        lo, hi = (
+            u_bounds
+            if u_bounds is not None
+            else (-d.input_bound * np.ones(NU), d.input_bound * np.ones(NU))
+        )
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        if (
+            lo.shape != (NU,)
+            or hi.shape != (NU,)
+            or not np.all(np.isfinite(lo) & np.isfinite(hi))
+            or np.any(lo > hi)
+        ):
+            raise ValueError("u_bounds must be two finite (4,) arrays with lo <= hi")
+        self._set("u_min", eta * lo, "u_bounds[0]")
+        self._set("u_max", eta * hi, "u_bounds[1]")
+        xb = np.asarray(d.state_bounds, dtype=float)
+        xlo, xhi = x_bounds if x_bounds is not None else (-xb, xb)
+        xlo, xhi = np.asarray(xlo, dtype=float), np.asarray(xhi, dtype=float)
+        if (
+            xlo.shape != xb.shape
+            or xhi.shape != xb.shape
+            or np.any(np.isnan(xlo) | np.isnan(xhi))
+            or np.any(xlo > xhi)
+        ):
+            raise ValueError(
+                "x_bounds must be two (6,) arrays (phi, theta, psi, vx, vy, vz) with lo <= hi"
+            )
+        self._set("x_min", xlo, "x_bounds[0]")
+        self._set("x_max", xhi, "x_bounds[1]")
+        self._set_polygon("workspace", workspace, "--max-workspace-edges", "the workspace")
+        self._set_polygon("cell", cell, "--max-faces", "the cell")
+        if cell is not None:
+            if cell_center is None:
+                raise ValueError("cell_center (the cell's Chebyshev center) is required with cell")
+            self._set("cell_center", cell_center, "cell_center")
+        else:
+            self._views["cell_center"][...] = 0.0
+        if not (0.0 <= float(lam) < 1.0):
+            raise ValueError(f"lam must satisfy 0 <= lam < 1, got {lam!r}")
+        self._views["lam"][0] = lam
+        self._views["slack_max"][...] = np.inf if soft else 0.0
+        self._eta = eta
+        return self._p.copy()
+
+    # --- solving ---------------------------------------------------------------------------
+    def solve(self, x0: np.ndarray, x_obj: np.ndarray, **kwargs) -> MpcSolution:
+        """Solve the QP (23); arguments as in :meth:`pack`."""
+        self.pack(x0, x_obj, **kwargs)
+        return self.solve_packed(self._p, self._eta)
+
+    def solve_packed(self, p: np.ndarray, effectiveness: np.ndarray | None = None) -> MpcSolution:
+        """Solve for a parameter vector from :meth:`pack` (no validation)."""
+        lib, N = self.library.lib, self.horizon
+        p = np.ascontiguousarray(p, dtype=float)
+        status = QpStatus(
+            lib.uavmpc_qp_solve(
+                self._work, _ptr(p), _ptr(self._z), _ptr(self._y), ctypes.byref(self._info)
+            )
+        )
+        eta = np.ones(NU) if effectiveness is None else effectiveness
+        if status == QpStatus.OPTIMAL:
+            inputs = self._z[: NU * N].reshape(N, NU) / eta
+            states = self._y[: NX * N].reshape(N, NX)
+            slacks = self._z[NU * N :].copy()
+        else:
+            inputs = np.full((N, NU), np.nan)
+            states = np.full((N, NX), np.nan)
+            slacks = np.full(self._z.size - NU * N, np.nan)
+        info = self._info
+        return MpcSolution(
+            inputs[0].copy(),
+            inputs,
+            states.copy(),
+            slacks,
+            status,
+            info.iterations,
+            info.n_active,
+            info.solve_time_s,
+        )
+
+    def qp_data(
+        self, x0: np.ndarray, x_obj: np.ndarray, *, form: str = "sparse", **kwargs
+    ) -> QpData:
+        """The QP that :meth:`solve` solves for the same arguments, in standard form.
+
+        ``form="sparse"``: variables ``[v_0, x_1, ..., v_{Np-1}, x_Np, s]`` with the dynamics
+        as equality rows; ``form="condensed"``: ``[v_0, ..., v_{Np-1}, s]``, the problem the
+        generated code solves. ``v`` are effective inputs ``effectiveness * u_tilde``.
+        """
+        if form not in ("sparse", "condensed"):
+            raise ValueError(f"form must be 'sparse' or 'condensed', got {form!r}")
+        p = self.pack(x0, x_obj, **kwargs)
+        pat = self.library.manifest[f"{form}_form"]
+        P_pat, A_pat = pat["P"], pat["A"]
+        P = np.zeros(len(P_pat["row"]))
+        A = np.zeros(len(A_pat["row"]))
+        m = A_pat["shape"][0]
+        q, l, u, offset = np.zeros(P_pat["shape"][0]), np.zeros(m), np.zeros(m), np.zeros(1)
+        fn = getattr(self.library.lib, f"uavmpc_qp_{form}_form")
+        if fn(self._work, _ptr(p), _ptr(P), _ptr(q), _ptr(A), _ptr(l), _ptr(u), _ptr(offset)) != 0:
+            raise SolverError(f"the generated {form} QP data function failed")
+
+        def csc(vals, pattern):
+            return sp.csc_matrix((vals, pattern["row"], pattern["colind"]), shape=pattern["shape"])
+
+        return QpData(csc(P, P_pat), q, csc(A, A_pat), l, u, float(offset[0]))

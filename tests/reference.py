@@ -1,0 +1,73 @@
+"""Independent reference solvers for the generated QP and LP (PIQP, scipy HiGHS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import piqp
+import scipy.sparse as sp
+
+from uavmpc.solvers import QpData
+
+
+def piqp_problem(data: QpData) -> dict[str, object]:
+    """Split ``l <= Az <= u`` into PIQP's equalities ``Ax = b`` and ``h_l <= Gx <= h_u``."""
+    eq = data.l == data.u
+    ineq = ~eq & (np.isfinite(data.l) | np.isfinite(data.u))  # drop disabled (padded) rows
+    A = sp.csr_matrix(data.A)
+    inf = np.inf
+    return {
+        "P": sp.csc_matrix(data.P),
+        "c": data.q,
+        "A": sp.csc_matrix(A[eq]),
+        "b": data.l[eq],
+        "G": sp.csc_matrix(A[ineq]),
+        "h_l": np.where(np.isfinite(data.l[ineq]), data.l[ineq], -inf),
+        "h_u": np.where(np.isfinite(data.u[ineq]), data.u[ineq], inf),
+    }
+
+
+def solve_piqp(data: QpData, dense: bool = False):
+    """Solve with PIQP at tight tolerance, loosening the relative one only if PIQP cannot
+    reach it; returns (status, x, objective)."""
+    prob = piqp_problem(data)
+    if dense:
+        prob = {k: (v.toarray() if sp.issparse(v) else v) for k, v in prob.items()}
+    for eps_rel in (1e-11, 1e-10, 1e-9):
+        solver = piqp.DenseSolver() if dense else piqp.SparseSolver()
+        solver.settings.eps_abs = 1e-9
+        solver.settings.eps_rel = eps_rel
+        solver.settings.max_iter = 1000
+        solver.settings.preconditioner_iter = 20  # the default 10 stalls on large slack costs
+        solver.settings.preconditioner_scale_cost = True
+        solver.setup(**prob)
+        status = solver.solve()
+        if status != piqp.PIQP_MAX_ITER_REACHED:
+            break
+    x = np.array(solver.result.x)
+    return status, x, objective(data, x)
+
+
+def objective(data: QpData, x: np.ndarray) -> float:
+    return 0.5 * x @ (data.P @ x) + data.q @ x + data.offset
+
+
+def max_violation(data: QpData, x: np.ndarray) -> float:
+    Ax = data.A @ x
+    return float(max(np.max(Ax - data.u), np.max(data.l - Ax)))
+
+
+def assert_matches(
+    data: QpData, z: np.ndarray, ref: np.ndarray, what: str, atol: float = 1e-5
+) -> bool:
+    """``z`` solves ``data`` if it is within ``atol`` of the reference solution, or if it is
+    feasible and no worse than it: the optimum is unique (P > 0), so then the reference is
+    the less accurate of the two. Returns True when the second case decided."""
+    obj, obj_ref = objective(data, z), objective(data, ref)
+    assert abs(obj - obj_ref) <= 1e-6 * max(1.0, abs(obj_ref)), (
+        f"{what}: objective {obj} vs {obj_ref}"
+    )
+    assert max_violation(data, z) <= 1e-8, f"{what}: infeasible by {max_violation(data, z)}"
+    if np.max(np.abs(z - ref)) <= atol:
+        return False
+    assert obj <= obj_ref + 1e-12 * abs(obj_ref), f"{what}: |z - ref| = {np.max(np.abs(z - ref))}"
+    return True

@@ -1,0 +1,61 @@
+"""The generated solvers called from a plain C main(), without Python."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavmpc import MpcSolver, chebyshev_center
+from uavmpc._build import compiler, generated_dir
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "c" / "main.c"
+CELL_H = np.array([[1.0, 0], [0, 1], [-1, 0], [0, -1], [0.6, 0.8]])
+CELL_THETA = np.array([6.0, 7, 1, 0, 6.5])
+SQUARE = (np.array([[1.0, 0], [-1, 0], [0, 1], [0, -1]]), np.full(4, 10.0))
+
+
+@pytest.fixture(scope="module")
+def example_output(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[float]]:
+    exe = tmp_path_factory.mktemp("example") / "uavmpc-example"
+    src = generated_dir()
+    sources = sorted(str(p) for p in src.glob("*.c"))
+    cmd = [
+        *compiler(),
+        "-O1",
+        "-std=c99",
+        f"-I{src}",
+        str(EXAMPLE),
+        *sources,
+        "-lm",
+        "-o",
+        str(exe),
+    ]
+    subprocess.run(cmd, check=True, capture_output=True)
+    run = subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+    return {
+        line.split()[0]: [float(v) for v in line.split()[1:]] for line in run.stdout.splitlines()
+    }
+
+
+def test_c_example_lp_matches_python(example_output: dict[str, list[float]]) -> None:
+    status, cx, cy, r = example_output["lp"]
+    center, radius = chebyshev_center(CELL_H, CELL_THETA)
+    assert status == 0
+    np.testing.assert_allclose([cx, cy, r], [*center, radius], rtol=1e-12)
+
+
+def test_c_example_qp_matches_python(example_output: dict[str, list[float]]) -> None:
+    status, *u = example_output["qp"]
+    center, _ = chebyshev_center(CELL_H, CELL_THETA)
+    x0 = np.zeros(12)
+    x0[:2] = (-4.0, 1.0)
+    x_obj = np.zeros(12)
+    x_obj[:2] = center
+    sol = MpcSolver().solve(
+        x0, x_obj, cell=(CELL_H, CELL_THETA), cell_center=center, lam=0.9, workspace=SQUARE
+    )
+    assert status == 0 and sol.ok
+    np.testing.assert_allclose(u, sol.u, rtol=1e-9, atol=1e-14)
