@@ -1,0 +1,587 @@
+"""Workspace and Voronoi tessellation of Section III, and the cell helpers of Section IV.
+
+The workspace W is a bounded convex polygon (Assumption 4). Agent ``i`` owns the cell (19)
+``V_i = {w in W : |x_i - w| <= |x_j - w| for all j != i}``, kept both as the H-representation
+(20) used by the Chebyshev LP (21) and the terminal set (23f), and as its vertices. The module
+also holds the contracted cell of (23f), the barycenter target of IV-B and the projection
+onto W of IV-C.
+
+Tolerances (``L`` is the diameter of W):
+
+* ``EDGE_TOL * L``: a polygon edge shorter than this is dropped together with its row, and
+  a vertex closer than this to a clipping line counts as lying on it.
+* ``COINCIDENT_TOL * L``: agents closer than this are rejected as coincident (the direction
+  of their bisector would carry a relative error above ~1e-10).
+* ``ON_LINE_TOL`` (absolute, metres): a point closer than this to the line H of IV-B is on H.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+EDGE_TOL = 1e-10
+COINCIDENT_TOL = 1e-6
+ON_LINE_TOL = 1e-9
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def _frozen(a: ArrayLike, dtype: type = float) -> np.ndarray:
+    """Read-only array; an input that cannot be written through (itself or its base) is shared."""
+    out = np.asarray(a, dtype=dtype)
+    base = out.base if isinstance(out.base, np.ndarray) else out
+    if out.flags.writeable or base.flags.writeable:
+        out = out.copy()
+        out.setflags(write=False)
+    return out
+
+
+def _points(points: ArrayLike, what: str) -> FloatArray:
+    p = np.asarray(points, dtype=float)
+    if p.ndim == 0 or p.shape[-1] != 2:
+        raise ValueError(f"{what} must have shape (..., 2) (2-D points), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} must be finite (no NaN or inf)")
+    return p
+
+
+def _signed_area(V: FloatArray) -> float:
+    x, y = V[:, 0], V[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _diameter(V: FloatArray) -> float:
+    return float(np.max(np.linalg.norm(V[:, None] - V[None], axis=-1), initial=0.0))
+
+
+def _edge_normals(V: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Outward unit normals and offsets of the edges ``V[k] -> V[k+1]`` of a CCW polygon."""
+    e = np.roll(V, -1, axis=0) - V
+    H = np.column_stack([e[:, 1], -e[:, 0]]) / np.linalg.norm(e, axis=1)[:, None]
+    return H, np.einsum("ij,ij->i", H, V)
+
+
+def _turn_angles(V: FloatArray) -> FloatArray:
+    """Exterior angle at each vertex, in (-pi, pi], positive for a left turn."""
+    e = np.roll(V, -1, axis=0) - V
+    e_in = np.roll(e, 1, axis=0)
+    cross = e_in[:, 0] * e[:, 1] - e_in[:, 1] * e[:, 0]
+    return np.arctan2(cross, np.einsum("ij,ij->i", e_in, e))
+
+
+def _meet(Ha: FloatArray, ta: FloatArray, Hb: FloatArray, tb: FloatArray) -> FloatArray:
+    """Intersection points of the lines ``Ha[k] . x = ta[k]`` and ``Hb[k] . x = tb[k]``."""
+    det = Ha[:, 0] * Hb[:, 1] - Ha[:, 1] * Hb[:, 0]
+    x = ta * Hb[:, 1] - Ha[:, 1] * tb
+    y = Ha[:, 0] * tb - ta * Hb[:, 0]
+    return np.column_stack([x, y]) / det[:, None]
+
+
+def _bisectors(xi: FloatArray, xj: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Half-planes ``h . w <= t`` of the points closer to ``xi`` than to ``xj`` (eq. 19)."""
+    d = xj - xi
+    h = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return h, np.einsum("...k,...k->...", h, 0.5 * (xi + xj))
+
+
+def _cyclic(n: IntArray, capacity: int) -> tuple[NDArray[np.bool_], IntArray]:
+    """Mask of the used slots of padded polygons, and the index of each slot's successor."""
+    k = np.arange(capacity)
+    return k < n[:, None], (k + 1) % np.maximum(n, 1)[:, None]
+
+
+def _clip(
+    P: FloatArray,
+    owner: IntArray,
+    n: IntArray,
+    h: FloatArray,
+    t: FloatArray,
+    new_owner: IntArray,
+    tol: float,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Clip a batch of convex polygons by the half-planes ``h[b] . x <= t[b]`` (Sutherland-Hodgman).
+
+    Polygon b is ``P[b, :n[b]]`` (CCW); ``owner[b, k]`` labels its edge k -> k+1 and the edge
+    created by the cut gets ``new_owner[b]``. The capacity ``P.shape[1]`` must exceed ``n``.
+    """
+    valid, nxt = _cyclic(n, owner.shape[1])
+    s = np.einsum("bmk,bk->bm", P, h) - t[:, None]
+    s[np.abs(s) <= tol] = 0.0  # on the line: a cut there makes a zero-length edge, dropped later
+    inside = s <= 0.0
+    kept = valid & inside
+    cut = valid & (inside != np.take_along_axis(inside, nxt, axis=1))
+    a = np.divide(s, s - np.take_along_axis(s, nxt, axis=1), out=np.zeros_like(s), where=cut)
+    X = P + a[..., None] * (np.take_along_axis(P, nxt[..., None], axis=1) - P)
+    # Each slot emits its vertex if kept, then its crossing point if cut; a crossing that
+    # leaves the half-plane starts the new edge, one that enters continues the old one.
+    emitted = kept.astype(np.intp) + cut
+    first = np.cumsum(emitted, axis=1) - emitted
+    second = first + kept
+    b = np.broadcast_to(np.arange(len(n))[:, None], kept.shape)
+    out_P, out_owner = np.zeros_like(P), np.zeros_like(owner)
+    out_P[b[kept], first[kept]] = P[kept]
+    out_owner[b[kept], first[kept]] = owner[kept]
+    out_P[b[cut], second[cut]] = X[cut]
+    out_owner[b[cut], second[cut]] = np.where(inside, new_owner[:, None], owner)[cut]
+    return out_P, out_owner, emitted.sum(axis=1)
+
+
+def _long_edges(P: FloatArray, n: IntArray, tol: float) -> NDArray[np.bool_]:
+    """Slots whose edge to the next vertex is longer than ``tol`` (the rows worth keeping)."""
+    valid, nxt = _cyclic(n, P.shape[1])
+    length = np.linalg.norm(np.take_along_axis(P, nxt[..., None], axis=1) - P, axis=-1)
+    return valid & (length > tol)
+
+
+def _bounding_box(H: FloatArray, theta: FloatArray) -> FloatArray:
+    """CCW box strictly containing every vertex of ``{H x <= theta}`` if that set is bounded."""
+    i, j = np.triu_indices(len(H), 1)
+    # nearly parallel rows (e.g. opposite edges up to rounding) would meet far away
+    ok = np.abs(H[i, 0] * H[j, 1] - H[i, 1] * H[j, 0]) > 1e-9
+    i, j = i[ok], j[ok]
+    pts = np.vstack([_meet(H[i], theta[i], H[j], theta[j]), theta[:, None] * H])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = float(np.max(hi - lo)) + 1.0
+    (x0, y0), (x1, y1) = lo - pad, hi + pad
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+
+@dataclass(frozen=True, eq=False)
+class Workspace:
+    """Bounded convex polygon ``W = {x : H x <= theta}`` (Assumption 4, eq. 20).
+
+    Build it with :meth:`from_vertices`, :meth:`from_halfspaces` or :meth:`square`, which
+    validate their input. The fields are read-only.
+
+    Attributes
+    ----------
+    H : (E, 2) ndarray
+        Outward unit normals; row j supports edge j.
+    theta : (E,) ndarray
+        Offsets: ``W = {x : H @ x <= theta}``.
+    vertices : (E, 2) ndarray
+        Counter-clockwise; edge j goes from ``vertices[j]`` to ``vertices[(j + 1) % E]``.
+    """
+
+    H: FloatArray
+    theta: FloatArray
+    vertices: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("H", "theta", "vertices"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        E = len(self.theta)
+        if self.H.shape != (E, 2) or self.vertices.shape != (E, 2) or E < 3:
+            raise ValueError(
+                "Workspace needs H (E, 2), theta (E,) and vertices (E, 2) with E >= 3, got "
+                f"{self.H.shape}, {self.theta.shape}, {self.vertices.shape}"
+            )
+
+    @classmethod
+    def from_vertices(cls, vertices: ArrayLike) -> Workspace:
+        """W as the convex hull of its corners, listed in order (CW or CCW).
+
+        Repeated vertices (e.g. a closing copy of the first) and vertices in the middle of
+        an edge are dropped. Raises ValueError for NaN/inf, fewer than 3 distinct vertices,
+        collinear vertices, and non-convex or self-intersecting polygons.
+        """
+        what = "Workspace.from_vertices"
+        V = _points(vertices, f"{what}: vertices")
+        if V.ndim != 2:
+            raise ValueError(f"{what}: vertices must have shape (n, 2), got {V.shape}")
+        tol = EDGE_TOL * _diameter(V)
+        V = V[np.linalg.norm(np.roll(V, -1, axis=0) - V, axis=1) > tol]
+        if len(V) < 3:
+            raise ValueError(f"{what}: W needs at least 3 distinct vertices, got {len(V)}")
+        area = _signed_area(V)
+        if abs(area) <= tol * _diameter(V):
+            raise ValueError(f"{what}: the vertices are collinear; W must have a positive area")
+        if area < 0:
+            V = V[::-1]
+        V = V[np.abs(_turn_angles(V)) > EDGE_TOL]
+        turn = _turn_angles(V)
+        bad = np.flatnonzero((turn <= EDGE_TOL) | (turn >= np.pi - EDGE_TOL))
+        if bad.size or abs(turn.sum() - 2 * np.pi) > 1e-6:
+            where = f" at vertex {V[bad[0]].tolist()}" if bad.size else " (it self-intersects)"
+            raise ValueError(
+                f"{what}: W must be a convex polygon, but it is not convex{where}; list the "
+                "corners of a convex polygon in order, clockwise or counter-clockwise"
+            )
+        return cls(*_edge_normals(V), V)
+
+    @classmethod
+    def from_halfspaces(cls, H: ArrayLike, theta: ArrayLike) -> Workspace:
+        """W as ``{x : H x <= theta}`` (eq. 20); rows need not be normalised nor ordered.
+
+        Redundant rows (including duplicates and rows touching W at a single point) are
+        removed and the rest are sorted counter-clockwise. Raises ValueError for NaN/inf,
+        zero rows, and sets that are empty, unbounded or without interior.
+        """
+        what = "Workspace.from_halfspaces"
+        H, theta = np.asarray(H, dtype=float), np.asarray(theta, dtype=float)
+        if H.ndim != 2 or H.shape[1] != 2 or theta.shape != (len(H),):
+            raise ValueError(
+                f"{what}: H must have shape (E, 2) and theta shape (E,), got {H.shape} "
+                f"and {theta.shape}"
+            )
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(theta))):
+            raise ValueError(f"{what}: H and theta must be finite (no NaN or inf)")
+        norms = np.linalg.norm(H, axis=1)
+        if np.any(norms == 0):
+            raise ValueError(f"{what}: rows {np.flatnonzero(norms == 0).tolist()} of H are zero")
+        H, theta = H / norms[:, None], theta / norms
+        E = len(H)
+        P = np.zeros((1, E + 4, 2))
+        P[0, :4] = _bounding_box(H, theta)
+        owner, n = np.full((1, E + 4), -1), np.array([4])
+        for j in range(E):
+            P, owner, n = _clip(P, owner, n, H[j : j + 1], theta[j : j + 1], np.array([j]), 0.0)
+        if n[0] == 0:
+            raise ValueError(f"{what}: the half-planes H x <= theta have an empty intersection")
+        rows = owner[_long_edges(P, n, EDGE_TOL * _diameter(P[0, : n[0]]))]
+        if np.any(rows < 0):
+            raise ValueError(
+                f"{what}: H x <= theta is unbounded; W must be a bounded polygon (the normals "
+                "H must not all lie in one half-plane)"
+            )
+        if len(rows) < 3:
+            raise ValueError(f"{what}: H x <= theta has an empty interior (a segment or point)")
+        H, theta = H[rows], theta[rows]
+        # vertex k starts edge k: the meet of rows k-1 and k, exact whatever the box size
+        return cls(H, theta, _meet(np.roll(H, 1, axis=0), np.roll(theta, 1), H, theta))
+
+    @classmethod
+    def square(cls, side: float = 20.0, center: ArrayLike = (0.0, 0.0)) -> Workspace:
+        """Axis-aligned square of side ``side`` centred at ``center`` (the paper's W, V-A)."""
+        if not (np.isfinite(side) and side > 0):
+            raise ValueError(f"Workspace.square: side must be positive and finite, got {side}")
+        c = _points(center, "Workspace.square: center").reshape(2)
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+        return cls.from_vertices(c + 0.5 * side * corners)
+
+    @property
+    def area(self) -> float:
+        """Area of W."""
+        return _signed_area(self.vertices)
+
+    @property
+    def diameter(self) -> float:
+        """Largest distance between two points of W, the length scale of the tolerances."""
+        return _diameter(self.vertices)
+
+    def contains(self, points: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
+        """Whether each point of ``points`` (..., 2) satisfies ``H x <= theta + tol``."""
+        p = _points(points, "Workspace.contains: points")
+        return np.all(p @ self.H.T <= self.theta + tol, axis=-1)
+
+    def closest_point(self, points: ArrayLike) -> FloatArray:
+        """Euclidean projection of ``points`` (..., 2) onto W: ``c_ref`` of Section IV-C.
+
+        Points inside W are returned unchanged; the others go to the nearest point of the
+        nearest edge.
+        """
+        p = _points(points, "Workspace.closest_point: points")
+        flat = p.reshape(-1, 2)
+        a = self.vertices
+        e = np.roll(a, -1, axis=0) - a
+        s = np.clip(np.einsum("pek,ek->pe", flat[:, None] - a, e) / np.sum(e * e, axis=1), 0, 1)
+        proj = a + s[..., None] * e
+        nearest = np.argmin(np.linalg.norm(flat[:, None] - proj, axis=-1), axis=1)
+        on_border = proj[np.arange(len(flat)), nearest]
+        return np.where(self.contains(flat, tol=0.0)[:, None], flat, on_border).reshape(p.shape)
+
+
+@dataclass(frozen=True, eq=False)
+class VoronoiCell:
+    """Voronoi cell ``V_i`` of eq. (19) in H-representation (20) and vertices.
+
+    Every row supports an edge longer than ``EDGE_TOL * L``, so the faces are exactly the
+    contiguous cells and the edges of W that the cell touches. The fields are read-only.
+
+    Attributes
+    ----------
+    H : (k, 2) ndarray
+        Outward unit normals; ``V_i = {w : H @ w <= theta}``.
+    theta : (k,) ndarray
+        Offsets.
+    vertices : (k, 2) ndarray
+        Counter-clockwise; edge j goes from ``vertices[j]`` to ``vertices[(j + 1) % k]`` and
+        lies on row j.
+    face_owner : (k,) ndarray of int
+        For row j, the agent ``j' >= 0`` whose bisector with agent i it is, or ``-(e + 1)``
+        for edge e of W.
+    """
+
+    H: FloatArray
+    theta: FloatArray
+    vertices: FloatArray
+    face_owner: IntArray
+
+    def __post_init__(self) -> None:
+        for name in ("H", "theta", "vertices"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "face_owner", _frozen(self.face_owner, np.intp))
+
+    @property
+    def neighbours(self) -> IntArray:
+        """Indices of the agents with a cell contiguous to this one, sorted."""
+        return np.sort(self.face_owner[self.face_owner >= 0])
+
+    @property
+    def border_vertices(self) -> FloatArray:
+        """Vertices on the border of W: those at an end of an edge lying on an edge of W."""
+        on_w = self.face_owner < 0
+        return self.vertices[on_w | np.roll(on_w, 1)]
+
+
+@dataclass(frozen=True, eq=False)
+class Neighbours:
+    """The neighbours of an agent, Definition 1.
+
+    Attributes
+    ----------
+    agents : (m,) ndarray of int
+        Agents with a cell contiguous to the agent's cell, sorted.
+    border_vertices : (p, 2) ndarray
+        Vertices of the agent's cell lying on the border of W.
+    """
+
+    agents: IntArray
+    border_vertices: FloatArray
+
+
+def _candidate_pairs(x: FloatArray) -> tuple[IntArray, IntArray]:
+    """Delaunay edges ``(agent, other)``, both ways, sorted by agent.
+
+    Every face of a Voronoi cell is the bisector with a Delaunay neighbour. Qhull fails for
+    collinear agents (and N <= 2), whose cells are parallel strips: the candidates are then
+    the adjacent agents along the line. Qhull may also leave nearly cocircular agents out
+    of the triangulation ("coplanar"); :func:`_violations` repairs those cells.
+    """
+    try:
+        indptr, other = Delaunay(x).vertex_neighbor_vertices
+    except QhullError:
+        centred = x - x.mean(axis=0)
+        order = np.argsort(centred @ np.linalg.svd(centred)[2][0])
+        pairs = np.column_stack([order[:-1], order[1:]])
+        pairs = np.unique(np.vstack([pairs, pairs[:, ::-1]]), axis=0)
+        return pairs[:, 0], pairs[:, 1]
+    return np.repeat(np.arange(len(x)), np.diff(indptr)), other
+
+
+def _clip_by_bisectors(
+    x: FloatArray,
+    P: FloatArray,
+    owner: IntArray,
+    n: IntArray,
+    agent: IntArray,
+    other: IntArray,
+    tol: float,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Clip polygon ``agent[k]`` by its bisector with ``other[k]`` for every k (agent sorted).
+
+    Round r clips every agent by its r-th pair at once, so the Python loop runs over the
+    largest number of pairs of one agent, not over agents.
+    """
+    rank = np.arange(len(agent)) - np.searchsorted(agent, agent)
+    rounds = int(rank.max(initial=-1)) + 1
+    extra = int(n.max()) + rounds - P.shape[1]  # a cut adds at most one vertex
+    if extra > 0:
+        P = np.pad(P, ((0, 0), (0, extra), (0, 0)))
+        owner = np.pad(owner, ((0, 0), (0, extra)))
+    for r in range(rounds):
+        act, j = agent[rank == r], other[rank == r]
+        h, t = _bisectors(x[act], x[j])
+        P[act], owner[act], n[act] = _clip(P[act], owner[act], n[act], h, t, j, tol)
+    return P, owner, n
+
+
+def _violations(
+    x: FloatArray, tree: cKDTree, P: FloatArray, n: IntArray, tol: float
+) -> tuple[IntArray, IntArray]:
+    """Pairs ``(i, j)`` where a vertex of polygon i is closer to x_j than to x_i by > 2 tol.
+
+    The polygon contains V_i, as it is W cut by some of the half-planes (19); if no vertex
+    is closer to another agent, the convex polygon lies in all of them and equals V_i. The
+    gap of a pair's vertex to its bisector is at least half the distance gap, so each pair
+    found makes the next clip cut.
+    """
+    agent, slot = np.nonzero(_cyclic(n, P.shape[1])[0])
+    v = P[agent, slot]
+    d, j = tree.query(v)
+    bad = d < np.linalg.norm(v - x[agent], axis=1) - 2 * tol
+    pairs = np.unique(np.column_stack([agent[bad], j[bad]]), axis=0)
+    return pairs[:, 0], pairs[:, 1]
+
+
+def voronoi_cells(positions: ArrayLike, workspace: Workspace) -> list[VoronoiCell]:
+    """Voronoi cells (19) of all agents, partitioning W (18), in H-representation (20).
+
+    W is clipped by the bisector half-planes of each agent's Delaunay neighbours only
+    (batched over agents), then every cell is certified against all agents with a k-d tree
+    (its vertices must be no closer to another agent) and clipped further where Qhull
+    missed a neighbour. Edges shorter than ``EDGE_TOL * L`` are dropped with their rows.
+    Collinear agents give strip cells.
+
+    Parameters
+    ----------
+    positions : (N, 2) array_like
+        Agent positions ``x_i^r``, all inside W (to 1e-9), pairwise farther apart than
+        ``COINCIDENT_TOL * L``.
+    workspace : Workspace
+
+    Returns
+    -------
+    list of VoronoiCell
+        ``cells[i]`` is ``V_i``; for N = 1 it is W itself.
+    """
+    x = _points(positions, "voronoi_cells: positions")
+    if x.ndim != 2 or len(x) == 0:
+        raise ValueError(f"voronoi_cells: positions must have shape (N, 2), N >= 1, got {x.shape}")
+    outside = np.flatnonzero(~workspace.contains(x))
+    if outside.size:
+        raise ValueError(
+            f"voronoi_cells: agents {outside.tolist()} lie outside W; all agents in the "
+            "formation must be inside W (steer incoming ones to Workspace.closest_point)"
+        )
+    L = workspace.diameter
+    tree = cKDTree(x)
+    close = tree.query_pairs(COINCIDENT_TOL * L, output_type="ndarray")
+    if close.size:
+        raise ValueError(
+            f"voronoi_cells: agents {[tuple(p) for p in close.tolist()]} coincide (closer than "
+            f"{COINCIDENT_TOL * L:.3g}); agents must be at distinct positions"
+        )
+    E, tol = len(workspace.theta), EDGE_TOL * L
+    P = np.repeat(workspace.vertices[None], len(x), axis=0)
+    owner = np.repeat(-1 - np.arange(E)[None], len(x), axis=0)
+    n = np.full(len(x), E)
+    agent, other = _candidate_pairs(x)
+    while agent.size:
+        P, owner, n = _clip_by_bisectors(x, P, owner, n, agent, other, tol)
+        agent, other = _violations(x, tree, P, n, tol)
+    return _cells(x, workspace, P, owner, _long_edges(P, n, tol))
+
+
+def _cells(
+    x: FloatArray, workspace: Workspace, P: FloatArray, owner: IntArray, keep: NDArray[np.bool_]
+) -> list[VoronoiCell]:
+    """Cells from the clipped polygons, with rows taken from the exact bisectors and W."""
+    agent, slot = np.nonzero(keep)
+    face, vertices = owner[agent, slot], P[agent, slot]
+    bis = face >= 0
+    H, theta = np.empty((len(face), 2)), np.empty(len(face))
+    H[bis], theta[bis] = _bisectors(x[agent[bis]], x[face[bis]])
+    H[~bis], theta[~bis] = workspace.H[-1 - face[~bis]], workspace.theta[-1 - face[~bis]]
+    for a in (H, theta, vertices, face):
+        a.setflags(write=False)  # the cells share slices of these instead of copying them
+    end = np.cumsum(keep.sum(axis=1)).tolist()
+    return [
+        VoronoiCell(H[a:b], theta[a:b], vertices[a:b], face[a:b])
+        for a, b in zip([0, *end[:-1]], end, strict=True)
+    ]
+
+
+def neighbours(cells: list[VoronoiCell], i: int) -> Neighbours:
+    """Neighbours of agent ``i`` (Definition 1): contiguous cells and border vertices of V_i."""
+    if not 0 <= i < len(cells):
+        raise ValueError(f"neighbours: agent index {i} out of range for {len(cells)} cells")
+    return Neighbours(cells[i].neighbours, cells[i].border_vertices)
+
+
+def contract_cell(
+    H: ArrayLike, theta: ArrayLike, center: ArrayLike, lam: float
+) -> tuple[FloatArray, FloatArray]:
+    """H-representation of ``V_lam = c + lam (V - c)``, the terminal set of (23f).
+
+    ``{w : H w <= theta}`` becomes ``{w : H w <= lam theta + (1 - lam) H c}``.
+
+    Parameters
+    ----------
+    H : (k, 2) array_like
+    theta : (k,) array_like
+    center : (2,) array_like
+        The contraction centre ``c``, the Chebyshev center (21) in the paper.
+    lam : float
+        Contraction factor, ``0 <= lam < 1``.
+    """
+    if not 0.0 <= lam < 1.0:
+        raise ValueError(f"contract_cell: lam must satisfy 0 <= lam < 1, got {lam}")
+    H, theta = np.asarray(H, dtype=float), np.asarray(theta, dtype=float)
+    c = _points(center, "contract_cell: center").reshape(2)
+    if H.ndim != 2 or H.shape[1] != 2 or theta.shape != (len(H),):
+        raise ValueError(
+            f"contract_cell: H must be (k, 2) and theta (k,), got {H.shape} and {theta.shape}"
+        )
+    return H, lam * theta + (1.0 - lam) * (H @ c)
+
+
+def barycenter_target(
+    i: int,
+    positions: ArrayLike,
+    cell: VoronoiCell,
+    leaving_position: ArrayLike,
+    leaving_target: ArrayLike,
+    leaving_index: int,
+    w: float = 1.0,
+    kappa: float = 3.0,
+) -> FloatArray:
+    """Weighted barycenter of agent i's neighbours while an agent leaves (Section IV-B).
+
+    H is the line through the leaving agent's position and target. Each neighbour point of
+    Definition 1 (the positions of the agents with contiguous cells, except the leaving
+    agent, and the vertices of V_i on the border of W) weighs ``kappa * w`` if it lies on
+    the same side of H as ``x_i`` and farther from H, else ``w``. A point closer than
+    ``ON_LINE_TOL`` to H is on neither side, so it weighs ``w``, and if ``x_i`` is on H every
+    point weighs ``w``.
+
+    Parameters
+    ----------
+    i : int
+        The agent computing its target.
+    positions : (N, 2) array_like
+        Positions of the agents, indexed like ``cell.face_owner``.
+    cell : VoronoiCell
+        ``V_i``.
+    leaving_position, leaving_target : (2,) array_like
+        Broadcast by the leaving agent; they must differ.
+    leaving_index : int
+        Index of the leaving agent, never averaged over; must differ from ``i``.
+    w : float
+        Base weight, ``w > 0``.
+    kappa : float
+        Weight multiplier, ``kappa > 1``.
+
+    Returns
+    -------
+    (2,) ndarray
+        ``c_bar``, the position part of the objective ``x_bar_i`` in (23).
+    """
+    x = _points(positions, "barycenter_target: positions")
+    if x.ndim != 2 or not 0 <= i < len(x):
+        raise ValueError(f"barycenter_target: need positions (N, 2) and 0 <= i < N, got i = {i}")
+    if i == leaving_index:
+        raise ValueError(f"barycenter_target: agent {i} is the leaving agent; it has no barycenter")
+    if not (w > 0 and kappa > 1):
+        raise ValueError(f"barycenter_target: need w > 0 and kappa > 1, got w={w}, kappa={kappa}")
+    p0 = _points(leaving_position, "barycenter_target: leaving_position").reshape(2)
+    d = _points(leaving_target, "barycenter_target: leaving_target").reshape(2) - p0
+    if np.linalg.norm(d) <= ON_LINE_TOL:
+        raise ValueError("barycenter_target: leaving_position and leaving_target must differ")
+    agents = cell.neighbours[cell.neighbours != leaving_index]
+    pts = np.vstack([x[agents], cell.border_vertices])  # never empty: a cell has >= 3 faces
+    normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+
+    def side(p: FloatArray) -> FloatArray:
+        s = (p - p0) @ normal
+        return np.where(np.abs(s) <= ON_LINE_TOL, 0.0, s)
+
+    s_i, s = side(x[i]), side(pts)
+    farther = (np.sign(s) == np.sign(s_i)) & (s_i != 0) & (np.abs(s) > abs(s_i))
+    weights = np.where(farther, kappa * w, w)
+    return weights @ pts / weights.sum()
