@@ -49,11 +49,6 @@ def _first_nonzero(S: np.ndarray) -> np.ndarray:
     return np.array([np.flatnonzero(row)[0] if row.any() else S.shape[1] for row in S])
 
 
-def _csr(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rows, cols = np.nonzero(M)
-    return np.searchsorted(rows, np.arange(M.shape[0] + 1)), cols, M[rows, cols]
-
-
 class Generated:
     """Everything ``uavmpc-codegen`` writes, computed from one ``MpcDesign``."""
 
@@ -71,12 +66,10 @@ class Generated:
         self.kz0 = maps["kz0"]
         rb = pb.row_basis
         self.row_gram = np.einsum("ian,ibn->iab", self.B[rb], self.B[rb])
-        self.functions = [
-            pb.row_data_function(),
-            pb.sparse_form(),
-            pb.condensed_form(),
-            chebyshev_lp_form(design.max_faces),
-        ]
+        self.forms = {"sparse": pb.sparse_form(), "condensed": pb.condensed_form()}
+        # per solve (compiled optimised) / problem data for other solvers (compiled fast)
+        self.kernels = [pb.row_data_function(), pb.step_function()]
+        self.functions = [*self.kernels, *self.forms.values(), chebyshev_lp_form(design.max_faces)]
 
     # --- files ----------------------------------------------------------------------------
     def config_header(self) -> str:
@@ -125,14 +118,7 @@ class Generated:
             ("double", "uavmpc_qp_Kz"),
             ("int", "uavmpc_qp_Kz_params"),
             ("double", "uavmpc_qp_kz0"),
-            ("int", "uavmpc_qp_F_ptr"),
-            ("int", "uavmpc_qp_F_col"),
-            ("double", "uavmpc_qp_F_val"),
-            ("int", "uavmpc_qp_G_ptr"),
-            ("int", "uavmpc_qp_G_col"),
-            ("double", "uavmpc_qp_G_val"),
             ("int", "uavmpc_qp_row_basis"),
-            ("int", "uavmpc_qp_row_shift"),
             ("double", "uavmpc_qp_row_gram"),
         ]
         decls = "\n".join(f"extern const {t} {n}[];" for t, n in names)
@@ -151,30 +137,21 @@ class Generated:
         parts.append(_c_array("double", "uavmpc_qp_Kz", self.Kz))
         parts.append(_c_array("int", "uavmpc_qp_Kz_params", self.Kz_params))
         parts.append(_c_array("double", "uavmpc_qp_kz0", self.kz0))
-        parts.append("/* the discrete model (22), x+ = F x + G v, as CSR tables */")
-        for name, M in (("F", self.problem.F), ("G", self.problem.G)):
-            ptr, col, val = _csr(M)
-            parts.append(_c_array("int", f"uavmpc_qp_{name}_ptr", ptr))
-            parts.append(_c_array("int", f"uavmpc_qp_{name}_col", col))
-            parts.append(_c_array("double", f"uavmpc_qp_{name}_val", val))
         parts.append("/* rows: basis indices and the Gram matrices of their basis rows */")
         parts.append(_c_array("int", "uavmpc_qp_row_basis", self.problem.row_basis))
-        parts.append(
-            "/* the same constraint one prediction step earlier (-1: none), for hot starts */"
-        )
-        parts.append(_c_array("int", "uavmpc_qp_row_shift", self.problem.row_shift))
         parts.append(_c_array("double", "uavmpc_qp_row_gram", self.row_gram))
         return "\n".join(parts)
 
     def casadi_sources(self, tmp: Path) -> dict[str, str]:
-        cg = ca.CodeGenerator("uavmpc_casadi.c", {"with_header": True, "casadi_int": CASADI_INT})
-        for f in self.functions:
-            cg.add(f)
-        cg.generate(str(tmp) + "/")
-        return {
-            name: HEADER + (tmp / name).read_text()
-            for name in ("uavmpc_casadi.c", "uavmpc_casadi.h")
-        }
+        files = {}
+        for stem, fns in (("uavmpc_kernels", self.kernels), ("uavmpc_forms", self.functions[2:])):
+            cg = ca.CodeGenerator(f"{stem}.c", {"with_header": True, "casadi_int": CASADI_INT})
+            for f in fns:
+                cg.add(f)
+            cg.generate(str(tmp) + "/")
+            for name in (f"{stem}.c", f"{stem}.h"):
+                files[name] = HEADER + (tmp / name).read_text()
+        return files
 
     def manifest(self) -> dict[str, object]:
         pb, d = self.problem, self.design
@@ -182,7 +159,7 @@ class Generated:
         for name, shape in param_layout(d):
             layout.append({"name": name, "offset": offset, "shape": list(shape)})
             offset += int(np.prod(shape))
-        sparse, condensed = self.functions[1], self.functions[2]
+        sparse, condensed = self.forms["sparse"], self.forms["condensed"]
         return {
             "format": MANIFEST_FORMAT,
             "design": d.to_dict(),
@@ -209,7 +186,6 @@ class Generated:
                     "start": g.start,
                     "count": g.count,
                     "slack": g.slack,
-                    "per_step": g.per_step,
                 }
                 for g in pb.groups
             ],

@@ -33,14 +33,6 @@ class RowGroup:
     start: int
     count: int
     slack: int  # index into SLACK_GROUPS, or -1 for hard rows
-    per_step: int  # rows per prediction step (rows ordered by step), 0 if not step-indexed
-
-    def shifted(self, i: int) -> int:
-        """Row of the same constraint one prediction step earlier (-1 if none): what a row
-        active at time k becomes at time k+1."""
-        if self.per_step == 0:
-            return i
-        return i - self.per_step if i - self.start >= self.per_step else -1
 
 
 def param_layout(design: MpcDesign) -> list[tuple[str, tuple[int, ...]]]:
@@ -129,8 +121,8 @@ class QpProblem:
         hi: list[ca.SX] = []
         self.groups: list[RowGroup] = []
 
-        def group(name: str, slack: int, per_step: int, rows: list) -> None:
-            self.groups.append(RowGroup(name, len(lo), len(rows), slack, per_step))
+        def group(name: str, slack: int, rows: list) -> None:
+            self.groups.append(RowGroup(name, len(lo), len(rows), slack))
             for b, c, lo_i, hi_i in rows:
                 pad = TERMS - len(b)
                 basis.append(b + [b[0]] * pad)
@@ -144,7 +136,6 @@ class QpProblem:
         group(
             "inputs",
             -1,
-            NU,
             [
                 ([self.basis_index_input(l, j)], [one], par["u_min"][j], par["u_max"][j])
                 for l in range(N)
@@ -155,7 +146,6 @@ class QpProblem:
         group(
             "slacks",
             -1,
-            0,
             [
                 ([self.basis_index_slack(g)], [one], ca.SX(0), par["slack_max"][g])
                 for g in range(len(SLACK_GROUPS))
@@ -171,7 +161,7 @@ class QpProblem:
                     rows.append(
                         ([self.basis_index_state(l, j), s_x], [sign, minus_one], -inf, bound)
                     )
-            group(f"state_{side}", 0, len(BOUNDED_STATES), rows)
+            group(f"state_{side}", 0, rows)
         # (23d) workspace W on the predicted positions x_1..x_N
         s_w = self.basis_index_slack(1)
         H, th = par["workspace_H"], par["workspace_theta"]
@@ -180,7 +170,7 @@ class QpProblem:
             for e in range(d.max_workspace_edges):
                 b = [self.basis_index_state(l, 0), self.basis_index_state(l, 1), s_w]
                 rows.append((b, [H[e, 0], H[e, 1], minus_one], -inf, th[e]))
-        group("workspace", 1, d.max_workspace_edges, rows)
+        group("workspace", 1, rows)
         # (23f) terminal set V_lambda = c + lam (V - c)
         s_c = self.basis_index_slack(2)
         H, th, c, lam = par["cell_H"], par["cell_theta"], par["cell_center"], par["lam"]
@@ -189,12 +179,9 @@ class QpProblem:
             theta_lam = _finite_or_inf(th[f], lam * th[f] + (1 - lam) * ca.dot(H[f, :].T, c))
             b = [self.basis_index_state(N - 1, 0), self.basis_index_state(N - 1, 1), s_c]
             rows.append((b, [H[f, 0], H[f, 1], minus_one], -inf, theta_lam))
-        group("terminal_cell", 2, 0, rows)
+        group("terminal_cell", 2, rows)
 
         self.row_basis = np.array(basis, dtype=np.int32)
-        self.row_shift = np.array(
-            [g.shifted(i) for g in self.groups for i in range(g.start, g.start + g.count)]
-        )
         self.row_coef = ca.vertcat(*[ca.vertcat(*c) for c in coef])  # row-major m x TERMS
         self.row_lo = ca.vertcat(*lo)
         self.row_hi = ca.vertcat(*hi)
@@ -286,6 +273,13 @@ class QpProblem:
         z, V, s, X = self.condensed_variables()
         H = ca.Function("H", [self.p], [ca.hessian(self.cost(X, V, s), z)[0]])
         return np.array(H(np.zeros(self.p.shape[0])))
+
+    def step_function(self) -> ca.Function:
+        """``x+ = F x + G v``, eq. (22), as straight-line code over the nonzeros of F and G."""
+        x = ca.SX.sym("x", NX)
+        v = ca.SX.sym("v", NU)
+        x_next = ca.mtimes(ca.sparsify(ca.DM(self.F)), x) + ca.mtimes(ca.sparsify(ca.DM(self.G)), v)
+        return ca.Function("uavmpc_qp_step", [x, v], [x_next], ["x", "v"], ["x_next"])
 
     def row_data_function(self) -> ca.Function:
         """``(coef, lo, hi) = row_data(p)``: the rows' coefficients and bounds (eq. 23d-f)."""

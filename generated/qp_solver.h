@@ -42,7 +42,7 @@ typedef struct {
     double primal_tol;  /* allowed row violation, in the rows' units */
     double dual_tol;    /* allowed wrong-sign multiplier */
     double zero_tol;    /* relative pivot below which a row counts as dependent */
-    int hot_start;      /* 0: cold, 1: previous working set, 2: shifted one step */
+    int hot_start;      /* 1: start from the previous working set, 0: cold */
 } uavmpc_qp_settings;
 
 typedef struct {
@@ -60,6 +60,7 @@ typedef struct {
     int nw;
     int ws_row[UAVMPC_NZ];
     signed char ws_side[UAVMPC_NZ]; /* +1 upper bound active, -1 lower */
+    double ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
     double Mw[UAVMPC_NZ * UAVMPC_NZ];
     double L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */

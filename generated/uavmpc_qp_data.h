@@ -8,14 +8,7 @@ extern const int uavmpc_qp_B_start[];
 extern const double uavmpc_qp_Kz[];
 extern const int uavmpc_qp_Kz_params[];
 extern const double uavmpc_qp_kz0[];
-extern const int uavmpc_qp_F_ptr[];
-extern const int uavmpc_qp_F_col[];
-extern const double uavmpc_qp_F_val[];
-extern const int uavmpc_qp_G_ptr[];
-extern const int uavmpc_qp_G_col[];
-extern const double uavmpc_qp_G_val[];
 extern const int uavmpc_qp_row_basis[];
-extern const int uavmpc_qp_row_shift[];
 extern const double uavmpc_qp_row_gram[];
 
 #endif

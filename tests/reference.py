@@ -71,3 +71,31 @@ def assert_matches(
         return False
     assert obj <= obj_ref + 1e-12 * abs(obj_ref), f"{what}: |z - ref| = {np.max(np.abs(z - ref))}"
     return True
+
+
+class PiqpSession:
+    """PIQP set up once on the first instance, then ``update`` + ``solve`` per instance,
+    as one would run it in a control loop (the matrices' patterns stay fixed)."""
+
+    def __init__(self, data: QpData, dense: bool = False) -> None:
+        self.dense = dense
+        self.solver = piqp.DenseSolver() if dense else piqp.SparseSolver()
+        self.solver.settings.eps_abs = 1e-9
+        self.solver.settings.eps_rel = 1e-10
+        self.solver.settings.preconditioner_iter = 20
+        self.solver.setup(**self._problem(data))
+
+    def _problem(self, data: QpData) -> dict[str, object]:
+        prob = piqp_problem(data)
+        if self.dense:
+            prob = {k: (v.toarray() if sp.issparse(v) else v) for k, v in prob.items()}
+        return prob
+
+    def update(self, data: QpData) -> None:
+        prob = self._problem(data)
+        del prob["P"]  # constant
+        self.solver.update(**prob)
+
+    def solve(self) -> np.ndarray:
+        self.solver.solve()
+        return np.array(self.solver.result.x)

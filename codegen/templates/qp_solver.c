@@ -6,8 +6,8 @@
  * towards lam* until a multiplier reaches zero and that row leaves W. A row that is linearly
  * dependent on W (zero pivot) enters through a dual step that keeps u fixed; if no
  * multiplier blocks that step the constraints are infeasible. The violation check works
- * in z-space: w = R^-1 u, then the basis values by simulating the sparse dynamics, far
- * fewer flops than forming every row of M.
+ * in z-space: w = R^-1 u, then the basis values by simulating the dynamics (generated
+ * straight-line code over the nonzeros of F and G), far fewer flops than forming M.
  */
 #define _POSIX_C_SOURCE 199309L
 #include "qp_solver.h"
@@ -16,7 +16,8 @@
 #include <string.h>
 #include <time.h>
 
-#include "uavmpc_casadi.h"
+#include "uavmpc_forms.h"
+#include "uavmpc_kernels.h"
 #include "uavmpc_qp_data.h"
 
 #define NZ UAVMPC_NZ
@@ -28,7 +29,10 @@ size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
 
 const char *uavmpc_design_digest(void) { return UAVMPC_DESIGN_DIGEST; }
 
-void uavmpc_qp_reset(uavmpc_qp_work *work) { work->prev_nw = 0; }
+void uavmpc_qp_reset(uavmpc_qp_work *work) {
+    work->prev_nw = 0;
+    work->nw = 0;
+}
 
 void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
@@ -36,7 +40,7 @@ void uavmpc_qp_init(uavmpc_qp_work *work) {
     work->settings.primal_tol = 1e-9;
     work->settings.dual_tol = 1e-12;
     work->settings.zero_tol = 1e-11;
-    work->settings.hot_start = 2;
+    work->settings.hot_start = 1;
 }
 
 static double now_s(void) {
@@ -61,28 +65,17 @@ static int call_row_data(uavmpc_qp_work *work, const double *p) {
     return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
 }
 
-/* Sparse y = F x + G v + y (row-major CSR tables), one step of the prediction (23c). */
-static void csr_axpy(const int *ptr, const int *col, const double *val, const double *x, double *y,
-                     int rows) {
-    for (int i = 0; i < rows; ++i) {
-        double acc = 0.0;
-        for (int k = ptr[i]; k < ptr[i + 1]; ++k) acc += val[k] * x[col[k]];
-        y[i] += acc;
-    }
-}
-
 /* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s] for z = [v, s] and initial state x0
- * (NULL: zero, which gives the increments of a change of z). */
-static void basis_values(const double *z, const double *x0, double *y) {
+ * (NULL: zero, which gives the increments of a change of z): the prediction (23c). */
+static void basis_values(uavmpc_qp_work *work, const double *z, const double *x0, double *y) {
     static const double zero[UAVMPC_NX] = {0};
     const double *x = x0 != NULL ? x0 : zero;
     for (int l = 0; l < UAVMPC_HORIZON; ++l) {
-        double *next = y + l * UAVMPC_NX;
-        memset(next, 0, UAVMPC_NX * sizeof(double));
-        csr_axpy(uavmpc_qp_F_ptr, uavmpc_qp_F_col, uavmpc_qp_F_val, x, next, UAVMPC_NX);
-        csr_axpy(uavmpc_qp_G_ptr, uavmpc_qp_G_col, uavmpc_qp_G_val, z + l * UAVMPC_NU, next,
-                 UAVMPC_NX);
-        x = next;
+        work->cas_arg[0] = x;
+        work->cas_arg[1] = z + l * UAVMPC_NU;
+        work->cas_res[0] = y + l * UAVMPC_NX;
+        uavmpc_qp_step(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+        x = y + l * UAVMPC_NX;
     }
     memcpy(y + UAVMPC_HORIZON * UAVMPC_NX, z, NZ * sizeof(double));
 }
@@ -110,7 +103,7 @@ static int setup(uavmpc_qp_work *work, const double *p) {
         for (int q = 0; q < UAVMPC_NKP; ++q) acc += k[q] * pk[q];
         work->zstar[j] = acc;
     }
-    basis_values(work->zstar, p + UAVMPC_P_X0, work->y0);
+    basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
     for (int i = 0; i < NR; ++i) {
         double g = row_value(work, i, work->y0);
         work->dlo[i] = work->lo[i] - g;
@@ -171,6 +164,7 @@ static void ws_push(uavmpc_qp_work *work, int row, int side, double pivot, doubl
     work->ws_side[n] = (signed char)side;
     work->lam[n] = lam;
     work->in_ws[row] = (signed char)side;
+    memcpy(work->ws_coef + n * NT, work->coef + row * NT, NT * sizeof(double));
     work->nw = n + 1;
 }
 
@@ -201,6 +195,7 @@ static void ws_remove(uavmpc_qp_work *work, int j) {
         work->ws_row[r] = work->ws_row[r + 1];
         work->ws_side[r] = work->ws_side[r + 1];
         work->lam[r] = work->lam[r + 1];
+        memcpy(work->ws_coef + r * NT, work->ws_coef + (r + 1) * NT, NT * sizeof(double));
     }
     work->nw = n - 1;
 }
@@ -242,7 +237,7 @@ static void primal_point(uavmpc_qp_work *work) {
         for (int j = i; j < NZ; ++j) acc += r[j] * work->u[j];
         work->w[i] = acc;
     }
-    basis_values(work->w, NULL, work->dy);
+    basis_values(work, work->w, NULL, work->dy);
 }
 
 /* Most violated row not in W; returns its index (side in *side) or -1 if none. */
@@ -325,11 +320,30 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
     }
 }
 
+/* The previous working set's factorisation still holds if its rows are unchanged (their
+ * M-rows depend only on the coefficients; the bounds do not enter the factorisation). */
+static int same_rows(const uavmpc_qp_work *work) {
+    for (int k = 0; k < work->nw; ++k) {
+        int row = work->ws_row[k];
+        if (!isfinite(active_bound(work, row, work->ws_side[k]))) return 0;
+        if (memcmp(work->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(double)) != 0)
+            return 0;
+    }
+    return 1;
+}
+
 static void hot_start(uavmpc_qp_work *work) {
+    if (work->nw > 0 && same_rows(work)) {
+        for (int k = 0; k < work->nw; ++k) {
+            work->in_ws[work->ws_row[k]] = work->ws_side[k];
+            work->lam[k] = 0.0;
+        }
+        return;
+    }
+    work->nw = 0;
     for (int k = 0; k < work->prev_nw; ++k) {
         int row = work->prev_row[k], side = work->prev_side[k];
-        if (work->settings.hot_start == 2) row = uavmpc_qp_row_shift[row];
-        if (row < 0 || !isfinite(active_bound(work, row, side)) || work->in_ws[row]) continue;
+        if (!isfinite(active_bound(work, row, side)) || work->in_ws[row]) continue;
         form_row(work, row, work->mnew);
         double nrm2 = dot(work->mnew, work->mnew, NZ);
         if (nrm2 <= 0.0) continue;
@@ -370,9 +384,11 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
     double t0 = now_s();
     int iterations = 0;
     int status = setup(work, p);
-    work->nw = 0;
     if (status == UAVMPC_QP_OPTIMAL) {
-        if (work->settings.hot_start) hot_start(work);
+        if (work->settings.hot_start && work->prev_nw > 0)
+            hot_start(work);
+        else
+            work->nw = 0;
         status = iterate(work, &iterations);
     }
     if (status == UAVMPC_QP_OPTIMAL) {

@@ -15,7 +15,7 @@ from pathlib import Path
 LIBRARY_NAME = "libuavmpc.so"
 CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall")
 #: Sources that only build problem data for other solvers: compiled fast, not optimised.
-SLOW_SOURCES = {"uavmpc_casadi.c": ("-O1",)}
+SLOW_SOURCES = {"uavmpc_forms.c": ("-O1",)}
 
 
 class BuildError(RuntimeError):

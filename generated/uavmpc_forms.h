@@ -18,24 +18,6 @@ extern "C" {
 #define casadi_int int
 #endif
 
-int uavmpc_qp_row_data(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int uavmpc_qp_row_data_checkout(void);
-void uavmpc_qp_row_data_release(int mem);
-void uavmpc_qp_row_data_incref(void);
-void uavmpc_qp_row_data_decref(void);
-casadi_int uavmpc_qp_row_data_n_in(void);
-casadi_int uavmpc_qp_row_data_n_out(void);
-casadi_real uavmpc_qp_row_data_default_in(casadi_int i);
-const char* uavmpc_qp_row_data_name_in(casadi_int i);
-const char* uavmpc_qp_row_data_name_out(casadi_int i);
-const casadi_int* uavmpc_qp_row_data_sparsity_in(casadi_int i);
-const casadi_int* uavmpc_qp_row_data_sparsity_out(casadi_int i);
-int uavmpc_qp_row_data_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int uavmpc_qp_row_data_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define uavmpc_qp_row_data_SZ_ARG 1
-#define uavmpc_qp_row_data_SZ_RES 3
-#define uavmpc_qp_row_data_SZ_IW 0
-#define uavmpc_qp_row_data_SZ_W 0
 int uavmpc_qp_sparse(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int uavmpc_qp_sparse_checkout(void);
 void uavmpc_qp_sparse_release(int mem);
@@ -90,9 +72,9 @@ int uavmpc_lp_form_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define uavmpc_lp_form_SZ_RES 3
 #define uavmpc_lp_form_SZ_IW 0
 #define uavmpc_lp_form_SZ_W 0
-void uavmpc_casadi_casadi_version(int* major, int* minor, int* patch);
-int uavmpc_casadi_casadi_int_size(void);
-int uavmpc_casadi_casadi_real_size(void);
+void uavmpc_forms_casadi_version(int* major, int* minor, int* patch);
+int uavmpc_forms_casadi_int_size(void);
+int uavmpc_forms_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif
