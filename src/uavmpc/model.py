@@ -69,7 +69,9 @@ class QuadrotorParams:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if not (isinstance(value, (int, float)) and np.isfinite(value)):
-                raise ValueError(f"QuadrotorParams.{field.name} must be a finite number, got {value!r}")
+                raise ValueError(
+                    f"QuadrotorParams.{field.name} must be a finite number, got {value!r}"
+                )
             if field.name != "z_bar" and value <= 0:
                 raise ValueError(f"QuadrotorParams.{field.name} must be positive, got {value!r}")
 
