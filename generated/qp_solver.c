@@ -105,12 +105,17 @@ static int setup(uavmpc_qp_work *work, const double *p) {
         work->zstar[j] = acc;
     }
     basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
+    work->nlive = 0;
     for (int i = 0; i < NR; ++i) {
+        work->in_ws[i] = 0;
+        work->dlo[i] = -INFINITY;
+        work->dhi[i] = INFINITY;
+        if (work->lo[i] == -INFINITY && work->hi[i] == INFINITY) continue; /* disabled row */
         double g = row_value(work, i, work->y0);
         work->dlo[i] = work->lo[i] - g;
         work->dhi[i] = work->hi[i] - g;
         work->nrm[i] = -1.0;
-        work->in_ws[i] = 0;
+        work->live[work->nlive++] = i;
     }
     return UAVMPC_QP_OPTIMAL;
 }
@@ -245,7 +250,8 @@ static void primal_point(uavmpc_qp_work *work) {
 static int most_violated(uavmpc_qp_work *work, int *side) {
     int best = -1;
     double best_dist = 0.0, tol = work->settings.primal_tol;
-    for (int i = 0; i < NR; ++i) {
+    for (int k = 0; k < work->nlive; ++k) {
+        int i = work->live[k];
         if (work->in_ws[i]) continue;
         double v = row_value(work, i, work->dy);
         double viol_hi = v - work->dhi[i], viol_lo = work->dlo[i] - v;

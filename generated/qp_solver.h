@@ -55,6 +55,8 @@ typedef struct {
     double lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
     double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS];
     double nrm[UAVMPC_NROWS];  /* |M_i|, computed lazily (< 0: not yet) */
+    int live[UAVMPC_NROWS];    /* rows with a finite bound (padding rows are skipped) */
+    int nlive;
     double u[UAVMPC_NZ], w[UAVMPC_NZ];
     /* working set */
     int nw;
