@@ -68,8 +68,9 @@ class Generated:
         self.row_gram = np.einsum("ian,ibn->iab", self.B[rb], self.B[rb])
         self.forms = {"sparse": pb.sparse_form(), "condensed": pb.condensed_form()}
         # per solve (compiled optimised) / problem data for other solvers (compiled fast)
-        self.kernels = [pb.row_data_function(), pb.step_function()]
-        self.functions = [*self.kernels, *self.forms.values(), chebyshev_lp_form(design.max_faces)]
+        self.kernels = [pb.row_data_function(), pb.step_function(), pb.midpoint_function()]
+        self.data_functions = [*self.forms.values(), chebyshev_lp_form(design.max_faces)]
+        self.functions = self.kernels + self.data_functions
 
     # --- files ----------------------------------------------------------------------------
     def config_header(self) -> str:
@@ -89,6 +90,7 @@ class Generated:
             "UAVMPC_NBASIS": pb.nbasis,
             "UAVMPC_NROWS": pb.nrows,
             "UAVMPC_TERMS": TERMS,
+            "UAVMPC_NMID": pb.n_mid,
             "UAVMPC_NP": pb.p.shape[0],
             "UAVMPC_NKP": len(self.Kz_params),
             "UAVMPC_MAX_FACES": d.max_faces,
@@ -144,7 +146,7 @@ class Generated:
 
     def casadi_sources(self, tmp: Path) -> dict[str, str]:
         files = {}
-        for stem, fns in (("uavmpc_kernels", self.kernels), ("uavmpc_forms", self.functions[2:])):
+        for stem, fns in (("uavmpc_kernels", self.kernels), ("uavmpc_forms", self.data_functions)):
             cg = ca.CodeGenerator(f"{stem}.c", {"with_header": True, "casadi_int": CASADI_INT})
             for f in fns:
                 cg.add(f)

@@ -12,12 +12,13 @@ expressions.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from uavmpc.design import BOUNDED_STATES, MpcDesign
+from uavmpc.design import BOUNDED_STATES, INTERSAMPLE_STATES, MpcDesign
 from uavmpc.model import NU, NX, discretize, riccati_terminal_weight
 
 #: Slack groups: which constraints each soft-constraint slack relaxes.
@@ -83,10 +84,13 @@ class QpProblem:
         self.design = design
         self.N = N = design.horizon
         self.F, self.G = discretize(design.params)
+        half = dataclasses.replace(design.params, Ts=design.params.Ts / 2)
+        self.F_half, self.G_half = discretize(half)  # to the middle of a sampling interval
+        self.n_mid = len(INTERSAMPLE_STATES) if design.intersample else 0
         self.P = riccati_terminal_weight(self.F, self.G, design.Q, design.R1)
         self.p, self.par = _split_params(design)
         self.nz = NU * N + len(SLACK_GROUPS)
-        self.nbasis = (NX + NU) * N + len(SLACK_GROUPS)
+        self.nbasis = (NX + NU) * N + len(SLACK_GROUPS) + self.n_mid * N
         self._build_rows()
 
     # --- basis values: x_1..x_N, v_0..v_{N-1}, slacks -------------------------------------
@@ -100,6 +104,10 @@ class QpProblem:
     def basis_index_slack(self, g: int) -> int:
         return (NX + NU) * self.N + g
 
+    def basis_index_mid(self, l: int, k: int) -> int:
+        """Basis index of tilt angle k in the middle of the interval from x_l to x_{l+1}."""
+        return (NX + NU) * self.N + len(SLACK_GROUPS) + self.n_mid * l + k
+
     def predicted_states(self, v: ca.SX, x0: ca.SX) -> ca.SX:
         """Eq. (23c) rolled out: columns x_1..x_N for inputs v (NU x N)."""
         F, G = ca.DM(self.F), ca.DM(self.G)
@@ -109,8 +117,18 @@ class QpProblem:
             cols.append(x)
         return ca.horzcat(*cols)
 
-    def basis_values(self, X: ca.SX, V: ca.SX, s: ca.SX) -> ca.SX:
-        return ca.vertcat(ca.vec(X), ca.vec(V), s)
+    def midpoints(self, x: ca.SX, v: ca.SX) -> ca.SX:
+        """Tilt angles half a sampling interval after state x with input v held."""
+        x_half = ca.mtimes(ca.sparsify(ca.DM(self.F_half)), x) + ca.mtimes(
+            ca.sparsify(ca.DM(self.G_half)), v
+        )
+        return x_half[list(INTERSAMPLE_STATES[: self.n_mid])]
+
+    def basis_values(self, X: ca.SX, V: ca.SX, s: ca.SX, x0: ca.SX) -> ca.SX:
+        """``[x_1..x_N, v_0..v_{N-1}, s, tilt mid-interval 0..N-1]``."""
+        starts = ca.horzcat(x0, X[:, :-1])
+        mids = [self.midpoints(starts[:, l], V[:, l]) for l in range(self.N)] if self.n_mid else []
+        return ca.vertcat(ca.vec(X), ca.vec(V), s, *mids)
 
     # --- inequality rows --------------------------------------------------------------------
     def _build_rows(self) -> None:
@@ -162,6 +180,14 @@ class QpProblem:
                         ([self.basis_index_state(l, j), s_x], [sign, minus_one], -inf, bound)
                     )
             group(f"state_{side}", 0, rows)
+        # (16) between samples: phi, theta in the middle of each interval (MpcDesign.intersample)
+        for side, sign in (("upper", one), ("lower", minus_one)) if self.n_mid else ():
+            rows = []
+            for l in range(N):
+                for k in range(self.n_mid):
+                    bound = par["x_max"][k] if side == "upper" else -par["x_min"][k]
+                    rows.append(([self.basis_index_mid(l, k), s_x], [sign, minus_one], -inf, bound))
+            group(f"intersample_{side}", 0, rows)
         # (23d) workspace W on the predicted positions x_1..x_N
         s_w = self.basis_index_slack(1)
         H, th = par["workspace_H"], par["workspace_theta"]
@@ -232,7 +258,7 @@ class QpProblem:
                 X[:, l] - ca.mtimes(ca.DM(self.F), x_prev) - ca.mtimes(ca.DM(self.G), V[:, l])
             )
             x_prev = X[:, l]
-        g = ca.vertcat(*dyn, self.row_values(self.basis_values(X, V, s)))
+        g = ca.vertcat(*dyn, self.row_values(self.basis_values(X, V, s, self.par["x0"])))
         zeros = ca.DM.zeros(NX * N)
         return self._standard_form(
             "uavmpc_qp_sparse",
@@ -252,7 +278,7 @@ class QpProblem:
     def condensed_form(self) -> ca.Function:
         """The same QP with the states eliminated: z = [v_0, ..., v_{N-1}, s]."""
         z, V, s, X = self.condensed_variables()
-        g = self.row_values(self.basis_values(X, V, s))
+        g = self.row_values(self.basis_values(X, V, s, self.par["x0"]))
         return self._standard_form(
             "uavmpc_qp_condensed", self.cost(X, V, s), g, z, self.row_lo, self.row_hi
         )
@@ -281,6 +307,14 @@ class QpProblem:
         x_next = ca.mtimes(ca.sparsify(ca.DM(self.F)), x) + ca.mtimes(ca.sparsify(ca.DM(self.G)), v)
         return ca.Function("uavmpc_qp_step", [x, v], [x_next], ["x", "v"], ["x_next"])
 
+    def midpoint_function(self) -> ca.Function:
+        """The tilt angles half an interval after (x, v), for the intersample rows."""
+        x = ca.SX.sym("x", NX)
+        v = ca.SX.sym("v", NU)
+        return ca.Function(
+            "uavmpc_qp_midpoint", [x, v], [self.midpoints(x, v)], ["x", "v"], ["mid"]
+        )
+
     def row_data_function(self) -> ca.Function:
         """``(coef, lo, hi) = row_data(p)``: the rows' coefficients and bounds (eq. 23d-f)."""
         return ca.Function(
@@ -301,7 +335,7 @@ class QpProblem:
         J = self.cost(X, V, s)
         zero_z, zero_p = ca.DM.zeros(self.nz), np.zeros(self.p.shape[0])
         grad = ca.substitute(ca.gradient(J, z), z, zero_z)
-        y = self.basis_values(X, V, s)
+        y = self.basis_values(X, V, s, self.par["x0"])
         maps = ca.Function("maps", [self.p], [ca.jacobian(grad, self.p), grad, ca.jacobian(y, z)])
         Jp, g0, S = (np.array(a) for a in maps(zero_p))
         Hinv = np.linalg.inv(H)

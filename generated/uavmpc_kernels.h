@@ -54,6 +54,24 @@ int uavmpc_qp_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define uavmpc_qp_step_SZ_RES 1
 #define uavmpc_qp_step_SZ_IW 0
 #define uavmpc_qp_step_SZ_W 0
+int uavmpc_qp_midpoint(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int uavmpc_qp_midpoint_checkout(void);
+void uavmpc_qp_midpoint_release(int mem);
+void uavmpc_qp_midpoint_incref(void);
+void uavmpc_qp_midpoint_decref(void);
+casadi_int uavmpc_qp_midpoint_n_in(void);
+casadi_int uavmpc_qp_midpoint_n_out(void);
+casadi_real uavmpc_qp_midpoint_default_in(casadi_int i);
+const char* uavmpc_qp_midpoint_name_in(casadi_int i);
+const char* uavmpc_qp_midpoint_name_out(casadi_int i);
+const casadi_int* uavmpc_qp_midpoint_sparsity_in(casadi_int i);
+const casadi_int* uavmpc_qp_midpoint_sparsity_out(casadi_int i);
+int uavmpc_qp_midpoint_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int uavmpc_qp_midpoint_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define uavmpc_qp_midpoint_SZ_ARG 2
+#define uavmpc_qp_midpoint_SZ_RES 1
+#define uavmpc_qp_midpoint_SZ_IW 0
+#define uavmpc_qp_midpoint_SZ_W 0
 void uavmpc_kernels_casadi_version(int* major, int* minor, int* patch);
 int uavmpc_kernels_casadi_int_size(void);
 int uavmpc_kernels_casadi_real_size(void);

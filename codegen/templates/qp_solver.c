@@ -24,6 +24,7 @@
 #define NB UAVMPC_NBASIS
 #define NR UAVMPC_NROWS
 #define NT UAVMPC_TERMS
+#define MID (UAVMPC_HORIZON * UAVMPC_NX + NZ) /* first mid-interval basis value */
 
 size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
 
@@ -65,8 +66,9 @@ static int call_row_data(uavmpc_qp_work *work, const double *p) {
     return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
 }
 
-/* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s] for z = [v, s] and initial state x0
- * (NULL: zero, which gives the increments of a change of z): the prediction (23c). */
+/* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s, tilt mid-interval] for z = [v, s] and
+ * initial state x0 (NULL: zero, which gives the increments of a change of z): the
+ * prediction (23c). */
 static void basis_values(uavmpc_qp_work *work, const double *z, const double *x0, double *y) {
     static const double zero[UAVMPC_NX] = {0};
     const double *x = x0 != NULL ? x0 : zero;
@@ -75,6 +77,10 @@ static void basis_values(uavmpc_qp_work *work, const double *z, const double *x0
         work->cas_arg[1] = z + l * UAVMPC_NU;
         work->cas_res[0] = y + l * UAVMPC_NX;
         uavmpc_qp_step(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+        if (UAVMPC_NMID > 0) {
+            work->cas_res[0] = y + MID + l * UAVMPC_NMID;
+            uavmpc_qp_midpoint(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+        }
         x = y + l * UAVMPC_NX;
     }
     memcpy(y + UAVMPC_HORIZON * UAVMPC_NX, z, NZ * sizeof(double));

@@ -19,6 +19,9 @@ from uavmpc.model import NU, NX, QuadrotorParams
 
 #: Indices of the bounded states of X, eqs. (16)-(17): phi, theta, psi, vx, vy, vz.
 BOUNDED_STATES = (3, 4, 5, 6, 7, 8)
+#: The tilt angles (phi, theta), also bounded between samples when ``intersample`` is set.
+#: (psi's rate authority is too weak for it to hop between samples.)
+INTERSAMPLE_STATES = (3, 4)
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,12 @@ class MpcDesign:
         this weight.
     slack_quadratic : float
         Small quadratic penalty on the slacks, which keeps the Hessian positive definite.
+    intersample : bool
+        Also bound phi and theta (16) at the middle of every sampling interval. The angle
+        rates are not bounded in X and the torque authority is large, so with bounds at the
+        samples only the optimal inputs make the attitude hop beyond its bound between two
+        samples (22 deg for a 15 deg bound, with bang-bang inputs); the midpoint rows limit
+        that to about 2 deg. Not in the paper; ``uavmpc-codegen --no-intersample`` drops them.
     """
 
     horizon: int = 10
@@ -64,6 +73,7 @@ class MpcDesign:
     max_workspace_edges: int = 8
     slack_weight: float = 1.0e6
     slack_quadratic: float = 1.0e4
+    intersample: bool = True
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
 
     def __post_init__(self) -> None:
