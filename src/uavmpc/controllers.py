@@ -1,0 +1,349 @@
+"""Decentralized per-agent MPC control laws of Section IV.
+
+Every agent runs one :class:`AgentController` with its own :class:`~uavmpc.MpcSolver` (and
+so its own warm start). At each sample it uses only its own state and what its neighbours
+broadcast (Assumption 6): its Voronoi cell, computed from its neighbours' positions, with
+that cell's Chebyshev center (21), and, while a faulty agent is leaving, that agent's
+position and exit target. It then solves the QP (23) once.
+
+Modes (:class:`Mode`, small integers in a stable order):
+
+``DEPLOY`` (IV-A)
+    Target: the extended Chebyshev center of the own cell; terminal set (23f): ``V_lambda``
+    of the own cell; (23d) with the workspace W.
+``AVOID`` (IV-B, cooperating agents while a faulty agent is inside W)
+    Target: the weighted barycenter of the neighbours (``geometry.barycenter_target``);
+    terminal set and W as in ``DEPLOY``.
+``OUTGOING`` (IV-B, the faulty agent)
+    Target: its exit point outside W; the rotor effectiveness in the prediction model (23c)
+    and input bounds enlarged to ``input_bound / eta`` per rotor; no W (replaced by X), no
+    terminal set.
+``INCOMING`` (IV-C)
+    Target: the closest point of W (``Workspace.closest_point``); no W, no terminal set.
+    Switches to ``DEPLOY`` once inside W.
+``LEFT``
+    The faulty agent once outside W and within ``exit_radius`` of its target: it keeps
+    hovering at its target and is no longer part of anything.
+
+Documented choices
+------------------
+* While the faulty agent is inside W it stays in the tessellation, so that the other
+  agents' cells, hence their terminal sets, keep clear of it; it is excluded from their
+  barycenters (``barycenter_target`` skips the leaving agent). Once outside W it leaves
+  the tessellation and the others deploy again. Incoming agents outside W are not in the
+  tessellation.
+* With several faulty agents inside W at once (the paper has one) the cooperating agents
+  avoid the one that failed first; the others still bound their cells.
+* On a fault the hover input ``u_bar`` jumps to ``m g / (4 K eta)`` (the paper's 66.6 %
+  compensation) while ``u_tilde`` stays continuous: ``u_prev`` is the last deviation. The
+  previous plan is dropped, since it was computed for the healthy model.
+* A QP that does not return ``OPTIMAL`` is a failure: the agent applies its previous plan
+  shifted by one step if one is left, else hovers (``u_tilde = 0``). The caller logs it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from uavmpc.geometry import VoronoiCell, Workspace, barycenter_target
+from uavmpc.model import NU, NX
+from uavmpc.solvers import MpcSolver, QpStatus
+
+#: A slack above this counts as an activation of its soft constraint.
+SLACK_TOL = 1e-6
+#: Names of the soft-constraint slacks of ``MpcSolution.slacks``, in order.
+SLACK_NAMES = ("state_bounds", "workspace", "terminal_cell")
+
+
+class Mode(IntEnum):
+    """Control mode of an agent (Section IV); the values are stored in trajectories."""
+
+    DEPLOY = 0
+    AVOID = 1
+    OUTGOING = 2
+    INCOMING = 3
+    LEFT = 4
+
+
+MODE_NAMES = tuple(m.name for m in Mode)
+
+
+class Fallback(IntEnum):
+    """What an agent applied after a failed QP solve."""
+
+    SHIFTED_PLAN = 0
+    HOVER = 1
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Run-time settings of the control laws.
+
+    Attributes
+    ----------
+    lam : float
+        Contraction factor of the terminal set ``V_lambda`` (23f), ``0 <= lam < 1``.
+    w : float
+        Base barycenter weight of IV-B, ``w > 0``.
+    kappa : float
+        Barycenter weight multiplier of IV-B, ``kappa > 1``.
+    exit_radius : float
+        A faulty agent outside W and closer than this to its exit target has left [m].
+    """
+
+    #: Contraction factor of the terminal set V_lambda (23f); not in the paper's text. The
+    #: terminal constraint is the part of (23) that keeps each agent's predicted end point in
+    #: its own cell, hence away from the others. Measured: in deploy and incoming every lam in
+    #: [0.3, 0.9] gives the same trajectories (seeds 0, 4, 8): with Np Ts = 2 s the predicted
+    #: end point is already well inside the cell, so the constraint never binds; lam = 0 binds
+    #: it and the angles overshoot more (0.029 rad over the bound instead of 0.006). In outgoing
+    #: (seeds 0-19) a smaller lam binds while the faulty agent sweeps through the cells and
+    #: drives agents into their state bounds (lam = 0.3: up to 0.18 rad over the angle bound,
+    #: 0.5: 0.05) without keeping them clear of the faulty agent (closest approach 0.87-1.00 m
+    #: at every lam). 0.9, RECONSTRUCTION.md's starting value, keeps a 10 % margin from the
+    #: faces and never fights the tracking cost.
+    lam: float = 0.9
+    w: float = 1.0
+    kappa: float = 3.0
+    exit_radius: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name, (ok, allowed) in SETTING_RULES.items():
+            value = getattr(self, name)
+            if not ok(value):
+                raise ValueError(f"{name} must be {allowed}, got {value!r}")
+
+
+#: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).
+SETTING_RULES = {
+    "lam": (lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
+    "w": (lambda v: v > 0, "a positive number"),
+    "kappa": (lambda v: v > 1, "a number > 1"),
+    "exit_radius": (lambda v: v > 0, "a positive number"),
+}
+
+
+@dataclass(frozen=True)
+class Leaving:
+    """What a faulty agent inside W broadcasts (IV-B).
+
+    Attributes
+    ----------
+    index : int
+        Its index in the tessellation (``Neighbourhood.positions``).
+    position, target : (2,) ndarray
+        Its position and exit target; they define the line H of IV-B.
+    """
+
+    index: int
+    position: np.ndarray
+    target: np.ndarray
+
+
+@dataclass(frozen=True)
+class Neighbourhood:
+    """What an agent in the formation knows at one sample.
+
+    Attributes
+    ----------
+    index : int
+        The agent's index in ``positions`` (and in the cells' ``face_owner``).
+    positions : (n, 2) ndarray
+        Positions of the agents in the tessellation; only the agent's neighbours' are used.
+    cell : VoronoiCell
+        The agent's Voronoi cell (19).
+    center : (2,) ndarray
+        Its Chebyshev center (21).
+    leaving : Leaving or None
+        The faulty agent inside W, if any.
+    """
+
+    index: int
+    positions: np.ndarray
+    cell: VoronoiCell
+    center: np.ndarray
+    leaving: Leaving | None
+
+
+@dataclass(frozen=True)
+class Command:
+    """One sample of an agent's control.
+
+    Attributes
+    ----------
+    u_tilde : (4,) ndarray
+        Rotor input deviation applied over the next sampling period (rotor units).
+    target : (2,) ndarray
+        Position of the objective ``x_obj`` the QP tracked.
+    status : QpStatus
+        Status of the QP solve.
+    fallback : Fallback or None
+        What was applied instead of the QP's answer, None if the solve succeeded.
+    slacks : (3,) ndarray
+        Soft-constraint slacks (``SLACK_NAMES``); NaN after a failure.
+    solve_time : float
+        Seconds spent in the C solve.
+    """
+
+    u_tilde: np.ndarray
+    target: np.ndarray
+    status: QpStatus
+    fallback: Fallback | None
+    slacks: np.ndarray
+    solve_time: float
+
+
+def uses_cell(mode: Mode) -> bool:
+    """Whether ``mode`` tracks a target in its own cell with the terminal set (23f)."""
+    return mode in (Mode.DEPLOY, Mode.AVOID)
+
+
+def in_tessellation(mode: Mode, inside: bool) -> bool:
+    """Whether an agent in ``mode`` owns a Voronoi cell: the formation, and a faulty agent
+    while it is still inside W."""
+    return uses_cell(mode) or (mode == Mode.OUTGOING and inside)
+
+
+class AgentController:
+    """The control law of one agent (Section IV).
+
+    Parameters
+    ----------
+    solver : MpcSolver
+        This agent's QP solver (it keeps the warm start).
+    workspace : Workspace
+    settings : ControllerSettings
+    mode : Mode
+        Initial mode: ``DEPLOY`` inside W, ``INCOMING`` outside.
+    """
+
+    def __init__(
+        self,
+        solver: MpcSolver,
+        workspace: Workspace,
+        settings: ControllerSettings,
+        mode: Mode,
+    ) -> None:
+        if mode not in (Mode.DEPLOY, Mode.INCOMING):
+            raise ValueError(f"an agent starts in DEPLOY or INCOMING, not {mode.name}")
+        self.solver = solver
+        self.workspace = workspace
+        self.settings = settings
+        self.params = solver.design.params  # the model the solver was generated for
+        self.mode = mode
+        self.effectiveness = np.ones(NU)
+        self.exit_target: np.ndarray | None = None
+        self._input_bound = solver.design.input_bound
+        self._u_prev = np.zeros(NU)
+        self._plan: np.ndarray | None = None
+        self._next = 0  # index of the next unused input of the plan
+
+    @property
+    def hover_input(self) -> np.ndarray:
+        """``u_bar`` in effect: ``m g / (4 K eta)`` (Section V-B)."""
+        return self.params.hover_input(self.effectiveness)
+
+    @property
+    def input_bounds(self) -> np.ndarray:
+        """Per-rotor bound on ``|u_tilde|``: ``input_bound / eta`` (Section V-B)."""
+        return self._input_bound / self.effectiveness
+
+    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
+        """Perfect diagnosis of a rotor fault: become ``OUTGOING`` towards ``exit_target``."""
+        eta = np.asarray(effectiveness, dtype=float)
+        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
+            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        self.effectiveness = eta
+        self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
+        self.mode = Mode.OUTGOING
+        self._plan = None
+
+    def update_mode(self, position: np.ndarray, inside: bool, avoiding: bool) -> Mode:
+        """Mode switches of Section IV from the agent's own position and the broadcasts.
+
+        Parameters
+        ----------
+        position : (2,) ndarray
+        inside : bool
+            Whether ``position`` is in W.
+        avoiding : bool
+            Whether a faulty agent is inside W (IV-B).
+        """
+        if self.mode == Mode.INCOMING and inside:
+            self.mode = Mode.DEPLOY
+        elif self.mode == Mode.OUTGOING and not inside:
+            if np.linalg.norm(position - self.exit_target) <= self.settings.exit_radius:
+                self.mode = Mode.LEFT
+        if uses_cell(self.mode):
+            self.mode = Mode.AVOID if avoiding else Mode.DEPLOY
+        return self.mode
+
+    def target(self, position: np.ndarray, view: Neighbourhood | None) -> np.ndarray:
+        """Position of the objective ``x_obj`` in the current mode."""
+        if self.mode == Mode.DEPLOY:
+            return view.center
+        if self.mode == Mode.AVOID:
+            lv = view.leaving
+            s = self.settings
+            return barycenter_target(
+                view.index,
+                view.positions,
+                view.cell,
+                lv.position,
+                lv.target,
+                lv.index,
+                s.w,
+                s.kappa,
+            )
+        if self.mode == Mode.INCOMING:
+            return self.workspace.closest_point(position)
+        return self.exit_target
+
+    def step(self, x: np.ndarray, view: Neighbourhood | None) -> Command:
+        """Solve the QP (23) of the current mode at the absolute state ``x`` (12,).
+
+        ``view`` is required in ``DEPLOY`` and ``AVOID`` (the modes that use a cell).
+        """
+        if uses_cell(self.mode) and view is None:
+            raise ValueError(f"an agent in {self.mode.name} needs its Neighbourhood")
+        target = np.asarray(self.target(x[:2], view), dtype=float)
+        x_model = x.copy()
+        x_model[2] -= self.params.z_bar
+        x_obj = np.zeros(NX)
+        x_obj[:2] = target
+        bound = self.input_bounds
+        kwargs: dict = {
+            "u_prev": self._u_prev,
+            "lam": self.settings.lam,
+            "u_bounds": (-bound, bound),
+            "effectiveness": self.effectiveness,
+        }
+        if uses_cell(self.mode):
+            W = self.workspace
+            kwargs.update(
+                cell=(view.cell.H, view.cell.theta),
+                cell_center=view.center,
+                workspace=(W.H, W.theta),
+            )
+        sol = self.solver.solve(x_model, x_obj, **kwargs)
+        if sol.ok:
+            self._plan, self._next, fallback, u = sol.inputs, 1, None, sol.u
+        else:
+            fallback, u = self._fallback()
+        self._u_prev = u
+        return Command(u, target, sol.status, fallback, sol.slacks, sol.solve_time)
+
+    def _fallback(self) -> tuple[Fallback, np.ndarray]:
+        """The previous plan shifted by one step if any is left, else hover."""
+        if self._plan is not None and self._next < len(self._plan):
+            self._next += 1
+            return Fallback.SHIFTED_PLAN, self._plan[self._next - 1]
+        return Fallback.HOVER, np.zeros(NU)
+
+
+def slack_activations(command: Command) -> np.ndarray:
+    """(3,) bool: which soft constraints ``command``'s solve relaxed (slack > ``SLACK_TOL``)."""
+    return np.nan_to_num(command.slacks, nan=0.0) > SLACK_TOL

@@ -1,0 +1,709 @@
+"""Scenarios of Section V: the built-ins, user scenarios from TOML, and success criteria.
+
+A :class:`Scenario` fixes everything a run depends on: the workspace, the agents (initial
+positions and velocities, join times), the rotor faults, the duration and the controller
+settings. The simulation is deterministic, so a scenario reproduces its run exactly.
+
+Numbering: the dataclasses hold 0-based agent and rotor indices (as the trajectory
+arrays); the TOML / dict schema, the summary and the printed table use the paper's
+1-based agent and rotor numbers.
+
+Built-ins (``shared/paper/RECONSTRUCTION.md``), all from the same 7 seeded starts:
+
+``deploy`` (40 s)
+    7 agents hovering at random positions in the 20 m square W converge to the Chebyshev
+    configuration (IV-A).
+``outgoing`` (60 s)
+    At t = 20 s rotor 1 of agent 5 loses 40 % effectiveness; it leaves towards
+    ``(40, y(20 s))`` (IV-B) while the others track their barycenter, then redeploy as 6.
+``incoming`` (50 s)
+    The 7 deploy while 3 agents join from (-10, 30), (0, 30), (10, 30) at t = 0 (IV-C).
+
+TOML schema (every key but ``duration`` and ``workspace`` is optional)::
+
+    name = "my-run"                 # default: the file name
+    duration = 40.0                 # simulated time [s]
+    seed = 0                        # draws [random_agents]
+
+    [workspace]
+    vertices = [[-10, -10], [10, -10], [10, 10], [-10, 10]]   # convex, in order
+
+    [random_agents]                 # agents 1..count, uniform in W
+    count = 7
+    min_separation = 2.0            # [m]
+    margin = 1.0                    # distance from the border of W [m]
+
+    [[agents]]                      # then one table per agent, numbered on
+    position = [0.0, 30.0]          # outside W: an incoming agent (IV-C)
+    velocity = [0.0, 0.0]           # [m/s]
+    join_time = 0.0                 # [s]
+
+    [[faults]]
+    agent = 5                       # agent number, from 1
+    rotor = 1                       # 1..4
+    effectiveness = 0.6             # remaining, in (0, 1)
+    time = 20.0                     # [s]
+    exit_target = [40.0, "current"] # "current": that coordinate at the fault
+
+    [controller]
+    lam = 0.9                       # terminal set contraction, [0, 1)
+    w = 1.0                         # barycenter weights (IV-B)
+    kappa = 3.0
+    exit_radius = 0.5               # exit target area of a faulty agent [m]
+    safety_distance = 1.0           # [m]
+    substeps = 10                   # RK4 steps per Ts
+    # ts, horizon, q_diag, r1, r2: only the values the solver was generated for
+
+Documented choices
+------------------
+* ``lam = 0.9``: see ``ControllerSettings``; ``safety_distance = 1.0 m``: see
+  ``DEFAULT_SAFETY_DISTANCE``; the tolerances of the success criteria: see
+  ``ANGLE_TOL``.
+* Random starts: uniform in W at least ``margin`` = 1 m from its border and at least
+  ``min_separation`` = 2 m apart (rejection sampling, ``numpy.random.default_rng(seed)``).
+* Ts, the horizon and the weights Q, R1, R2 are baked into the generated solver: a
+  scenario may state them only with the generated values (:func:`check_generated`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavmpc.controllers import SETTING_RULES, ControllerSettings, Mode
+from uavmpc.geometry import Workspace
+from uavmpc.simulation import (
+    CONVERGENCE_TOL,
+    Trajectory,
+    bound_excess,
+    distance_to_centers,
+)
+from uavmpc.solvers import load_library
+
+#: Minimum centre-to-centre distance between two agents [m]. A Qball-X4 spans about
+#: 2 (l + propeller radius) = 2 (0.2 + 0.127) ~ 0.65 m (10-inch propellers), so two touch
+#: at ~0.65 m; 1.0 m adds a 0.35 m margin. Measured closest approaches (RK4 sub-steps),
+#: seed 0: 2.64 m in all three built-ins (the starts; after the fault the faulty agent
+#: stays >= 6.8 m from the others). Over seeds 0-19 the outgoing built-in comes as close as
+#: 0.87 m (seed 7: an agent lying on the faulty agent's exit line is chased along it), so
+#: ``--scenario outgoing --seed 7`` fails this criterion: a limit of the IV-B barycenter rule.
+DEFAULT_SAFETY_DISTANCE = 1.0
+DEFAULT_SEED = 0
+#: Durations of the built-ins [s]. Measured convergence (all agents within 0.05 m of their
+#: centers from then on) with seed 0: deploy 18.2 s, outgoing 36.8 s (16.8 s after the
+#: fault), incoming 25.6 s. Over seeds 0-19: deploy 10-37 s, outgoing 29-50 s (one 62 s),
+#: incoming 23-44 s (three 58-86 s: a late re-organisation after a Chebyshev center jumps
+#: between two nearly equal inscribed balls, where Assumption 5 nearly fails).
+DURATIONS = {"deploy": 40.0, "outgoing": 60.0, "incoming": 50.0}
+BUILTINS = tuple(DURATIONS)
+#: The random starts shared by the built-ins.
+N_DEPLOY = 7
+INCOMING_STARTS = ((-10.0, 30.0), (0.0, 30.0), (10.0, 30.0))
+PAPER_FAULT = {"agent": 4, "rotor": 0, "effectiveness": 0.6, "time": 20.0}
+PAPER_EXIT_X = 40.0
+#: Candidates drawn by :func:`random_positions` before it gives up.
+MAX_DRAWS = 100_000
+
+
+class ScenarioError(ValueError):
+    """A scenario (file or dict) has a wrong key or value.
+
+    Attributes
+    ----------
+    source : str
+        The file (or "scenario NAME") it came from.
+    key : str
+        The dotted key, e.g. ``faults[1].rotor``.
+    problem : str
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, source: str, key: str, problem: str) -> None:
+        super().__init__(f"{source}: {key}: {problem}")
+        self.source, self.key, self.problem = source, key, problem
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent of a scenario.
+
+    Attributes
+    ----------
+    position : (x, y)
+        Initial position [m]; outside W makes it an incoming agent (IV-C).
+    velocity : (vx, vy)
+        Initial horizontal velocity [m/s]; it starts level at ``z_bar``.
+    join_time : float
+        Time it appears [s]; it is absent before.
+    """
+
+    position: tuple[float, float]
+    velocity: tuple[float, float] = (0.0, 0.0)
+    join_time: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """A loss of rotor effectiveness, diagnosed at once (Section V-B).
+
+    Attributes
+    ----------
+    agent : int
+        Agent index (0-based).
+    rotor : int
+        Rotor index (0-based).
+    effectiveness : float
+        Remaining effectiveness ``eta`` in (0, 1): thrust ``eta K u``.
+    time : float
+        Fault time [s].
+    exit_target : (x or None, y or None)
+        The faulty agent's target outside W; None takes that coordinate from the agent's
+        position at the fault (the paper's ``(40, y(20 s))`` is ``(40.0, None)``).
+    """
+
+    agent: int
+    rotor: int
+    effectiveness: float
+    time: float
+    exit_target: tuple[float | None, float | None]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run depends on.
+
+    Attributes
+    ----------
+    name : str
+    workspace : Workspace
+    agents : tuple of AgentSpec
+    duration : float
+        Simulated time [s].
+    faults : tuple of FaultSpec
+    seed : int
+        Seed of the random starts (recorded even when every start is explicit).
+    lam, w, kappa, exit_radius : float
+        Controller settings (:class:`~uavmpc.controllers.ControllerSettings`).
+    safety_distance : float
+        Minimum allowed distance between two agents [m] (success criterion).
+    substeps : int
+        RK4 steps per sampling period.
+    """
+
+    name: str
+    workspace: Workspace
+    agents: tuple[AgentSpec, ...]
+    duration: float
+    faults: tuple[FaultSpec, ...] = ()
+    seed: int = DEFAULT_SEED
+    lam: float = ControllerSettings.lam
+    w: float = ControllerSettings.w
+    kappa: float = ControllerSettings.kappa
+    exit_radius: float = ControllerSettings.exit_radius
+    safety_distance: float = DEFAULT_SAFETY_DISTANCE
+    substeps: int = 10
+
+    def __post_init__(self) -> None:
+        src = f"scenario {self.name!r}"
+        for name, (ok, allowed) in SETTING_RULES.items():
+            value = getattr(self, name)
+            if not ok(value):
+                raise ScenarioError(src, f"controller.{name}", f"got {value!r}; allowed: {allowed}")
+        if not self.agents:
+            raise ScenarioError(src, "agents", "none given; allowed: at least one agent")
+        if not self.duration > 0:
+            raise ScenarioError(src, "duration", f"got {self.duration!r}; allowed: > 0")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ScenarioError(
+                src, "controller.substeps", f"got {self.substeps!r}; allowed: an integer >= 1"
+            )
+        if not self.safety_distance > 0:
+            raise ScenarioError(
+                src, "controller.safety_distance", f"got {self.safety_distance!r}; allowed: > 0"
+            )
+        for k, a in enumerate(self.agents):
+            if not 0 <= a.join_time < self.duration:
+                raise ScenarioError(
+                    src,
+                    f"agents[{k + 1}].join_time",
+                    f"got {a.join_time!r}; allowed: [0, duration)",
+                )
+        for k, f in enumerate(self.faults):
+            self._check_fault(src, f"faults[{k + 1}]", f)
+
+    def _check_fault(self, src: str, key: str, f: FaultSpec) -> None:
+        if not 0 <= f.agent < len(self.agents):
+            raise ScenarioError(
+                src, f"{key}.agent", f"got {f.agent + 1}; allowed: 1..{len(self.agents)}"
+            )
+        if not 0 <= f.rotor < 4:
+            raise ScenarioError(src, f"{key}.rotor", f"got {f.rotor + 1}; allowed: 1..4")
+        if not 0 < f.effectiveness < 1:
+            raise ScenarioError(
+                src, f"{key}.effectiveness", f"got {f.effectiveness!r}; allowed: (0, 1)"
+            )
+        if not self.agents[f.agent].join_time <= f.time < self.duration:
+            raise ScenarioError(
+                src, f"{key}.time", f"got {f.time!r}; allowed: [the agent's join_time, duration)"
+            )
+        if not _outside(self.workspace, f.exit_target):
+            raise ScenarioError(
+                src,
+                f"{key}.exit_target",
+                f"got {list(f.exit_target)}; allowed: a point outside W (with a 'current' "
+                "coordinate, the other one must be outside W's extent along its axis)",
+            )
+
+    @property
+    def controller_settings(self) -> ControllerSettings:
+        return ControllerSettings(self.lam, self.w, self.kappa, self.exit_radius)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML schema (1-based numbers), which :meth:`from_dict` reads back.
+
+        It also records the generated solver's Ts, horizon and weights, so that reading it
+        back with another generated solver fails with a message naming ``uavmpc-codegen``.
+        """
+        return {
+            "name": self.name,
+            "duration": self.duration,
+            "seed": self.seed,
+            "workspace": {"vertices": self.workspace.vertices.tolist()},
+            "agents": [
+                {
+                    "position": list(a.position),
+                    "velocity": list(a.velocity),
+                    "join_time": a.join_time,
+                }
+                for a in self.agents
+            ],
+            "faults": [
+                {
+                    "agent": f.agent + 1,
+                    "rotor": f.rotor + 1,
+                    "effectiveness": f.effectiveness,
+                    "time": f.time,
+                    "exit_target": ["current" if c is None else c for c in f.exit_target],
+                }
+                for f in self.faults
+            ],
+            "controller": {
+                **{k: getattr(self, k) for k in _SETTING_KEYS},
+                **generated_settings(),
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> Scenario:
+        """Read the TOML schema (module docstring); errors name ``source``."""
+        return _Reader(source).scenario(data)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Read a user scenario; a wrong key or value raises :class:`ScenarioError`."""
+        return cls.from_dict(_read_toml(Path(path)), source=str(path))
+
+    def with_overrides(
+        self, *, duration: float | None = None, lam: float | None = None
+    ) -> Scenario:
+        """A copy with a new duration and/or lambda (the run-time overridable settings)."""
+        changes = {k: v for k, v in (("duration", duration), ("lam", lam)) if v is not None}
+        return dataclasses.replace(self, **changes)
+
+
+def _outside(W: Workspace, target: tuple[float | None, float | None]) -> bool:
+    lo, hi = W.vertices.min(axis=0), W.vertices.max(axis=0)
+    if None in target:
+        axis = 0 if target[1] is None else 1
+        return not lo[axis] <= target[axis] <= hi[axis]
+    return not bool(W.contains(np.asarray(target, dtype=float), tol=0.0))
+
+
+def random_positions(
+    workspace: Workspace,
+    count: int,
+    seed: int,
+    min_separation: float = 2.0,
+    margin: float = 1.0,
+) -> np.ndarray:
+    """(count, 2) uniform positions in W, ``margin`` from its border, ``min_separation`` apart.
+
+    Rejection sampling in W's bounding box with ``numpy.random.default_rng(seed)``: each
+    candidate is kept if it is deep enough in W and far enough from those kept before.
+    Gives up after ``MAX_DRAWS`` candidates.
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = workspace.vertices.min(axis=0), workspace.vertices.max(axis=0)
+    pts = np.empty((0, 2))
+    for _ in range(MAX_DRAWS // 1000):
+        batch = rng.uniform(lo, hi, size=(1000, 2))  # the same stream as one draw at a time
+        batch = batch[np.all(batch @ workspace.H.T <= workspace.theta - margin, axis=1)]
+        for p in batch:
+            if np.all(np.linalg.norm(pts - p, axis=1) >= min_separation):
+                pts = np.vstack([pts, p])
+                if len(pts) == count:
+                    return pts
+    raise ValueError(
+        f"cannot place {count} agents {min_separation} m apart and {margin} m inside W "
+        f"({MAX_DRAWS} random draws); lower the count, min_separation or margin"
+    )
+
+
+def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
+    """One of ``BUILTINS`` (Section V), with the 7 starts drawn from ``seed``."""
+    if name not in DURATIONS:
+        raise ScenarioError(
+            "command line",
+            "--scenario",
+            f"unknown scenario {name!r}; allowed: {', '.join(BUILTINS)} or a FILE.toml",
+        )
+    W = Workspace.square(20.0)
+    agents = [AgentSpec(tuple(p)) for p in random_positions(W, N_DEPLOY, seed).tolist()]
+    faults: tuple[FaultSpec, ...] = ()
+    if name == "outgoing":
+        faults = (FaultSpec(**PAPER_FAULT, exit_target=(PAPER_EXIT_X, None)),)
+    if name == "incoming":
+        agents += [AgentSpec(p) for p in INCOMING_STARTS]
+    return Scenario(name, W, tuple(agents), DURATIONS[name], faults, seed)
+
+
+def load_scenario(spec: str, seed: int | None = None) -> Scenario:
+    """A built-in name or a ``.toml`` path; ``seed`` redraws the random starts."""
+    if spec.endswith(".toml"):
+        data = _read_toml(Path(spec))
+        if seed is not None:
+            if "random_agents" not in data:
+                raise ScenarioError(
+                    spec, "seed", "--seed only redraws [random_agents]; this file has none"
+                )
+            data["seed"] = seed
+        return Scenario.from_dict(data, source=spec)
+    return builtin(spec, DEFAULT_SEED if seed is None else seed)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ScenarioError(str(path), "(file)", f"cannot read it: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(str(path), "(syntax)", f"not valid TOML: {err}") from None
+    data.setdefault("name", path.stem)
+    return data
+
+
+# --- success criteria -----------------------------------------------------------------------
+#: Tolerance on |phi|, |theta| <= pi/12 for the nonlinear plant, over the whole trajectory
+#: (RK4 sub-steps) [rad]. The QP bounds the tilt of the linear prediction at the samples (16)
+#: and in the middle of every interval (``MpcDesign.intersample``); between those points a
+#: constant torque can still take it about 0.02 rad further, and the nonlinear plant adds
+#: the Euler-rate coupling (eqs. 4-6) when an agent rolls and pitches at once. Measured
+#: excess with seed 0: 0.011 (deploy), 0.017 (outgoing), 0.012 (incoming); 0.03 rad is 11 %
+#: of the bound. (Without the intersample rows the tilt reached 0.38 rad between samples.)
+ANGLE_TOL = 0.03
+#: Tolerance on |vx|, |vy| <= 5 [m/s], over the whole trajectory; measured excess at most
+#: 0.021 (seed 0, outgoing).
+SPEED_TOL = 0.03
+#: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
+INPUT_TOL = 1e-9
+#: Largest final speed of a formation agent at a fixed point [m/s]. In the tail an agent
+#: closes a distance d to its center at about d per second, so this matches
+#: CONVERGENCE_TOL.
+FIXED_POINT_SPEED = 0.05
+
+
+def check_success(traj: Trajectory) -> list[str]:
+    """The success criteria of the run's scenario; returns what failed (empty: success).
+
+    * every agent that is not faulty ends in the formation (``DEPLOY``), within
+      ``CONVERGENCE_TOL`` of its Chebyshev center and slower than ``FIXED_POINT_SPEED``
+      (a fixed point of the deployment); an incoming agent must so have entered W;
+    * every faulty agent left W and reached its exit target area (``LEFT``);
+    * no two agents ever come closer than the safety distance;
+    * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
+      for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL`` and
+      ``|vx|, |vy|`` within ``5 + SPEED_TOL``.
+    """
+    sc = traj.scenario
+    failures = []
+    faulty = {f.agent for f in sc.faults}
+    mode = traj.mode[-1]
+    dist = distance_to_centers(traj)[-1]
+    speed = np.linalg.norm(traj.x[-1, :, 6:9], axis=-1)
+    for i in range(len(sc.agents)):
+        n = i + 1
+        if i in faulty:
+            if mode[i] != Mode.LEFT:
+                failures.append(f"faulty agent {n} did not leave W and reach its exit target")
+            continue
+        if mode[i] != Mode.DEPLOY:
+            failures.append(f"agent {n} is not in the formation at the end")
+            continue
+        if not dist[i] <= CONVERGENCE_TOL:
+            failures.append(
+                f"agent {n} ends {dist[i]:.3f} m from its Chebyshev center (> {CONVERGENCE_TOL} m)"
+            )
+        if not speed[i] <= FIXED_POINT_SPEED:
+            failures.append(f"agent {n} still moves at {speed[i]:.3f} m/s (> {FIXED_POINT_SPEED})")
+    d, t, (a, b) = traj.closest
+    if d <= sc.safety_distance:
+        failures.append(
+            f"agents {a + 1} and {b + 1} came {d:.3f} m apart at t = {t:g} s "
+            f"(safety distance {sc.safety_distance} m)"
+        )
+    excess = bound_excess(traj)
+    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL}
+    tolerances |= {"vx": SPEED_TOL, "vy": SPEED_TOL}
+    for name, tol in tolerances.items():
+        if excess[name] > tol:
+            failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
+    return failures
+
+
+# --- the TOML / dict schema ----------------------------------------------------------------
+_TOP_KEYS = ("name", "duration", "seed", "workspace", "random_agents", "agents", "faults")
+_TOP_KEYS += ("controller",)
+_RANDOM_KEYS = ("count", "min_separation", "margin")
+_AGENT_KEYS = ("position", "velocity", "join_time")
+_FAULT_KEYS = ("agent", "rotor", "effectiveness", "time", "exit_target")
+_SETTING_KEYS = ("lam", "w", "kappa", "exit_radius", "safety_distance", "substeps")
+#: Settings baked into the generated solver: allowed only with the generated value.
+_GENERATED_KEYS = ("ts", "horizon", "q_diag", "r1", "r2")
+_REQUIRED = object()
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+class _Reader:
+    """Checks the schema of a scenario dict and names the offending key."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str) -> None:
+        raise ScenarioError(self.source, key, problem)
+
+    def table(self, value: Any, path: str, allowed: tuple[str, ...]) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            self.fail(path or "(top level)", f"must be a table with keys {', '.join(allowed)}")
+        for k in value:
+            if k not in allowed:
+                self.fail(_join(path, k), f"unknown key; allowed: {', '.join(allowed)}")
+        return value
+
+    def get(self, d: dict, key: str, path: str, read, default: Any = _REQUIRED) -> Any:
+        full = _join(path, key)
+        if key not in d:
+            if default is _REQUIRED:
+                self.fail(full, "missing (required)")
+            return default
+        return read(d[key], full)
+
+    def number(self, value: Any, key: str, ok=np.isfinite, allowed: str = "a number") -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not ok(value):
+            self.fail(key, f"got {value!r}; allowed: {allowed}")
+        return float(value)
+
+    def integer(self, value: Any, key: str, lo: int, hi: int | None = None) -> int:
+        span = f"an integer >= {lo}" if hi is None else f"an integer from {lo} to {hi}"
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(key, f"got {value!r}; allowed: {span}")
+        if value < lo or (hi is not None and value > hi):
+            self.fail(key, f"got {value!r}; allowed: {span}")
+        return value
+
+    def point(self, value: Any, key: str, current: bool = False) -> tuple:
+        allowed = "[x, y], numbers" + (' or "current"' if current else "")
+        if not (isinstance(value, list) and len(value) == 2):
+            self.fail(key, f"got {value!r}; allowed: {allowed}")
+        if current:
+            return tuple(
+                None if c == "current" else self.number(c, key, allowed=allowed) for c in value
+            )
+        return tuple(self.number(c, key, allowed=allowed) for c in value)
+
+    def tables(self, d: dict, key: str, allowed: tuple[str, ...]) -> list[tuple[str, dict]]:
+        items = d.get(key, [])
+        if not isinstance(items, list):
+            self.fail(key, f"must be an array of tables [[{key}]]")
+        return [
+            (f"{key}[{k + 1}]", self.table(t, f"{key}[{k + 1}]", allowed))
+            for k, t in enumerate(items)
+        ]
+
+    # --- sections ------------------------------------------------------------------------
+    def scenario(self, d: dict) -> Scenario:
+        self.table(d, "", _TOP_KEYS)
+        positive = "a positive number"
+        name = self.get(d, "name", "", self.string, "scenario")
+        duration = self.get(d, "duration", "", lambda v, k: self.number(v, k, _pos, positive))
+        seed = self.get(d, "seed", "", lambda v, k: self.integer(v, k, 0), DEFAULT_SEED)
+        W = self.workspace(d)
+        randoms = self.random_agents(d, W, seed)
+        agents = randoms + [self.agent(t, key) for key, t in self.tables(d, "agents", _AGENT_KEYS)]
+        faults = [self.fault(t, key) for key, t in self.tables(d, "faults", _FAULT_KEYS)]
+        settings = self.controller(d)
+        try:
+            return Scenario(name, W, tuple(agents), duration, tuple(faults), seed, **settings)
+        except ScenarioError as err:
+            key = self.agent_key(err.key, len(randoms))
+            raise ScenarioError(self.source, key, err.problem) from None
+
+    def string(self, value: Any, key: str) -> str:
+        if not (isinstance(value, str) and value):
+            self.fail(key, f"got {value!r}; allowed: a non-empty string")
+        return value
+
+    @staticmethod
+    def agent_key(key: str, n_random: int) -> str:
+        """Map ``agents[n]`` (agent number n) onto the table that made the agent."""
+        if not key.startswith("agents["):
+            return key
+        n, rest = key[len("agents[") :].split("]", 1)
+        n = int(n)
+        return f"random_agents{rest}" if n <= n_random else f"agents[{n - n_random}]{rest}"
+
+    def workspace(self, d: dict) -> Workspace:
+        ws = self.table(self.get(d, "workspace", "", lambda v, k: v), "workspace", ("vertices",))
+        vertices = self.get(ws, "vertices", "workspace", self.vertex_list)
+        try:
+            W = Workspace.from_vertices(vertices)
+        except ValueError as err:
+            self.fail("workspace.vertices", str(err))
+        limit = load_library().design.max_workspace_edges
+        if len(W.theta) > limit:
+            self.fail(
+                "workspace.vertices",
+                f"W has {len(W.theta)} edges but the generated solver allows at most {limit}; "
+                f"run `uavmpc-codegen --max-workspace-edges {len(W.theta)}` first",
+            )
+        return W
+
+    def vertex_list(self, value: Any, key: str) -> list[tuple]:
+        if not (isinstance(value, list) and len(value) >= 3):
+            self.fail(key, "allowed: a list of at least 3 [x, y] corners of a convex polygon")
+        return [self.point(v, key) for v in value]
+
+    def random_agents(self, d: dict, W: Workspace, seed: int) -> list[AgentSpec]:
+        if "random_agents" not in d:
+            return []
+        ra = self.table(d["random_agents"], "random_agents", _RANDOM_KEYS)
+        count = self.get(ra, "count", "random_agents", lambda v, k: self.integer(v, k, 1))
+        opts = {
+            key: self.get(
+                ra,
+                key,
+                "random_agents",
+                lambda v, k: self.number(v, k, _nonneg, "a number >= 0"),
+                default,
+            )
+            for key, default in (("min_separation", 2.0), ("margin", 1.0))
+        }
+        try:
+            return [AgentSpec(tuple(p)) for p in random_positions(W, count, seed, **opts).tolist()]
+        except ValueError as err:
+            self.fail("random_agents", str(err))
+
+    def agent(self, t: dict, key: str) -> AgentSpec:
+        position = self.get(t, "position", key, self.point)
+        velocity = self.get(t, "velocity", key, self.point, (0.0, 0.0))
+        join = self.get(
+            t, "join_time", key, lambda v, k: self.number(v, k, _nonneg, "a number >= 0"), 0.0
+        )
+        return AgentSpec(position, velocity, join)
+
+    def fault(self, t: dict, key: str) -> FaultSpec:
+        agent = self.get(t, "agent", key, lambda v, k: self.integer(v, k, 1))
+        rotor = self.get(t, "rotor", key, lambda v, k: self.integer(v, k, 1, 4))
+        eta = self.get(
+            t, "effectiveness", key, lambda v, k: self.number(v, k, _unit, "a number in (0, 1)")
+        )
+        time = self.get(t, "time", key, lambda v, k: self.number(v, k, _nonneg, "a number >= 0"))
+        target = self.get(t, "exit_target", key, lambda v, k: self.point(v, k, current=True))
+        if target == (None, None):
+            self.fail(f"{key}.exit_target", 'at most one coordinate may be "current"')
+        return FaultSpec(agent - 1, rotor - 1, eta, time, target)
+
+    def controller(self, d: dict) -> dict[str, Any]:
+        c = self.table(d.get("controller", {}), "controller", _SETTING_KEYS + _GENERATED_KEYS)
+        settings = {
+            k: self.get(c, k, "controller", lambda v, key: self.number(v, key, allowed="a number"))
+            for k in _SETTING_KEYS
+            if k in c and k != "substeps"
+        }
+        if "substeps" in c:
+            settings["substeps"] = self.integer(c["substeps"], "controller.substeps", 1)
+        for k in _GENERATED_KEYS:
+            if k in c:
+                check_generated(self.source, k, c[k], f"controller.{k}")
+        return settings
+
+
+def generated_settings() -> dict[str, Any]:
+    """Ts, horizon and weights of the generated solver, under their TOML keys."""
+    design = load_library().design
+    return {
+        "ts": design.params.Ts,
+        "horizon": design.horizon,
+        "q_diag": list(design.q_diag),
+        "r1": design.r1,
+        "r2": design.r2,
+    }
+
+
+def check_generated(source: str, key: str, value: Any, label: str) -> None:
+    """Accept a setting baked into the generated solver only with its generated value.
+
+    Parameters
+    ----------
+    source : str
+        Where the setting came from (a file, "command line").
+    key : str
+        One of ``ts``, ``horizon``, ``q_diag``, ``r1``, ``r2``.
+    value
+        The requested value.
+    label : str
+        The key as the user wrote it (``controller.ts``, ``--ts``).
+
+    Raises
+    ------
+    ScenarioError
+        The value differs from the generated one; says how to regenerate.
+    """
+    built = generated_settings()[key]
+    if value == built:
+        return
+    if key in ("ts", "horizon"):
+        what, option = ("Ts", "--ts") if key == "ts" else ("the horizon Np", "--horizon")
+        raise ScenarioError(
+            source,
+            label,
+            f"the generated solver is built for {key} = {built}; {what} is not overridable at "
+            f"run time: run `uavmpc-codegen {option} {value}` first",
+        )
+    raise ScenarioError(
+        source,
+        label,
+        f"the generated solver is built for {key} = {built}; the weights Q, R1, R2 are baked "
+        "into it (its Hessian is factorised at code generation) and are not overridable at run "
+        "time: edit MpcDesign in uavmpc/design.py and run `uavmpc-codegen`",
+    )
+
+
+def _pos(v: float) -> bool:
+    return bool(np.isfinite(v) and v > 0)
+
+
+def _nonneg(v: float) -> bool:
+    return bool(np.isfinite(v) and v >= 0)
+
+
+def _unit(v: float) -> bool:
+    return 0 < v < 1

@@ -1,0 +1,665 @@
+"""The swarm simulator of Section V.
+
+The plant is the nonlinear model of eqs. (3)-(14) (``uavmpc.model.dynamics``), integrated
+with fixed-step RK4, ``substeps`` steps per sampling period ``Ts``, for all present agents
+at once (one ``dynamics`` call per RK stage). The inputs are held over ``Ts`` (zero-order
+hold). At every sample ``t_k = k Ts``, in this order:
+
+1. scheduled events: agents join (present from then on), rotor faults hit the plant and
+   the faulty agent's controller at once (perfect diagnosis, as in the paper); an event
+   time that is not a sample instant takes effect at the next sample (and the run covers
+   ``ceil(duration / Ts)`` periods);
+2. every agent updates its mode (``AgentController.update_mode``);
+3. the Voronoi cells (19) of the agents in the tessellation, and one Chebyshev LP (21)
+   per cell (the generated LP);
+4. one QP (23) per present agent (``AgentController.step``);
+5. the plant moves to ``t_{k+1}`` (except after the last sample).
+
+The tessellation is computed once for all agents, which gives every agent the cell it
+would compute from its neighbours' positions. A formation agent that its soft W
+constraint let drift a little outside W takes part with its projection onto W.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from uavmpc.controllers import (
+    MODE_NAMES,
+    SLACK_NAMES,
+    AgentController,
+    Command,
+    Fallback,
+    Leaving,
+    Mode,
+    Neighbourhood,
+    in_tessellation,
+    slack_activations,
+    uses_cell,
+)
+from uavmpc.geometry import VoronoiCell, voronoi_cells
+from uavmpc.model import NU, NX, QuadrotorParams, dynamics, hover_state
+from uavmpc.solvers import MpcSolver, SolverLibrary, load_library, solve_chebyshev
+
+if TYPE_CHECKING:  # scenarios imports this module for its success criteria
+    from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
+
+EVENT_KINDS = ("join", "fault", "mode", "enter_w", "exit_w", "qp_failure", "lp_failure")
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (e.g. a state diverged)."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """An entry of the event log.
+
+    Attributes
+    ----------
+    time : float
+        Sample time [s].
+    agent : int
+        Agent index (0-based, as in the arrays).
+    kind : str
+        One of ``EVENT_KINDS``.
+    detail : str
+        Human-readable detail (e.g. ``"DEPLOY -> AVOID"``).
+    """
+
+    time: float
+    agent: int
+    kind: str
+    detail: str
+
+    def to_dict(self) -> dict:
+        """JSON form, with the paper's 1-based agent number."""
+        return {
+            "time": self.time,
+            "agent": self.agent + 1,
+            "kind": self.kind,
+            "detail": self.detail,
+        }
+
+
+def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
+    """Smallest distance between two of ``positions`` (n, 2) and the pair; inf if n < 2."""
+    n = len(positions)
+    if n < 2:
+        return np.inf, -1, -1
+    i, j = np.triu_indices(n, 1)
+    d = np.linalg.norm(positions[i] - positions[j], axis=-1)
+    m = int(np.argmin(d))
+    return float(d[m]), int(i[m]), int(j[m])
+
+
+def rk4(
+    x: np.ndarray,
+    u: np.ndarray,
+    effectiveness: np.ndarray,
+    params: QuadrotorParams,
+    duration: float,
+    substeps: int,
+) -> np.ndarray:
+    """Integrate eqs. (3)-(14) over ``duration`` with ``substeps`` fixed RK4 steps.
+
+    Parameters
+    ----------
+    x : (n, 12) array
+        Absolute states at the start.
+    u : (n, 4) array
+        Absolute rotor inputs, held constant (zero-order hold).
+    effectiveness : (n, 4) array
+        Rotor effectiveness of each agent's plant.
+    params : QuadrotorParams
+    duration : float
+    substeps : int
+
+    Returns
+    -------
+    (n, 12) array
+        States at the end.
+    """
+    h = duration / substeps
+
+    def f(s: np.ndarray) -> np.ndarray:
+        return dynamics(s, u, params, effectiveness)
+
+    for _ in range(substeps):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The result of a run: sampled arrays (rows of absent agents are NaN), the event log
+    and the solver statistics.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    params : QuadrotorParams
+        Model of the plant and of the generated solver.
+    input_bound : float
+        Nominal bound on ``|u_tilde|`` of the generated solver.
+    state_bounds : (6,) array
+        Bounds on phi, theta, psi, vx, vy, vz (16)-(17).
+    t : (T,) array
+        Sample times ``k Ts``.
+    x : (T, N, 12) array
+        Absolute states.
+    u : (T, N, 4) array
+        Absolute rotor inputs applied from ``t[k]`` to ``t[k+1]``.
+    u_bar : (T, N, 4) array
+        Hover input in effect (``m g / (4 K eta)``, changes for a faulty agent).
+    target : (T, N, 2) array
+        Position of each agent's QP objective.
+    cell_center : (T, N, 2) array
+        Chebyshev center of the agent's cell; NaN when it owns no cell.
+    mode : (T, N) int8 array
+        ``Mode`` values; -1 while absent.
+    active : (T, N) bool array
+        Agent present.
+    events : tuple of Event
+    qp_times, lp_times : arrays
+        Seconds per QP solve (the C solver's timer) and per LP solve (wall time around the
+        ctypes call: the LP reports no timer).
+    qp_failures : (N,) int array
+        QP solves that did not return OPTIMAL.
+    fallbacks : (N, 2) int array
+        Steps applying the shifted plan / hovering (``Fallback``).
+    slack_counts : (N, 3) int array
+        Solves that relaxed each soft constraint (``SLACK_NAMES``).
+    lp_failures : int
+    closest : (float, float, (int, int))
+        Closest approach of two present agents over the run, checked at every RK4 sub-step
+        and sample: distance [m], time [s] and the pair (0-based).
+    peak : (N, 12) array
+        Largest ``|x|`` of each agent over the RK4 sub-steps, i.e. between the samples too.
+    phase_times : dict
+        Wall seconds spent in each part of the loop.
+    wall_time : float
+        Wall seconds of the whole run.
+    """
+
+    scenario: Scenario
+    params: QuadrotorParams
+    input_bound: float
+    state_bounds: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_bar: np.ndarray
+    target: np.ndarray
+    cell_center: np.ndarray
+    mode: np.ndarray
+    active: np.ndarray
+    events: tuple[Event, ...]
+    qp_times: np.ndarray
+    lp_times: np.ndarray
+    qp_failures: np.ndarray
+    fallbacks: np.ndarray
+    slack_counts: np.ndarray
+    lp_failures: int
+    closest: tuple[float, float, tuple[int, int]]
+    peak: np.ndarray
+    phase_times: dict[str, float] = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    @property
+    def u_tilde(self) -> np.ndarray:
+        """(T, N, 4) rotor input deviations ``u - u_bar``."""
+        return self.u - self.u_bar
+
+    @property
+    def u_limit(self) -> np.ndarray:
+        """(T, N, 4) bound on ``|u_tilde|`` in effect: ``input_bound / eta``."""
+        return self.input_bound * self.u_bar / self.params.hover_input()
+
+    def save(self, run_dir: str | Path, failures: list[str] | None = None) -> tuple[Path, Path]:
+        """Write ``trajectory.npz`` and ``summary.json`` (:func:`summarize`, plus the failed
+        success criteria if given) into ``run_dir`` (created)."""
+        run_dir = Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        npz = run_dir / "trajectory.npz"
+        np.savez_compressed(
+            npz,
+            t=self.t,
+            x=self.x,
+            u=self.u,
+            u_bar=self.u_bar,
+            target=self.target,
+            cell_center=self.cell_center,
+            mode=self.mode,
+            mode_names=np.array(MODE_NAMES),
+            active=self.active,
+            workspace=self.scenario.workspace.vertices,
+            safety_distance=np.float64(self.scenario.safety_distance),
+        )
+        summary = run_dir / "summary.json"
+        data = summarize(self)
+        if failures is not None:
+            data["success"] = {"passed": not failures, "failures": failures}
+        summary.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
+        return npz, summary
+
+
+class _Run:
+    """The state of one simulation while it runs (see the module docstring for a step)."""
+
+    def __init__(self, scenario: Scenario, library: SolverLibrary) -> None:
+        self.scenario = sc = scenario
+        self.library = library
+        self.params = p = library.design.params
+        self.W = sc.workspace
+        self.settings = sc.controller_settings
+        n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
+        self.t = np.round(np.arange(n_steps + 1) * p.Ts, 9)
+        T, N = len(self.t), len(sc.agents)
+        full = np.full
+        self.rec = {
+            "x": full((T, N, NX), np.nan),
+            "u": full((T, N, NU), np.nan),
+            "u_bar": full((T, N, NU), np.nan),
+            "target": full((T, N, 2), np.nan),
+            "cell_center": full((T, N, 2), np.nan),
+            "mode": full((T, N), -1, dtype=np.int8),
+        }
+        self.x = full((N, NX), np.nan)
+        self.eta = np.ones((N, NU))
+        self.controllers: list[AgentController | None] = [None] * N
+        self.inside = np.zeros(N, dtype=bool)
+        self.fault_order: list[int] = []
+        self.events: list[Event] = []
+        self.qp_times: list[float] = []
+        self.lp_times: list[float] = []
+        self.qp_failures = np.zeros(N, dtype=int)
+        self.fallbacks = np.zeros((N, len(Fallback)), dtype=int)
+        self.slack_counts = np.zeros((N, len(SLACK_NAMES)), dtype=int)
+        self.lp_failures = 0
+        self.closest: tuple[float, float, tuple[int, int]] = (np.inf, np.nan, (-1, -1))
+        self.peak = full((N, NX), np.nan)
+        self.phase = dict.fromkeys(("events_modes", "geometry", "lp", "qp", "integrate"), 0.0)
+        self.join_step = [self._step_of(a.join_time) for a in sc.agents]
+        self.fault_step = [self._step_of(f.time) for f in sc.faults]
+
+    def _step_of(self, when: float) -> int:
+        return int(np.ceil(when / self.params.Ts - 1e-9))
+
+    def log(self, k: int, agent: int, kind: str, detail: str) -> None:
+        self.events.append(Event(float(self.t[k]), agent, kind, detail))
+
+    @property
+    def present(self) -> list[int]:
+        return [i for i, c in enumerate(self.controllers) if c is not None]
+
+    # --- 1. events, 2. modes ---------------------------------------------------------------
+    def apply_events(self, k: int) -> None:
+        for i, spec in enumerate(self.scenario.agents):
+            if self.join_step[i] == k:
+                self.join(k, i, spec)
+        for f, fault in enumerate(self.scenario.faults):
+            if self.fault_step[f] == k:
+                self.inject(k, fault)
+
+    def join(self, k: int, i: int, spec: AgentSpec) -> None:
+        self.x[i] = hover_state(np.asarray(spec.position), self.params)
+        self.x[i, 6:8] = spec.velocity
+        self.inside[i] = bool(self.W.contains(self.x[i, :2], tol=0.0))
+        mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
+        solver = MpcSolver(self.library)
+        self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+        where = "inside" if self.inside[i] else "outside"
+        self.log(k, i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
+
+    def inject(self, k: int, fault: FaultSpec) -> None:
+        i = fault.agent  # present: Scenario checks that a fault comes after the join
+        self.eta[i, fault.rotor] = fault.effectiveness
+        target = [self.x[i, a] if c is None else c for a, c in enumerate(fault.exit_target)]
+        self.controllers[i].fail(self.eta[i].copy(), np.asarray(target))
+        self.fault_order.append(i)
+        detail = (
+            f"rotor {fault.rotor + 1} effectiveness {fault.effectiveness:g}; "
+            f"exit target ({target[0]:.2f}, {target[1]:.2f})"
+        )
+        self.log(k, i, "fault", detail)
+
+    def update_modes(self, k: int) -> None:
+        present = self.present
+        inside = self.W.contains(self.x[present, :2], tol=0.0)
+        for i, now in zip(present, inside, strict=True):
+            if now != self.inside[i]:
+                self.log(k, i, "enter_w" if now else "exit_w", "")
+            self.inside[i] = now
+        avoiding = self.leaving_agent() is not None
+        for i in present:
+            c = self.controllers[i]
+            before = c.mode
+            if c.update_mode(self.x[i, :2], bool(self.inside[i]), avoiding) != before:
+                self.log(k, i, "mode", f"{before.name} -> {c.mode.name}")
+
+    def leaving_agent(self) -> int | None:
+        """The faulty agent inside W that failed first, if any."""
+        for i in self.fault_order:
+            if self.controllers[i].mode == Mode.OUTGOING and self.inside[i]:
+                return i
+        return None
+
+    # --- 3. geometry -----------------------------------------------------------------------
+    def neighbourhoods(self, k: int) -> dict[int, Neighbourhood]:
+        members = [
+            i for i in self.present if in_tessellation(self.controllers[i].mode, self.inside[i])
+        ]
+        if not members:
+            return {}
+        t0 = time.perf_counter()
+        positions = self.W.closest_point(self.x[members, :2])
+        cells = voronoi_cells(positions, self.W)
+        t1 = time.perf_counter()
+        self.phase["geometry"] += t1 - t0
+        centers = [self.chebyshev(k, i, cell) for i, cell in zip(members, cells, strict=True)]
+        self.phase["lp"] += time.perf_counter() - t1
+        leaving = self.leaving_agent()
+        broadcast = None
+        if leaving is not None:
+            j = members.index(leaving)
+            broadcast = Leaving(j, positions[j], self.controllers[leaving].exit_target)
+        return {
+            i: Neighbourhood(n, positions, cells[n], centers[n], broadcast)
+            for n, i in enumerate(members)
+        }
+
+    def chebyshev(self, k: int, i: int, cell: VoronoiCell) -> np.ndarray:
+        t0 = time.perf_counter()
+        res = solve_chebyshev(cell.H, cell.theta, self.library)
+        self.lp_times.append(time.perf_counter() - t0)
+        if res.ok:
+            return res.center
+        self.lp_failures += 1
+        self.log(k, i, "lp_failure", f"{res.status.name}; using the mean of the cell's vertices")
+        return cell.vertices.mean(axis=0)
+
+    # --- 4. control, 5. plant --------------------------------------------------------------
+    def control(self, k: int, views: dict[int, Neighbourhood]) -> None:
+        t0 = time.perf_counter()
+        rec = self.rec
+        for i in self.present:
+            c = self.controllers[i]
+            cmd = c.step(self.x[i], views.get(i) if uses_cell(c.mode) else None)
+            self.account(k, i, cmd)
+            rec["u_bar"][k, i] = c.hover_input
+            rec["u"][k, i] = c.hover_input + cmd.u_tilde
+            rec["target"][k, i] = cmd.target
+            rec["mode"][k, i] = c.mode
+            if i in views:
+                rec["cell_center"][k, i] = views[i].center
+            rec["x"][k, i] = self.x[i]
+        self.phase["qp"] += time.perf_counter() - t0
+
+    def account(self, k: int, i: int, cmd: Command) -> None:
+        self.qp_times.append(cmd.solve_time)
+        self.slack_counts[i] += slack_activations(cmd)
+        if cmd.fallback is not None:
+            self.qp_failures[i] += 1
+            self.fallbacks[i, cmd.fallback] += 1
+            detail = f"QP {cmd.status.name}; applied {cmd.fallback.name.lower()}"
+            self.log(k, i, "qp_failure", detail)
+
+    def integrate(self, k: int) -> None:
+        """Move the plant to ``t_{k+1}``, watching the closest approach and the largest
+        ``|state|`` at every sub-step."""
+        t0 = time.perf_counter()
+        present = self.present
+        x, u, eta = self.x[present], self.rec["u"][k, present], self.eta[present]
+        h = self.params.Ts / self.scenario.substeps
+        peak = self.peak[present]
+        for s in range(self.scenario.substeps):
+            x = rk4(x, u, eta, self.params, h, 1)
+            self.watch(self.t[k] + (s + 1) * h, present, x[:, :2])
+            peak = np.fmax(peak, np.abs(x))
+        self.x[present], self.peak[present] = x, peak
+        bad = [i for i in present if not np.all(np.isfinite(self.x[i]))]
+        if bad:
+            raise SimulationError(
+                f"the state of agent {bad[0] + 1} diverged between t = {self.t[k]:g} s and "
+                f"{self.t[k + 1]:g} s"
+            )
+        self.phase["integrate"] += time.perf_counter() - t0
+
+    def watch(self, t: float, agents: list[int], positions: np.ndarray) -> None:
+        """Keep the closest approach of two present agents seen so far."""
+        d, a, b = closest_pair(positions)
+        if d < self.closest[0]:
+            self.closest = (d, float(t), (agents[a], agents[b]))
+
+    def run(self, progress: Callable[[int], None] | None) -> Trajectory:
+        start = time.perf_counter()
+        last = len(self.t) - 1
+        for k in range(len(self.t)):
+            t0 = time.perf_counter()
+            self.apply_events(k)
+            self.watch(self.t[k], self.present, self.x[self.present, :2])
+            self.update_modes(k)
+            self.phase["events_modes"] += time.perf_counter() - t0
+            try:
+                self.control(k, self.neighbourhoods(k))
+            except ValueError as err:  # e.g. agents at one point, a cell beyond max_faces
+                raise SimulationError(f"at t = {self.t[k]:g} s: {err}") from err
+            if k < last:
+                self.integrate(k)
+            if progress is not None:
+                progress(1)
+        d = self.library.design
+        return Trajectory(
+            scenario=self.scenario,
+            params=self.params,
+            input_bound=d.input_bound,
+            state_bounds=np.asarray(d.state_bounds, dtype=float),
+            t=self.t,
+            active=self.rec["mode"] >= 0,
+            events=tuple(self.events),
+            qp_times=np.asarray(self.qp_times),
+            lp_times=np.asarray(self.lp_times),
+            qp_failures=self.qp_failures,
+            fallbacks=self.fallbacks,
+            slack_counts=self.slack_counts,
+            lp_failures=self.lp_failures,
+            closest=self.closest,
+            peak=self.peak,
+            phase_times=dict(self.phase),
+            wall_time=time.perf_counter() - start,
+            **self.rec,
+        )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    progress: Callable[[int], None] | None = None,
+    library: SolverLibrary | None = None,
+) -> Trajectory:
+    """Run ``scenario`` (Section V).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    progress : callable, optional
+        Called with 1 after every sample (e.g. ``tqdm.update``).
+    library : SolverLibrary, optional
+        Generated solvers; default the packaged ones. Its model is the plant's.
+
+    Returns
+    -------
+    Trajectory
+    """
+    return _Run(scenario, library or load_library()).run(progress)
+
+
+def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:
+    """Number of samples a run of ``scenario`` records (for a progress bar)."""
+    Ts = (library or load_library()).design.params.Ts
+    return int(np.ceil(scenario.duration / Ts - 1e-9)) + 1
+
+
+# --- the numbers of the summary ----------------------------------------------------------
+#: An agent of the formation is converged within this distance of its Chebyshev center [m].
+CONVERGENCE_TOL = 0.05
+BOUND_NAMES = ("phi", "theta", "psi", "vx", "vy", "vz")
+
+
+def distance_to_centers(traj: Trajectory) -> np.ndarray:
+    """(T, N) distance of each agent in ``DEPLOY`` to its Chebyshev center, else NaN."""
+    d = np.linalg.norm(traj.x[..., :2] - traj.cell_center, axis=-1)
+    return np.where(traj.mode == Mode.DEPLOY, d, np.nan)
+
+
+def convergence_time(traj: Trajectory, tol: float = CONVERGENCE_TOL) -> float:
+    """First sample from which the final formation (the agents in ``DEPLOY`` at the end) is
+    the formation and every member is within ``tol`` of its Chebyshev center; NaN if never."""
+    deploy = traj.mode == Mode.DEPLOY
+    same = np.all(deploy == deploy[-1], axis=1) & np.all(traj.mode[-1:] != Mode.AVOID, axis=1)
+    near = np.all(~deploy | (distance_to_centers(traj) <= tol), axis=1)
+    ok = same & near & deploy.any(axis=1)
+    if not ok[-1]:
+        return float("nan")
+    bad = np.flatnonzero(~ok)
+    return float(traj.t[bad[-1] + 1] if bad.size else traj.t[0])
+
+
+def bound_excess(traj: Trajectory) -> dict[str, float]:
+    """Largest amount by which the nonlinear trajectories exceed each bound (<= 0: held),
+    over the RK4 sub-steps, so between the samples too."""
+    excess = {
+        n: _nanmax(traj.peak[:, k]) - b
+        for n, k, b in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), traj.state_bounds, strict=True)
+    }
+    excess["u_tilde"] = float(np.nanmax(np.abs(traj.u_tilde) - traj.u_limit))
+    return excess
+
+
+def outside_w(traj: Trajectory) -> float:
+    """Largest distance outside W of an agent constrained to W (``DEPLOY``, ``AVOID``) [m]."""
+    W = traj.scenario.workspace
+    gap = np.max(traj.x[..., :2] @ W.H.T - W.theta, axis=-1)
+    constrained = (traj.mode == Mode.DEPLOY) | (traj.mode == Mode.AVOID)
+    return float(np.max(np.where(constrained, gap, -np.inf), initial=0.0))
+
+
+def _nanmax(values: np.ndarray) -> float:
+    """Largest non-NaN value; NaN if there is none."""
+    finite = values[~np.isnan(values)]
+    return float(finite.max()) if finite.size else float("nan")
+
+
+def _percentiles(seconds: np.ndarray) -> dict[str, float]:
+    if seconds.size == 0:
+        return {"count": 0, "median_us": float("nan"), "p99_us": float("nan")}
+    us = 1e6 * seconds
+    return {
+        "count": int(us.size),
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "max_us": float(us.max()),
+    }
+
+
+def _agent_summary(traj: Trajectory, i: int, dist: np.ndarray) -> dict:
+    events = [e for e in traj.events if e.agent == i]
+
+    def first(kind: str) -> float | None:
+        return next((e.time for e in events if e.kind == kind), None)
+
+    present = np.flatnonzero(traj.active[:, i])
+    final = int(traj.mode[-1, i])
+    return {
+        "agent": i + 1,
+        "join_time": float(traj.t[present[0]]) if present.size else None,
+        "final_mode": MODE_NAMES[final] if final >= 0 else None,
+        "final_distance_to_center": float(dist[-1, i]),
+        "mode_changes": [[e.time, e.detail] for e in events if e.kind == "mode"],
+        "entered_w": first("enter_w"),
+        "exited_w": first("exit_w"),
+        "qp_failures": int(traj.qp_failures[i]),
+        "slack_activations": dict(zip(SLACK_NAMES, traj.slack_counts[i].tolist(), strict=True)),
+    }
+
+
+def summarize(traj: Trajectory) -> dict:
+    """The numbers of the run: per agent, swarm-wide, timings, events and the scenario."""
+    dist = distance_to_centers(traj)
+    d_min, t_min, pair = traj.closest
+    x = traj.x
+    final = traj.mode[-1] == Mode.DEPLOY
+    abs_state = {
+        n: float(np.nanmax(np.abs(x[..., k])))
+        for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
+    }
+    return {
+        "agents": [_agent_summary(traj, i, dist) for i in range(x.shape[1])],
+        "swarm": {
+            "n_final_formation": int(final.sum()),
+            "convergence_time": convergence_time(traj),
+            "final_max_distance_to_center": _nanmax(dist[-1]),
+            "final_max_speed": _nanmax(np.linalg.norm(x[-1, final, 6:9], axis=-1)),
+            "min_pairwise_distance": {
+                "distance": d_min,
+                "time": t_min,
+                "agents": [pair[0] + 1, pair[1] + 1],
+            },
+            "max_abs_u_tilde": float(np.nanmax(np.abs(traj.u_tilde))),
+            "max_abs": abs_state,
+            "max_abs_between_samples": {
+                n: _nanmax(traj.peak[:, k])
+                for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
+            },
+            "max_speed": float(np.nanmax(np.linalg.norm(x[..., 6:9], axis=-1))),
+            "bound_excess": bound_excess(traj),
+            "max_outside_w": outside_w(traj),
+            "qp_failures": int(traj.qp_failures.sum()),
+            "fallbacks": dict(
+                zip(
+                    (f.name.lower() for f in Fallback),
+                    traj.fallbacks.sum(axis=0).tolist(),
+                    strict=True,
+                )
+            ),
+            "slack_activations": dict(
+                zip(SLACK_NAMES, traj.slack_counts.sum(axis=0).tolist(), strict=True)
+            ),
+            "lp_failures": traj.lp_failures,
+        },
+        "timings": {
+            "qp": _percentiles(traj.qp_times),
+            "lp": _percentiles(traj.lp_times),
+            "wall_time_s": traj.wall_time,
+            "simulated_s": float(traj.t[-1]),
+            "real_time_factor": float(traj.t[-1] / traj.wall_time) if traj.wall_time > 0 else None,
+            "phases_s": traj.phase_times,
+        },
+        "events": [e.to_dict() for e in traj.events],
+        "scenario": traj.scenario.to_dict(),
+        "numbering": "agents and rotors are numbered from 1, as in the paper; the arrays of "
+        "trajectory.npz are indexed from 0",
+    }
+
+
+def _json_safe(value):
+    """NaN and infinities become null (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
