@@ -12,6 +12,7 @@ import pytest
 from uavmpc import cli
 from uavmpc.scenarios import (
     BUILTINS,
+    DEFAULT_SEED,
     Scenario,
     ScenarioError,
     builtin,
@@ -78,7 +79,7 @@ def test_toml_scenario_reads_and_round_trips(tmp_path) -> None:
     (f,) = sc.faults
     assert (f.agent, f.rotor, f.exit_target) == (0, 1, (None, -30.0))
     assert Scenario.from_dict(sc.to_dict()).to_dict() == sc.to_dict()
-    with_seed = load_scenario(str(write(tmp_path, BASE)), seed=5)
+    with_seed = load_scenario(str(write(tmp_path, BASE)), seed=DEFAULT_SEED + 1)
     assert with_seed.agents[0].position != sc.agents[0].position
 
 
