@@ -284,6 +284,34 @@ class QpData:
     offset: float
 
 
+def _vector(name: str, value, n: int, default: float | None = None) -> np.ndarray:
+    """``value`` as n finite floats (``default`` everywhere when None and a default exists)."""
+    if value is None and default is not None:
+        return np.full(n, default)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be {n} finite numbers, got {value!r}")
+    return arr
+
+
+def _bounds(name: str, pair, bound: np.ndarray, finite: bool = False):
+    """``(lo, hi)`` of the shape of ``bound`` with lo <= hi (default ``(-bound, bound)``)."""
+    if pair is None:
+        return -bound, bound
+    lo, hi = (np.asarray(b, dtype=float) for b in pair)
+    ok = (
+        lo.shape == bound.shape
+        and hi.shape == bound.shape
+        and not np.any(np.isnan(lo) | np.isnan(hi))
+    )
+    if not ok or (finite and not np.all(np.isfinite(lo) & np.isfinite(hi))) or np.any(lo > hi):
+        kind = "finite " if finite else ""
+        raise ValueError(
+            f"{name} must be two {kind}{bound.shape} arrays with lo <= hi, got {pair!r}"
+        )
+    return lo, hi
+
+
 class MpcSolver:
     """The generated MPC QP (23) for one agent, with its own warm-start memory.
 
@@ -326,13 +354,6 @@ class MpcSolver:
         self.library.lib.uavmpc_qp_reset(self._work)
 
     # --- parameters ----------------------------------------------------------------------
-    def _set(self, name: str, value, what: str) -> None:
-        view = self._views[name]
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != view.shape:
-            raise ValueError(f"{what} must have shape {view.shape}, got {arr.shape}")
-        view[...] = arr
-
     def _set_polygon(self, name: str, polygon, option: str, what: str) -> None:
         H_view, th_view = self._views[f"{name}_H"], self._views[f"{name}_theta"]
         H_view[...] = 0.0
@@ -392,70 +413,35 @@ class MpcSolver:
             Soft state, workspace and terminal constraints (exact penalty); False makes
             them hard, which can be infeasible.
         """
-        d = self.design
-        eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
-        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
+        eta = _vector("effectiveness", effectiveness, NU, default=1.0)
+        if not np.all((eta > 0) & (eta <= 1)):
             raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
-        for name, value in (("x0", x0), ("x_obj", x_obj)):
-            arr = np.asarray(value, dtype=float)
-            if arr.shape != (NX,) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be 12 finite numbers, got shape {arr.shape}")
-        u_prev = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
-        u_obj = np.zeros(NU) if u_obj is None else np.asarray(u_obj, dtype=float)
-        for name, value in (("u_prev", u_prev), ("u_obj", u_obj)):
-            if value.shape != (NU,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"{name} must be 4 finite numbers, got {value!r}")
+        x0, x_obj = _vector("x0", x0, NX), _vector("x_obj", x_obj, NX)
+        u_prev, u_obj = _vector("u_prev", u_prev, NU, 0.0), _vector("u_obj", u_obj, NU, 0.0)
         if np.max(np.abs(self.F @ x_obj + self.G @ (eta * u_obj) - x_obj)) > 1e-9 * (
             1 + np.max(np.abs(x_obj))
         ):
             raise ValueError(
                 "x_obj and u_obj must be an equilibrium: x_obj = F x_obj + G u_obj (23b)"
             )
-        self._set("x0", x0, "x0")
-        self._set("x_obj", x_obj, "x_obj")
-        self._set("u_prev", eta * u_prev, "u_prev")
-        self._set("u_obj", eta * u_obj, "u_obj")
-        lo, hi = (
-            u_bounds
-            if u_bounds is not None
-            else (-d.input_bound * np.ones(NU), d.input_bound * np.ones(NU))
+        v = self._views
+        v["x0"][...], v["x_obj"][...] = x0, x_obj
+        v["u_prev"][...], v["u_obj"][...] = eta * u_prev, eta * u_obj
+        ub = self.design.input_bound * np.ones(NU)
+        lo, hi = _bounds("u_bounds", u_bounds, ub, finite=True)
+        v["u_min"][...], v["u_max"][...] = eta * lo, eta * hi
+        v["x_min"][...], v["x_max"][...] = _bounds(
+            "x_bounds (phi, theta, psi, vx, vy, vz)", x_bounds, np.asarray(self.design.state_bounds)
         )
-        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-        if (
-            lo.shape != (NU,)
-            or hi.shape != (NU,)
-            or not np.all(np.isfinite(lo) & np.isfinite(hi))
-            or np.any(lo > hi)
-        ):
-            raise ValueError("u_bounds must be two finite (4,) arrays with lo <= hi")
-        self._set("u_min", eta * lo, "u_bounds[0]")
-        self._set("u_max", eta * hi, "u_bounds[1]")
-        xb = np.asarray(d.state_bounds, dtype=float)
-        xlo, xhi = x_bounds if x_bounds is not None else (-xb, xb)
-        xlo, xhi = np.asarray(xlo, dtype=float), np.asarray(xhi, dtype=float)
-        if (
-            xlo.shape != xb.shape
-            or xhi.shape != xb.shape
-            or np.any(np.isnan(xlo) | np.isnan(xhi))
-            or np.any(xlo > xhi)
-        ):
-            raise ValueError(
-                "x_bounds must be two (6,) arrays (phi, theta, psi, vx, vy, vz) with lo <= hi"
-            )
-        self._set("x_min", xlo, "x_bounds[0]")
-        self._set("x_max", xhi, "x_bounds[1]")
         self._set_polygon("workspace", workspace, "--max-workspace-edges", "the workspace")
         self._set_polygon("cell", cell, "--max-faces", "the cell")
-        if cell is not None:
-            if cell_center is None:
-                raise ValueError("cell_center (the cell's Chebyshev center) is required with cell")
-            self._set("cell_center", cell_center, "cell_center")
-        else:
-            self._views["cell_center"][...] = 0.0
+        if cell is not None and cell_center is None:
+            raise ValueError("cell_center (the cell's Chebyshev center) is required with cell")
+        v["cell_center"][...] = 0.0 if cell is None else _vector("cell_center", cell_center, 2)
         if not (0.0 <= float(lam) < 1.0):
             raise ValueError(f"lam must satisfy 0 <= lam < 1, got {lam!r}")
-        self._views["lam"][0] = lam
-        self._views["slack_max"][...] = np.inf if soft else 0.0
+        v["lam"][0] = lam
+        v["slack_max"][...] = np.inf if soft else 0.0
         self._eta = eta
         return self._p.copy()
 
