@@ -14,17 +14,9 @@ from scipy.optimize import linprog
 
 from uavmpc.controllers import AgentController, ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
+from uavmpc.metrics import ANGLE_TOL, CONVERGENCE_TOL, FIXED_POINT_SPEED, SPEED_TOL, check_success
 from uavmpc.model import QuadrotorParams, dynamics, hover_state
-from uavmpc.scenarios import (
-    ANGLE_TOL,
-    CONVERGENCE_TOL,
-    FIXED_POINT_SPEED,
-    SPEED_TOL,
-    AgentSpec,
-    Scenario,
-    builtin,
-    check_success,
-)
+from uavmpc.scenarios import AgentSpec, Scenario, builtin
 from uavmpc.simulation import SimulationError, rk4, simulate
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 

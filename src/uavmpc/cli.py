@@ -1,6 +1,6 @@
 """``uavmpc-sim``: run a scenario of Section V, write its outputs, print its summary.
 
-Exit codes: 0 the scenario met its success criteria (``scenarios.check_success``), 1 it did
+Exit codes: 0 the scenario met its success criteria (``metrics.check_success``), 1 it did
 not (the failed criteria are printed), 2 user error (one line on stderr).
 """
 
@@ -13,15 +13,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from uavmpc.scenarios import (
-    BUILTINS,
-    Scenario,
-    ScenarioError,
-    check_generated,
-    check_success,
-    load_scenario,
-)
-from uavmpc.simulation import SimulationError, Trajectory, n_samples, simulate, summarize
+from uavmpc.metrics import check_success, summarize
+from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
+from uavmpc.simulation import SimulationError, Trajectory, n_samples, simulate
 
 #: The paper's entry time of the incoming agents into W (Section V-B).
 PAPER_ENTRY_TIME = 3.4

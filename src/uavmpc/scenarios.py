@@ -1,8 +1,9 @@
-"""Scenarios of Section V: the built-ins, user scenarios from TOML, and success criteria.
+"""Scenarios of Section V: the built-ins and user scenarios from TOML.
 
 A :class:`Scenario` fixes everything a run depends on: the workspace, the agents (initial
 positions and velocities, join times), the rotor faults, the duration and the controller
-settings. The simulation is deterministic, so a scenario reproduces its run exactly.
+settings. The simulation is deterministic, so a scenario reproduces its run exactly. Whether
+a run met the scenario's success criteria is :func:`uavmpc.metrics.check_success`.
 
 Numbering: the dataclasses hold 0-based agent and rotor indices (as the trajectory
 arrays); the TOML / dict schema, the summary and the printed table use the paper's
@@ -58,7 +59,7 @@ Documented choices
 ------------------
 * ``lam = 0.9``: see ``ControllerSettings``; ``safety_distance = 1.0 m``: see
   ``DEFAULT_SAFETY_DISTANCE``; the tolerances of the success criteria: see
-  ``ANGLE_TOL``.
+  ``uavmpc.metrics.ANGLE_TOL``.
 * Random starts: uniform in W at least ``margin`` = 1 m from its border and at least
   ``min_separation`` = 2 m apart (rejection sampling, ``numpy.random.default_rng(seed)``).
 * Ts, the horizon and the weights Q, R1, R2 are baked into the generated solver: a
@@ -75,14 +76,8 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.controllers import SETTING_RULES, ControllerSettings, Mode
+from uavmpc.controllers import SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace
-from uavmpc.simulation import (
-    CONVERGENCE_TOL,
-    Trajectory,
-    bound_excess,
-    distance_to_centers,
-)
 from uavmpc.solvers import load_library
 
 #: Minimum centre-to-centre distance between two agents [m]. A Qball-X4 spans about
@@ -398,74 +393,6 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(str(path), "(syntax)", f"not valid TOML: {err}") from None
     data.setdefault("name", path.stem)
     return data
-
-
-# --- success criteria -----------------------------------------------------------------------
-#: Tolerance on |phi|, |theta| <= pi/12 for the nonlinear plant, over the whole trajectory
-#: (RK4 sub-steps) [rad]. The QP bounds the tilt of the linear prediction at the samples (16)
-#: and in the middle of every interval (``MpcDesign.intersample``); between those points a
-#: constant torque can still take it about 0.02 rad further, and the nonlinear plant adds
-#: the Euler-rate coupling (eqs. 4-6) when an agent rolls and pitches at once. Measured
-#: excess with seed 5: 0.015 (deploy), 0.017 (outgoing), 0.015 (incoming); 0.03 rad is 11 %
-#: of the bound. (Without the intersample rows the tilt reached 0.38 rad between samples.)
-ANGLE_TOL = 0.03
-#: Tolerance on |vx|, |vy| <= 5 [m/s], over the whole trajectory; measured excess at most
-#: 0.019 (seed 5, outgoing).
-SPEED_TOL = 0.03
-#: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
-INPUT_TOL = 1e-9
-#: Largest final speed of a formation agent at a fixed point [m/s]. In the tail an agent
-#: closes a distance d to its center at about d per second, so this matches
-#: CONVERGENCE_TOL.
-FIXED_POINT_SPEED = 0.05
-
-
-def check_success(traj: Trajectory) -> list[str]:
-    """The success criteria of the run's scenario; returns what failed (empty: success).
-
-    * every agent that is not faulty ends in the formation (``DEPLOY``), within
-      ``CONVERGENCE_TOL`` of its Chebyshev center and slower than ``FIXED_POINT_SPEED``
-      (a fixed point of the deployment); an incoming agent must so have entered W;
-    * every faulty agent left W and reached its exit target area (``LEFT``);
-    * no two agents ever come closer than the safety distance;
-    * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
-      for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL`` and
-      ``|vx|, |vy|`` within ``5 + SPEED_TOL``.
-    """
-    sc = traj.scenario
-    failures = []
-    faulty = {f.agent for f in sc.faults}
-    mode = traj.mode[-1]
-    dist = distance_to_centers(traj)[-1]
-    speed = np.linalg.norm(traj.x[-1, :, 6:9], axis=-1)
-    for i in range(len(sc.agents)):
-        n = i + 1
-        if i in faulty:
-            if mode[i] != Mode.LEFT:
-                failures.append(f"faulty agent {n} did not leave W and reach its exit target")
-            continue
-        if mode[i] != Mode.DEPLOY:
-            failures.append(f"agent {n} is not in the formation at the end")
-            continue
-        if not dist[i] <= CONVERGENCE_TOL:
-            failures.append(
-                f"agent {n} ends {dist[i]:.3f} m from its Chebyshev center (> {CONVERGENCE_TOL} m)"
-            )
-        if not speed[i] <= FIXED_POINT_SPEED:
-            failures.append(f"agent {n} still moves at {speed[i]:.3f} m/s (> {FIXED_POINT_SPEED})")
-    d, t, (a, b) = traj.closest
-    if d <= sc.safety_distance:
-        failures.append(
-            f"agents {a + 1} and {b + 1} came {d:.3f} m apart at t = {t:g} s "
-            f"(safety distance {sc.safety_distance} m)"
-        )
-    excess = bound_excess(traj)
-    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL}
-    tolerances |= {"vx": SPEED_TOL, "vy": SPEED_TOL}
-    for name, tol in tolerances.items():
-        if excess[name] > tol:
-            failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
-    return failures
 
 
 # --- the TOML / dict schema ----------------------------------------------------------------

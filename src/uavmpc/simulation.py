@@ -27,7 +27,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,11 +44,10 @@ from uavmpc.controllers import (
     uses_cell,
 )
 from uavmpc.geometry import VoronoiCell, voronoi_cells
+from uavmpc.metrics import summarize
 from uavmpc.model import NU, NX, QuadrotorParams, dynamics, hover_state
+from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.solvers import MpcSolver, SolverLibrary, load_library, solve_chebyshev
-
-if TYPE_CHECKING:  # scenarios imports this module for its success criteria
-    from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 
 EVENT_KINDS = ("join", "fault", "mode", "enter_w", "exit_w", "qp_failure", "lp_failure")
 
@@ -228,8 +226,8 @@ class Trajectory:
         return self.input_bound * self.u_bar / self.params.hover_input()
 
     def save(self, run_dir: str | Path, failures: list[str] | None = None) -> tuple[Path, Path]:
-        """Write ``trajectory.npz`` and ``summary.json`` (:func:`summarize`, plus the failed
-        success criteria if given) into ``run_dir`` (created)."""
+        """Write ``trajectory.npz`` and ``summary.json`` (:func:`uavmpc.metrics.summarize`,
+        plus the failed success criteria if given) into ``run_dir`` (created)."""
         run_dir = Path(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
         npz = run_dir / "trajectory.npz"
@@ -510,148 +508,6 @@ def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:
     """Number of samples a run of ``scenario`` records (for a progress bar)."""
     Ts = (library or load_library()).design.params.Ts
     return int(np.ceil(scenario.duration / Ts - 1e-9)) + 1
-
-
-# --- the numbers of the summary ----------------------------------------------------------
-#: An agent of the formation is converged within this distance of its Chebyshev center [m].
-CONVERGENCE_TOL = 0.05
-BOUND_NAMES = ("phi", "theta", "psi", "vx", "vy", "vz")
-
-
-def distance_to_centers(traj: Trajectory) -> np.ndarray:
-    """(T, N) distance of each agent in ``DEPLOY`` to its Chebyshev center, else NaN."""
-    d = np.linalg.norm(traj.x[..., :2] - traj.cell_center, axis=-1)
-    return np.where(traj.mode == Mode.DEPLOY, d, np.nan)
-
-
-def convergence_time(traj: Trajectory, tol: float = CONVERGENCE_TOL) -> float:
-    """First sample from which the final formation (the agents in ``DEPLOY`` at the end) is
-    the formation and every member is within ``tol`` of its Chebyshev center; NaN if never."""
-    deploy = traj.mode == Mode.DEPLOY
-    same = np.all(deploy == deploy[-1], axis=1) & np.all(traj.mode[-1:] != Mode.AVOID, axis=1)
-    near = np.all(~deploy | (distance_to_centers(traj) <= tol), axis=1)
-    ok = same & near & deploy.any(axis=1)
-    if not ok[-1]:
-        return float("nan")
-    bad = np.flatnonzero(~ok)
-    return float(traj.t[bad[-1] + 1] if bad.size else traj.t[0])
-
-
-def bound_excess(traj: Trajectory) -> dict[str, float]:
-    """Largest amount by which the nonlinear trajectories exceed each bound (<= 0: held),
-    over the RK4 sub-steps, so between the samples too."""
-    excess = {
-        n: _nanmax(traj.peak[:, k]) - b
-        for n, k, b in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), traj.state_bounds, strict=True)
-    }
-    excess["u_tilde"] = float(np.nanmax(np.abs(traj.u_tilde) - traj.u_limit))
-    return excess
-
-
-def outside_w(traj: Trajectory) -> float:
-    """Largest distance outside W of an agent constrained to W (``DEPLOY``, ``AVOID``) [m]."""
-    W = traj.scenario.workspace
-    gap = np.max(traj.x[..., :2] @ W.H.T - W.theta, axis=-1)
-    constrained = (traj.mode == Mode.DEPLOY) | (traj.mode == Mode.AVOID)
-    return float(np.max(np.where(constrained, gap, -np.inf), initial=0.0))
-
-
-def _nanmax(values: np.ndarray) -> float:
-    """Largest non-NaN value; NaN if there is none."""
-    finite = values[~np.isnan(values)]
-    return float(finite.max()) if finite.size else float("nan")
-
-
-def _percentiles(seconds: np.ndarray) -> dict[str, float]:
-    if seconds.size == 0:
-        return {"count": 0, "median_us": float("nan"), "p99_us": float("nan")}
-    us = 1e6 * seconds
-    return {
-        "count": int(us.size),
-        "median_us": float(np.median(us)),
-        "p99_us": float(np.percentile(us, 99)),
-        "max_us": float(us.max()),
-    }
-
-
-def _agent_summary(traj: Trajectory, i: int, dist: np.ndarray) -> dict:
-    events = [e for e in traj.events if e.agent == i]
-
-    def first(kind: str) -> float | None:
-        return next((e.time for e in events if e.kind == kind), None)
-
-    present = np.flatnonzero(traj.active[:, i])
-    final = int(traj.mode[-1, i])
-    return {
-        "agent": i + 1,
-        "join_time": float(traj.t[present[0]]) if present.size else None,
-        "final_mode": MODE_NAMES[final] if final >= 0 else None,
-        "final_distance_to_center": float(dist[-1, i]),
-        "mode_changes": [[e.time, e.detail] for e in events if e.kind == "mode"],
-        "entered_w": first("enter_w"),
-        "exited_w": first("exit_w"),
-        "qp_failures": int(traj.qp_failures[i]),
-        "slack_activations": dict(zip(SLACK_NAMES, traj.slack_counts[i].tolist(), strict=True)),
-    }
-
-
-def summarize(traj: Trajectory) -> dict:
-    """The numbers of the run: per agent, swarm-wide, timings, events and the scenario."""
-    dist = distance_to_centers(traj)
-    d_min, t_min, pair = traj.closest
-    x = traj.x
-    final = traj.mode[-1] == Mode.DEPLOY
-    abs_state = {
-        n: float(np.nanmax(np.abs(x[..., k])))
-        for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
-    }
-    return {
-        "agents": [_agent_summary(traj, i, dist) for i in range(x.shape[1])],
-        "swarm": {
-            "n_final_formation": int(final.sum()),
-            "convergence_time": convergence_time(traj),
-            "final_max_distance_to_center": _nanmax(dist[-1]),
-            "final_max_speed": _nanmax(np.linalg.norm(x[-1, final, 6:9], axis=-1)),
-            "min_pairwise_distance": {
-                "distance": d_min,
-                "time": t_min,
-                "agents": [pair[0] + 1, pair[1] + 1],
-            },
-            "max_abs_u_tilde": float(np.nanmax(np.abs(traj.u_tilde))),
-            "max_abs": abs_state,
-            "max_abs_between_samples": {
-                n: _nanmax(traj.peak[:, k])
-                for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
-            },
-            "max_speed": float(np.nanmax(np.linalg.norm(x[..., 6:9], axis=-1))),
-            "bound_excess": bound_excess(traj),
-            "max_outside_w": outside_w(traj),
-            "qp_failures": int(traj.qp_failures.sum()),
-            "fallbacks": dict(
-                zip(
-                    (f.name.lower() for f in Fallback),
-                    traj.fallbacks.sum(axis=0).tolist(),
-                    strict=True,
-                )
-            ),
-            "slack_activations": dict(
-                zip(SLACK_NAMES, traj.slack_counts.sum(axis=0).tolist(), strict=True)
-            ),
-            "lp_failures": traj.lp_failures,
-        },
-        "timings": {
-            "qp": _percentiles(traj.qp_times),
-            "lp": _percentiles(traj.lp_times),
-            "wall_time_s": traj.wall_time,
-            "simulated_s": float(traj.t[-1]),
-            "real_time_factor": float(traj.t[-1] / traj.wall_time) if traj.wall_time > 0 else None,
-            "phases_s": traj.phase_times,
-        },
-        "events": [e.to_dict() for e in traj.events],
-        "scenario": traj.scenario.to_dict(),
-        "numbering": "agents and rotors are numbered from 1, as in the paper; the arrays of "
-        "trajectory.npz are indexed from 0",
-    }
 
 
 def _json_safe(value):

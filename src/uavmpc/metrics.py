@@ -1,0 +1,237 @@
+"""What a run measured, and whether it met its scenario's success criteria.
+
+Both read a :class:`~uavmpc.simulation.Trajectory` and nothing else:
+
+* the measurements: the distance of each agent to its Chebyshev center, the convergence
+  time, the excess over the bounds, the distance outside W, and :func:`summarize`, their
+  collection (``summary.json``, written by :meth:`~uavmpc.simulation.Trajectory.save`, and
+  the table of ``uavmpc-sim``);
+* the success criteria: :func:`check_success` and its tolerances (the exit code of
+  ``uavmpc-sim``).
+
+Arrays are indexed from 0, as the trajectory's; the summary and the failure messages number
+agents from 1, as the paper.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from uavmpc.controllers import MODE_NAMES, SLACK_NAMES, Fallback, Mode
+
+if TYPE_CHECKING:  # annotations only: simulation imports this module to save a run
+    from uavmpc.simulation import Trajectory
+
+# --- the numbers of the summary ----------------------------------------------------------
+#: An agent of the formation is converged within this distance of its Chebyshev center [m].
+CONVERGENCE_TOL = 0.05
+BOUND_NAMES = ("phi", "theta", "psi", "vx", "vy", "vz")
+
+
+def distance_to_centers(traj: Trajectory) -> np.ndarray:
+    """(T, N) distance of each agent in ``DEPLOY`` to its Chebyshev center, else NaN."""
+    d = np.linalg.norm(traj.x[..., :2] - traj.cell_center, axis=-1)
+    return np.where(traj.mode == Mode.DEPLOY, d, np.nan)
+
+
+def convergence_time(traj: Trajectory, tol: float = CONVERGENCE_TOL) -> float:
+    """First sample from which the final formation (the agents in ``DEPLOY`` at the end) is
+    the formation and every member is within ``tol`` of its Chebyshev center; NaN if never."""
+    deploy = traj.mode == Mode.DEPLOY
+    same = np.all(deploy == deploy[-1], axis=1) & np.all(traj.mode[-1:] != Mode.AVOID, axis=1)
+    near = np.all(~deploy | (distance_to_centers(traj) <= tol), axis=1)
+    ok = same & near & deploy.any(axis=1)
+    if not ok[-1]:
+        return float("nan")
+    bad = np.flatnonzero(~ok)
+    return float(traj.t[bad[-1] + 1] if bad.size else traj.t[0])
+
+
+def bound_excess(traj: Trajectory) -> dict[str, float]:
+    """Largest amount by which the nonlinear trajectories exceed each bound (<= 0: held),
+    over the RK4 sub-steps, so between the samples too."""
+    excess = {
+        n: _nanmax(traj.peak[:, k]) - b
+        for n, k, b in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), traj.state_bounds, strict=True)
+    }
+    excess["u_tilde"] = float(np.nanmax(np.abs(traj.u_tilde) - traj.u_limit))
+    return excess
+
+
+def outside_w(traj: Trajectory) -> float:
+    """Largest distance outside W of an agent constrained to W (``DEPLOY``, ``AVOID``) [m]."""
+    W = traj.scenario.workspace
+    gap = np.max(traj.x[..., :2] @ W.H.T - W.theta, axis=-1)
+    constrained = (traj.mode == Mode.DEPLOY) | (traj.mode == Mode.AVOID)
+    return float(np.max(np.where(constrained, gap, -np.inf), initial=0.0))
+
+
+def _nanmax(values: np.ndarray) -> float:
+    """Largest non-NaN value; NaN if there is none."""
+    finite = values[~np.isnan(values)]
+    return float(finite.max()) if finite.size else float("nan")
+
+
+def _percentiles(seconds: np.ndarray) -> dict[str, float]:
+    """Count, median, 99th percentile and largest of solve times, in microseconds."""
+    if seconds.size == 0:
+        return {"count": 0, "median_us": float("nan"), "p99_us": float("nan")}
+    us = 1e6 * seconds
+    return {
+        "count": int(us.size),
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "max_us": float(us.max()),
+    }
+
+
+def _agent_summary(traj: Trajectory, i: int, dist: np.ndarray) -> dict:
+    """The per-agent part of :func:`summarize` for agent ``i`` (0-based); ``dist`` is
+    :func:`distance_to_centers`."""
+    events = [e for e in traj.events if e.agent == i]
+
+    def first(kind: str) -> float | None:
+        return next((e.time for e in events if e.kind == kind), None)
+
+    present = np.flatnonzero(traj.active[:, i])
+    final = int(traj.mode[-1, i])
+    return {
+        "agent": i + 1,
+        "join_time": float(traj.t[present[0]]) if present.size else None,
+        "final_mode": MODE_NAMES[final] if final >= 0 else None,
+        "final_distance_to_center": float(dist[-1, i]),
+        "mode_changes": [[e.time, e.detail] for e in events if e.kind == "mode"],
+        "entered_w": first("enter_w"),
+        "exited_w": first("exit_w"),
+        "qp_failures": int(traj.qp_failures[i]),
+        "slack_activations": dict(zip(SLACK_NAMES, traj.slack_counts[i].tolist(), strict=True)),
+    }
+
+
+def summarize(traj: Trajectory) -> dict:
+    """The numbers of the run: per agent, swarm-wide, timings, events and the scenario."""
+    dist = distance_to_centers(traj)
+    d_min, t_min, pair = traj.closest
+    x = traj.x
+    final = traj.mode[-1] == Mode.DEPLOY
+    abs_state = {
+        n: float(np.nanmax(np.abs(x[..., k])))
+        for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
+    }
+    return {
+        "agents": [_agent_summary(traj, i, dist) for i in range(x.shape[1])],
+        "swarm": {
+            "n_final_formation": int(final.sum()),
+            "convergence_time": convergence_time(traj),
+            "final_max_distance_to_center": _nanmax(dist[-1]),
+            "final_max_speed": _nanmax(np.linalg.norm(x[-1, final, 6:9], axis=-1)),
+            "min_pairwise_distance": {
+                "distance": d_min,
+                "time": t_min,
+                "agents": [pair[0] + 1, pair[1] + 1],
+            },
+            "max_abs_u_tilde": float(np.nanmax(np.abs(traj.u_tilde))),
+            "max_abs": abs_state,
+            "max_abs_between_samples": {
+                n: _nanmax(traj.peak[:, k])
+                for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
+            },
+            "max_speed": float(np.nanmax(np.linalg.norm(x[..., 6:9], axis=-1))),
+            "bound_excess": bound_excess(traj),
+            "max_outside_w": outside_w(traj),
+            "qp_failures": int(traj.qp_failures.sum()),
+            "fallbacks": dict(
+                zip(
+                    (f.name.lower() for f in Fallback),
+                    traj.fallbacks.sum(axis=0).tolist(),
+                    strict=True,
+                )
+            ),
+            "slack_activations": dict(
+                zip(SLACK_NAMES, traj.slack_counts.sum(axis=0).tolist(), strict=True)
+            ),
+            "lp_failures": traj.lp_failures,
+        },
+        "timings": {
+            "qp": _percentiles(traj.qp_times),
+            "lp": _percentiles(traj.lp_times),
+            "wall_time_s": traj.wall_time,
+            "simulated_s": float(traj.t[-1]),
+            "real_time_factor": float(traj.t[-1] / traj.wall_time) if traj.wall_time > 0 else None,
+            "phases_s": traj.phase_times,
+        },
+        "events": [e.to_dict() for e in traj.events],
+        "scenario": traj.scenario.to_dict(),
+        "numbering": "agents and rotors are numbered from 1, as in the paper; the arrays of "
+        "trajectory.npz are indexed from 0",
+    }
+
+
+# --- success criteria -----------------------------------------------------------------------
+#: Tolerance on |phi|, |theta| <= pi/12 for the nonlinear plant, over the whole trajectory
+#: (RK4 sub-steps) [rad]. The QP bounds the tilt of the linear prediction at the samples (16)
+#: and in the middle of every interval (``MpcDesign.intersample``); between those points a
+#: constant torque can still take it about 0.02 rad further, and the nonlinear plant adds
+#: the Euler-rate coupling (eqs. 4-6) when an agent rolls and pitches at once. Measured
+#: excess with seed 5: 0.015 (deploy), 0.017 (outgoing), 0.015 (incoming); 0.03 rad is 11 %
+#: of the bound. (Without the intersample rows the tilt reached 0.38 rad between samples.)
+ANGLE_TOL = 0.03
+#: Tolerance on |vx|, |vy| <= 5 [m/s], over the whole trajectory; measured excess at most
+#: 0.019 (seed 5, outgoing).
+SPEED_TOL = 0.03
+#: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
+INPUT_TOL = 1e-9
+#: Largest final speed of a formation agent at a fixed point [m/s]. In the tail an agent
+#: closes a distance d to its center at about d per second, so this matches
+#: CONVERGENCE_TOL.
+FIXED_POINT_SPEED = 0.05
+
+
+def check_success(traj: Trajectory) -> list[str]:
+    """The success criteria of the run's scenario; returns what failed (empty: success).
+
+    * every agent that is not faulty ends in the formation (``DEPLOY``), within
+      ``CONVERGENCE_TOL`` of its Chebyshev center and slower than ``FIXED_POINT_SPEED``
+      (a fixed point of the deployment); an incoming agent must so have entered W;
+    * every faulty agent left W and reached its exit target area (``LEFT``);
+    * no two agents ever come closer than the safety distance;
+    * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
+      for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL`` and
+      ``|vx|, |vy|`` within ``5 + SPEED_TOL``.
+    """
+    sc = traj.scenario
+    failures = []
+    faulty = {f.agent for f in sc.faults}
+    mode = traj.mode[-1]
+    dist = distance_to_centers(traj)[-1]
+    speed = np.linalg.norm(traj.x[-1, :, 6:9], axis=-1)
+    for i in range(len(sc.agents)):
+        n = i + 1
+        if i in faulty:
+            if mode[i] != Mode.LEFT:
+                failures.append(f"faulty agent {n} did not leave W and reach its exit target")
+            continue
+        if mode[i] != Mode.DEPLOY:
+            failures.append(f"agent {n} is not in the formation at the end")
+            continue
+        if not dist[i] <= CONVERGENCE_TOL:
+            failures.append(
+                f"agent {n} ends {dist[i]:.3f} m from its Chebyshev center (> {CONVERGENCE_TOL} m)"
+            )
+        if not speed[i] <= FIXED_POINT_SPEED:
+            failures.append(f"agent {n} still moves at {speed[i]:.3f} m/s (> {FIXED_POINT_SPEED})")
+    d, t, (a, b) = traj.closest
+    if d <= sc.safety_distance:
+        failures.append(
+            f"agents {a + 1} and {b + 1} came {d:.3f} m apart at t = {t:g} s "
+            f"(safety distance {sc.safety_distance} m)"
+        )
+    excess = bound_excess(traj)
+    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL}
+    tolerances |= {"vx": SPEED_TOL, "vy": SPEED_TOL}
+    for name, tol in tolerances.items():
+        if excess[name] > tol:
+            failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
+    return failures
