@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from uavmpc import cli
+from uavmpc.metrics import check_success
 from uavmpc.scenarios import (
     BUILTINS,
     DEFAULT_SEED,
@@ -19,6 +20,7 @@ from uavmpc.scenarios import (
     load_scenario,
     random_positions,
 )
+from uavmpc.simulation import simulate
 
 SQUARE = "[[-10, -10], [10, -10], [10, 10], [-10, 10]]"
 NONAGON = np.round(12 * np.exp(2j * np.pi * np.arange(9) / 9), 6)
@@ -248,3 +250,11 @@ def test_cli_default_out_dir_is_fresh(tmp_path, monkeypatch) -> None:
         cli.main(["--scenario", "deploy", "--duration", "0.4", "--quiet"])
     runs = sorted(p.name for p in tmp_path.iterdir())
     assert len(runs) == 2 and all(r.startswith("uavmpc-run-deploy-") for r in runs)
+
+
+def test_example_scenario_file_runs_and_meets_its_criteria() -> None:
+    """examples/scenario.toml, the README's user-scenario example, stays valid and sound."""
+    path = Path(__file__).resolve().parent.parent / "examples" / "scenario.toml"
+    traj = simulate(Scenario.from_toml(path))
+    assert check_success(traj) == []
+    assert {e.kind for e in traj.events} >= {"join", "fault", "enter_w", "exit_w"}
