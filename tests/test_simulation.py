@@ -16,8 +16,9 @@ from uavmpc.controllers import AgentController, ControllerSettings, Fallback, Mo
 from uavmpc.geometry import Workspace
 from uavmpc.metrics import ANGLE_TOL, CONVERGENCE_TOL, FIXED_POINT_SPEED, SPEED_TOL, check_success
 from uavmpc.model import QuadrotorParams, dynamics, hover_state
+from uavmpc.plant import Plant
 from uavmpc.scenarios import AgentSpec, Scenario, builtin
-from uavmpc.simulation import SimulationError, rk4, simulate
+from uavmpc.simulation import SimulationError, simulate
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 
 PI12 = np.pi / 12
@@ -171,9 +172,17 @@ def _held_flight(x0, u, step) -> np.ndarray:
     return x
 
 
-def test_rk4_matches_solve_ivp_on_a_short_flight() -> None:
-    """2 s of a healthy and a faulty agent under held, changing inputs (zero-order hold)."""
+def test_generated_rk4_matches_solve_ivp_on_a_short_flight() -> None:
+    """2 s of a healthy and a faulty agent under held, changing inputs (zero-order hold):
+    the generated C plant against scipy on ``model.dynamics``, the numpy formula."""
     p = QuadrotorParams()
+    plant = Plant()
+
+    def rk4(x, u_k, n):
+        for _ in range(n):
+            x = plant.rk4_step(x, u_k, eta, p.Ts / n)
+        return x
+
     x0 = np.stack([hover_state([1.0, -2.0], p), hover_state([0.0, 3.0], p)])
     x0[1, 3:12] = [0.05, -0.1, 0.005, 1.0, -0.5, 0.05, 0.3, -0.2, 0.01]
     eta = np.array([[1.0, 1, 1, 1], [0.6, 1, 1, 1]])
@@ -200,7 +209,7 @@ def test_rk4_matches_solve_ivp_on_a_short_flight() -> None:
     ref = _held_flight(x0, u, exact)
     assert np.abs(ref - x0).max() > 0.5  # it did fly
     err = {
-        n: np.abs(_held_flight(x0, u, lambda x, u_k, n=n: rk4(x, u_k, eta, p, p.Ts, n)) - ref).max()
+        n: np.abs(_held_flight(x0, u, lambda x, u_k, n=n: rk4(x, u_k, n)) - ref).max()
         for n in (10, 20)
     }
     assert err[10] < 1e-7

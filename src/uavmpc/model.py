@@ -128,23 +128,35 @@ def dynamics(
     """
     eta = 1.0 if effectiveness is None else effectiveness
     wrench = (eta * u) @ mixer(p).T
-    ft, tx, ty, tz = np.moveaxis(wrench, -1, 0)
-    phi, theta, psi = x[..., 3], x[..., 4], x[..., 5]
-    wx, wy, wz = x[..., 9], x[..., 10], x[..., 11]
-    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    spsi, cpsi = np.sin(psi), np.cos(psi)
-    dx = np.empty(np.broadcast_shapes(x.shape, wrench.shape[:-1] + (NX,)))
-    dx[..., 0:3] = x[..., 6:9]
-    dx[..., 3] = wx + (wy * sphi + wz * cphi) * sth / cth
-    dx[..., 4] = wy * cphi - wz * sphi
-    dx[..., 5] = (wy * sphi + wz * cphi) / cth
-    dx[..., 6] = ft * (cphi * sth * cpsi + sphi * spsi) / p.m
-    dx[..., 7] = ft * (cphi * sth * spsi - sphi * cpsi) / p.m
-    dx[..., 8] = ft * cphi * cth / p.m - p.g
-    dx[..., 9] = ((p.Iy - p.Iz) * wy * wz + tx) / p.Ix
-    dx[..., 10] = ((p.Iz - p.Ix) * wx * wz + ty) / p.Iy
-    dx[..., 11] = ((p.Ix - p.Iy) * wx * wy + tz) / p.Iz
-    return dx
+    shape = np.broadcast_shapes(x.shape[:-1], wrench.shape[:-1])
+    x = np.moveaxis(np.broadcast_to(x, shape + (NX,)), -1, 0)
+    wrench = np.moveaxis(np.broadcast_to(wrench, shape + (NU,)), -1, 0)
+    return np.stack(state_rates(x, wrench, p, np.sin, np.cos), axis=-1)
+
+
+def state_rates(x, wrench, p: QuadrotorParams, sin, cos) -> list:
+    """Eqs. (3)-(12) for the 12 state components ``x`` and the wrench (Ft, tau_x, tau_y,
+    tau_z), with the given ``sin`` and ``cos``: numpy arrays here, CasADi symbols in the
+    generated plant, so both use this one formula."""
+    phi, theta, psi = x[3], x[4], x[5]
+    wx, wy, wz = x[9], x[10], x[11]
+    ft, tx, ty, tz = wrench[0], wrench[1], wrench[2], wrench[3]
+    sphi, cphi, sth, cth = sin(phi), cos(phi), sin(theta), cos(theta)
+    spsi, cpsi = sin(psi), cos(psi)
+    return [
+        x[6],
+        x[7],
+        x[8],
+        wx + (wy * sphi + wz * cphi) * sth / cth,
+        wy * cphi - wz * sphi,
+        (wy * sphi + wz * cphi) / cth,
+        ft * (cphi * sth * cpsi + sphi * spsi) / p.m,
+        ft * (cphi * sth * spsi - sphi * cpsi) / p.m,
+        ft * cphi * cth / p.m - p.g,
+        ((p.Iy - p.Iz) * wy * wz + tx) / p.Ix,
+        ((p.Iz - p.Ix) * wx * wz + ty) / p.Iy,
+        ((p.Ix - p.Iy) * wx * wy + tz) / p.Iz,
+    ]
 
 
 def linearize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:

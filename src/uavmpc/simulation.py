@@ -1,9 +1,9 @@
 """The swarm simulator of Section V.
 
-The plant is the nonlinear model of eqs. (3)-(14) (``uavmpc.model.dynamics``), integrated
-with fixed-step RK4, ``substeps`` steps per sampling period ``Ts``, for all present agents
-at once (one ``dynamics`` call per RK stage). The inputs are held over ``Ts`` (zero-order
-hold). At every sample ``t_k = k Ts``, in this order:
+The plant is the nonlinear model of eqs. (3)-(14), integrated with fixed-step RK4,
+``substeps`` steps per sampling period ``Ts``, for all present agents at once in generated
+C (``uavmpc.plant.Plant``, built from the formula of ``uavmpc.model.dynamics``). The
+inputs are held over ``Ts`` (zero-order hold). At every sample ``t_k = k Ts``, in this order:
 
 1. scheduled events: agents join (present from then on), rotor faults hit the plant and
    the faulty agent's controller at once (perfect diagnosis, as in the paper); an event
@@ -45,7 +45,8 @@ from uavmpc.controllers import (
 )
 from uavmpc.geometry import VoronoiCell, voronoi_cells
 from uavmpc.metrics import summarize
-from uavmpc.model import NU, NX, QuadrotorParams, dynamics, hover_state
+from uavmpc.model import NU, NX, QuadrotorParams, hover_state
+from uavmpc.plant import Plant
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.solvers import MpcSolver, SolverLibrary, load_library, solve_chebyshev
 
@@ -96,47 +97,6 @@ def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
     d = np.linalg.norm(positions[i] - positions[j], axis=-1)
     m = int(np.argmin(d))
     return float(d[m]), int(i[m]), int(j[m])
-
-
-def rk4(
-    x: np.ndarray,
-    u: np.ndarray,
-    effectiveness: np.ndarray,
-    params: QuadrotorParams,
-    duration: float,
-    substeps: int,
-) -> np.ndarray:
-    """Integrate eqs. (3)-(14) over ``duration`` with ``substeps`` fixed RK4 steps.
-
-    Parameters
-    ----------
-    x : (n, 12) array
-        Absolute states at the start.
-    u : (n, 4) array
-        Absolute rotor inputs, held constant (zero-order hold).
-    effectiveness : (n, 4) array
-        Rotor effectiveness of each agent's plant.
-    params : QuadrotorParams
-    duration : float
-    substeps : int
-
-    Returns
-    -------
-    (n, 12) array
-        States at the end.
-    """
-    h = duration / substeps
-
-    def f(s: np.ndarray) -> np.ndarray:
-        return dynamics(s, u, params, effectiveness)
-
-    for _ in range(substeps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
 
 
 @dataclass(frozen=True)
@@ -260,6 +220,7 @@ class _Run:
         self.scenario = sc = scenario
         self.library = library
         self.params = p = library.design.params
+        self.plant = Plant(library)
         self.W = sc.workspace
         self.settings = sc.controller_settings
         n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
@@ -423,7 +384,7 @@ class _Run:
         h = self.params.Ts / self.scenario.substeps
         peak = self.peak[present]
         for s in range(self.scenario.substeps):
-            x = rk4(x, u, eta, self.params, h, 1)
+            x = self.plant.rk4_step(x, u, eta, h)
             self.watch(self.t[k] + (s + 1) * h, present, x[:, :2])
             peak = np.fmax(peak, np.abs(x))
         self.x[present], self.peak[present] = x, peak

@@ -116,6 +116,8 @@ class SolverLibrary:
             _int_p,
         ]
         lib.uavmpc_chebyshev_center.restype = ctypes.c_int
+        lib.uavmpc_plant_rk4_batch.argtypes = [_dbl_p] * 3 + [ctypes.c_double, ctypes.c_int, _dbl_p]
+        lib.uavmpc_plant_rk4_batch.restype = ctypes.c_int
 
     def check_model(self, params: _Params) -> None:
         """Refuse a library generated for other quadrotor parameters than ``params``."""

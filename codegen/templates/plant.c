@@ -1,0 +1,28 @@
+/* uavmpc: one RK4 step of the nonlinear plant for many agents; see plant.h. */
+#include "plant.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "uavmpc_plant.h"
+
+int uavmpc_plant_rk4_batch(const double *x, const double *u, const double *eta, double h, int n,
+                           double *x_out) {
+    const double *arg[UAVMPC_PLANT_SZ_ARG];
+    double *res[UAVMPC_PLANT_SZ_RES];
+    UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
+    double w[UAVMPC_PLANT_SZ_W];
+    double next[UAVMPC_NX];
+    int bad = 0;
+    for (int i = 0; i < n; ++i) {
+        arg[0] = x + i * UAVMPC_NX;
+        arg[1] = u + i * UAVMPC_NU;
+        arg[2] = eta + i * UAVMPC_NU;
+        arg[3] = &h;
+        res[0] = next;
+        uavmpc_plant_rk4(arg, res, iw, w, 0);
+        for (int k = 0; k < UAVMPC_NX; ++k) bad |= !isfinite(next[k]);
+        memcpy(x_out + i * UAVMPC_NX, next, sizeof(next));
+    }
+    return bad;
+}
