@@ -229,6 +229,12 @@ static void ldl_solve(const uavmpc_qp_work *work, const double *rhs, double *x) 
     }
 }
 
+/* A row with lo == hi (a slack fixed at 0 in hard mode) is an equality: its multiplier
+ * may take either sign, so it never blocks a dual step and never leaves W. */
+static int is_equality(const uavmpc_qp_work *work, int row) {
+    return work->lo[row] == work->hi[row];
+}
+
 static double active_bound(const uavmpc_qp_work *work, int row, int side) {
     return side > 0 ? work->dhi[row] : work->dlo[row];
 }
@@ -284,7 +290,7 @@ static int ratio_test(const uavmpc_qp_work *work, double *t_out) {
     double t_min = 1.0;
     for (int k = 0; k < work->nw; ++k) {
         double s = work->ws_side[k], target = s * work->lam_star[k];
-        if (target >= -work->settings.dual_tol) continue;
+        if (target >= -work->settings.dual_tol || is_equality(work, work->ws_row[k])) continue;
         double now = s * work->lam[k];
         double t = now / (now - target);
         if (t < t_min) {
@@ -317,7 +323,7 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
         double t_min = INFINITY;
         for (int k = 0; k < n; ++k) {
             double sd = work->ws_side[k] * dir[k];
-            if (sd >= -work->settings.dual_tol) continue;
+            if (sd >= -work->settings.dual_tol || is_equality(work, work->ws_row[k])) continue;
             double tk = -(work->ws_side[k] * work->lam[k]) / sd;
             if (tk < t_min) {
                 t_min = tk;
