@@ -40,6 +40,7 @@ void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
     work->settings.max_iter = 200;
     work->settings.primal_tol = 1e-9;
+    work->settings.feasibility_check_tol = 1e-6;
     work->settings.dual_tol = 1e-12;
     work->settings.zero_tol = 1e-11;
     work->settings.hot_start = 1;
@@ -281,6 +282,42 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
     return best;
 }
 
+/* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
+ * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
+static int working_set_holds(const uavmpc_qp_work *work) {
+    double tol = work->settings.feasibility_check_tol;
+    for (int k = 0; k < work->nw; ++k) {
+        int i = work->ws_row[k];
+        double v = row_value(work, i, work->dy);
+        if (v - work->dhi[i] > tol || work->dlo[i] - v > tol) return 0;
+    }
+    return 1;
+}
+
+/* Multipliers that run off along a dual ray, M_W' lam ~ 0 with b_W' lam < 0 (a Farkas
+ * certificate), prove the constraints infeasible; rounding can otherwise hide the
+ * unbounded dual step and make the iterations cycle. Checked once |lam| is huge. */
+static int dual_ray(const uavmpc_qp_work *work) {
+    int n = work->nw;
+    double lmax = 0.0, bmax = 0.0, mmax = 0.0, blam = 0.0, rmax = 0.0;
+    for (int k = 0; k < n; ++k) lmax = fmax(lmax, fabs(work->lam[k]));
+    if (lmax < 1e10) return 0;
+    for (int k = 0; k < n; ++k) {
+        double b = active_bound(work, work->ws_row[k], work->ws_side[k]);
+        bmax = fmax(bmax, fabs(b));
+        blam += b * work->lam[k];
+    }
+    for (int j = 0; j < NZ; ++j) {
+        double r = 0.0;
+        for (int k = 0; k < n; ++k) {
+            r += work->lam[k] * work->Mw[k * NZ + j];
+            mmax = fmax(mmax, fabs(work->Mw[k * NZ + j]));
+        }
+        rmax = fmax(rmax, fabs(r));
+    }
+    return rmax <= 1e-8 * lmax * mmax && blam < -1e-8 * lmax * bmax;
+}
+
 /* ---- the dual iterations --------------------------------------------------------------- */
 
 /* Step t in [0, 1) from lam towards lam* at which the first wrong-signed multiplier of
@@ -376,11 +413,12 @@ static int iterate(uavmpc_qp_work *work, int *iterations) {
     double *b = work->tmp;
     for (int it = 0; it < work->settings.max_iter; ++it) {
         int n = work->nw;
+        *iterations = it;
+        if (dual_ray(work)) return UAVMPC_QP_INFEASIBLE;
         for (int k = 0; k < n; ++k) b[k] = -active_bound(work, work->ws_row[k], work->ws_side[k]);
         ldl_solve(work, b, work->lam_star);
         double t;
         int block = ratio_test(work, &t);
-        *iterations = it;
         if (block >= 0) {
             for (int k = 0; k < n; ++k) work->lam[k] += t * (work->lam_star[k] - work->lam[k]);
             ws_remove(work, block);
@@ -389,7 +427,7 @@ static int iterate(uavmpc_qp_work *work, int *iterations) {
         memcpy(work->lam, work->lam_star, n * sizeof(double));
         primal_point(work);
         int side = 0, row = most_violated(work, &side);
-        if (row < 0) return UAVMPC_QP_OPTIMAL;
+        if (row < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
         form_row(work, row, work->mnew);
         int status = add_row(work, row, side);
         if (status != UAVMPC_QP_OPTIMAL) return status;

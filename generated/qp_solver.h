@@ -28,7 +28,7 @@ extern "C" {
 #define UAVMPC_QP_INFEASIBLE 1 /* the (hard) constraints admit no solution */
 #define UAVMPC_QP_MAX_ITER 2   /* iteration limit reached */
 #define UAVMPC_QP_INVALID 3    /* NaN in the parameters, or a row with lo > hi */
-#define UAVMPC_QP_NUMERICAL 4  /* numerical breakdown */
+#define UAVMPC_QP_NUMERICAL 4  /* numerical breakdown: the final point fails its own check */
 
 typedef struct {
     int status;
@@ -40,6 +40,7 @@ typedef struct {
 typedef struct {
     int max_iter;
     double primal_tol;  /* allowed row violation, in the rows' units */
+    double feasibility_check_tol; /* allowed violation of a working-set row at the end */
     double dual_tol;    /* allowed wrong-sign multiplier */
     double zero_tol;    /* relative pivot below which a row counts as dependent */
     int hot_start;      /* 1: start from the previous working set, 0: cold */
