@@ -392,6 +392,7 @@ def test_from_vertices_drops_points_on_edges() -> None:
         (_regular(5, 1.0, 0.0)[[0, 2, 4, 1, 3]], "convex polygon.*self-intersects"),
         ([[0, 0], [1, 1], [0, 0]], "at least 3 distinct vertices, got 2"),
         ([[0, 0], [1, 1], [3, 3]], "collinear"),
+        ([[0, 0], [10, 0], [0, 10], [10, 10]], "bow tie"),
         ([[0, 0], [1, np.nan], [0, 1]], "finite"),
         ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], r"shape \(\.\.\., 2\)"),
     ],

@@ -200,7 +200,10 @@ class Workspace:
             raise ValueError(f"{what}: W needs at least 3 distinct vertices, got {len(V)}")
         area = _signed_area(V)
         if abs(area) <= tol * _diameter(V):
-            raise ValueError(f"{what}: the vertices are collinear; W must have a positive area")
+            raise ValueError(
+                f"{what}: the polygon has zero area (collinear vertices, or a self-"
+                "intersecting order such as a bow tie); W must be a convex polygon of positive area"
+            )
         if area < 0:
             V = V[::-1]
         V = V[np.abs(_turn_angles(V)) > EDGE_TOL]
