@@ -37,7 +37,7 @@ void uavmpc_qp_reset(uavmpc_qp_work *work) {
 
 void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
-    work->settings.max_iter = 200;
+    work->settings.max_iter = 1000; /* aggressive soft instances need up to ~250 */
     work->settings.primal_tol = 1e-9;
     work->settings.feasibility_check_tol = 1e-6;
     work->settings.dual_tol = 1e-12;
