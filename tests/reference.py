@@ -59,18 +59,20 @@ def max_violation(data: QpData, x: np.ndarray) -> float:
 def assert_matches(
     data: QpData, z: np.ndarray, ref: np.ndarray, what: str, atol: float = 1e-5
 ) -> bool:
-    """``z`` solves ``data`` if it is within ``atol`` of the reference solution, or if it is
-    feasible and no worse than it: the optimum is unique (P > 0), so then the reference is
-    the less accurate of the two. Returns True when the second case decided."""
+    """``z`` solves ``data`` if it is feasible and either no worse than the reference
+    solution (the optimum is unique, P > 0, so then the reference is the less accurate of
+    the two) or within ``atol`` of it with an objective within 1e-6 relative. Returns True
+    when ``z`` is farther than ``atol`` from a less accurate reference."""
     obj, obj_ref = objective(data, z), objective(data, ref)
+    assert max_violation(data, z) <= 1e-8, f"{what}: infeasible by {max_violation(data, z)}"
+    distance = np.max(np.abs(z - ref))
+    if obj <= obj_ref + 1e-12 * abs(obj_ref):
+        return bool(distance > atol)
     assert abs(obj - obj_ref) <= 1e-6 * max(1.0, abs(obj_ref)), (
         f"{what}: objective {obj} vs {obj_ref}"
     )
-    assert max_violation(data, z) <= 1e-8, f"{what}: infeasible by {max_violation(data, z)}"
-    if np.max(np.abs(z - ref)) <= atol:
-        return False
-    assert obj <= obj_ref + 1e-12 * abs(obj_ref), f"{what}: |z - ref| = {np.max(np.abs(z - ref))}"
-    return True
+    assert distance <= atol, f"{what}: |z - ref| = {distance}"
+    return False
 
 
 class PiqpSession:

@@ -185,7 +185,7 @@ def _polygon_area(V: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-@_settings(150)
+@_settings(300)
 @given(tessellations())
 def test_cells_partition_the_workspace(case) -> None:
     """The cells cover W exactly once (eq. 18): their areas add up to W's area and no cell
@@ -204,7 +204,7 @@ def test_cells_partition_the_workspace(case) -> None:
         assert not inside.any(), f"vertices of cells {np.unique(owner[inside])} inside cell {j}"
 
 
-@_settings(150)
+@_settings(300)
 @given(tessellations())
 def test_each_agent_owns_its_cell(case) -> None:
     """Agent i lies in V_i, and every point of V_i is at least as close to x_i as to any
@@ -217,7 +217,7 @@ def test_each_agent_owns_its_cell(case) -> None:
         assert np.all(d[:, i] <= d.min(axis=1) + GEO_TOL * L), f"V_{i} reaches past a bisector"
 
 
-@_settings(150)
+@_settings(300)
 @given(tessellations())
 def test_neighbour_relation_is_symmetric(case) -> None:
     """Definition 1 is symmetric: j is a neighbour of i exactly when i is one of j, both
@@ -239,7 +239,7 @@ def test_neighbour_relation_is_symmetric(case) -> None:
             np.testing.assert_allclose(mine, theirs, rtol=0, atol=GEO_TOL * L)
 
 
-@_settings(150)
+@_settings(300)
 @given(tessellations())
 def test_every_cell_row_supports_an_edge(case) -> None:
     """No redundant rows: row j of a cell carries its edge j (both ends on the line, length
@@ -260,7 +260,7 @@ def test_every_cell_row_supports_an_edge(case) -> None:
         assert len(set(cell.face_owner.tolist())) == k, f"cell {i}: a face appears twice"
 
 
-@_settings(100)
+@_settings(200)
 @given(tessellations(), st.floats(0.0, 1.0, exclude_max=True), st.data())
 def test_contract_cell_scales_about_the_center(case, lam: float, data) -> None:
     """contract_cell(H, theta, c, lam) describes c + lam (V - c): the image of every vertex
@@ -362,7 +362,7 @@ def _highs_radius(H: np.ndarray, theta: np.ndarray) -> float:
     return -res.fun
 
 
-@_settings(400)
+@_settings(800)
 @given(lp_polygons())
 def test_chebyshev_ball_is_inside_and_maximal(case) -> None:
     """The LP returns a ball inside the polygon (H c + |h| r <= theta to 1e-9 of its size,
@@ -558,33 +558,92 @@ def _deploy_instance(vertices, positions, lam: float, state: dict | None = None)
 
 
 # Regression examples found by test_hard_qp_reports_infeasibility_as_piqp (minimised by
-# hand from hypothesis's examples). Each hard QP is infeasible (PIQP and HiGHS agree) and
-# the failure is the same cold or warm.
+# hand from hypothesis's examples). Each hard QP is infeasible (PIQP and HiGHS agree); the
+# solver has reported all three INFEASIBLE since 46f7d10 (infeasibility from a dual ray, no
+# unchecked optimum).
 
-#: MAX_ITER instead of INFEASIBLE, without any polygon: at (20, 31) with roll 0.27 rad and
-#: vy = -5.25 m/s, both just past their bounds (0.2618, 5), target the origin.
+#: MAX_ITER (at 85c9dcd) instead of INFEASIBLE, without any polygon: at (20, 31) with roll
+#: 0.27 rad and vy = -5.25 m/s, both just past their bounds (0.2618, 5), target the origin.
 HARD_MAX_ITER_NO_POLYGON = (
     "incoming",
     np.array([20.0, 31.0, 0.0, 0.27, 0.0, 0.0, 0.0, -5.25, 0.0, 0.0, 0.0, 0.0]),
     np.zeros(12),
     {"u_prev": np.zeros(4)},
 )
-#: MAX_ITER instead of INFEASIBLE in deploy: agent at rest 17.5 m from its cell's
-#: Chebyshev center, V_lam out of reach in Np Ts = 2 s (0 <= lam <= 0.07 fail; 0.1 is
-#: reported INFEASIBLE).
+#: MAX_ITER instead of INFEASIBLE in deploy (at c8b6b9d; 85c9dcd fixed it): agent at rest
+#: 17.5 m from its cell's Chebyshev center, V_lam out of reach in Np Ts = 2 s.
 HARD_MAX_ITER_DEPLOY = _deploy_instance(
     [[2.0, -39.0], [33.0, 28.0], [-31.0, 19.0]], [[3.0, 20.0], [16.0, 11.0]], lam=0.0625
 )
-#: OPTIMAL with an infeasible answer in deploy (default lam = 0.9): agent on the corner
-#: (0.7, 1) of W with pitch rate 0.875 rad/s. The "hard" answer has slacks (1.2e-6, 3.9e-4)
-#: although they are fixed at 0, breaks the input bounds by 1.2e-5 and leaves W by ~1e-3 m.
+#: OPTIMAL (at 85c9dcd) with an infeasible answer in deploy (default lam = 0.9): agent on
+#: the corner (0.7, 1) of W with pitch rate 0.875 rad/s. The "hard" answer had slacks
+#: (1.2e-6, 3.9e-4) although they are fixed at 0, broke the input bounds by 1.2e-5 and left
+#: W by ~1e-3 m.
 HARD_FALSE_OPTIMAL_DEPLOY = _deploy_instance(
     [[-1.6, 1.7], [0.9, -2.6], [0.7, 1.0]], [[0.7, 1.0], [0.0, 0.0]], lam=0.9, state={10: 0.875}
 )
 
 
-@_settings(250)
+# Regression examples found by test_soft_qp_is_feasible_and_optimal: the soft QP, always
+# feasible (PIQP solves both), ends at the 200-iteration limit (MAX_ITER: no command).
+
+#: Cold, in deploy with the default lam = 0.9: agent at (0.4, -1.1) in a pentagon of
+#: radius 2.5 m, roll and pitch -0.2 rad, vx = 3 m/s and vy = -6 m/s (past the 5 m/s bound;
+#: vy = -5 takes 86 iterations, -5.5 156).
+SOFT_MAX_ITER_DEPLOY = _deploy_instance(
+    [[2.5, 0.0], [0.8, 2.4], [-2.0, 1.5], [-2.0, -1.5], [0.8, -2.4]],
+    [[0.4, -1.1], [-0.3, 0.1], [0.1, -1.3], [-1.2, -0.7], [1.4, -0.3]],
+    lam=0.9,
+    state={3: -0.2, 4: -0.2, 6: 3.0, 7: -6.0},
+)
+#: After a warm start from an unrelated solve; cold it takes 137 iterations. Agent on a
+#: corner of W, 21 m from its target, with vx = -2.4 m/s and roll rate 2 rad/s; the
+#: previous solve (hard or soft) is a hover-like instance at (3.4, 0) without polygons.
+SOFT_MAX_ITER_AFTER_WARM_START = {
+    "previous": (
+        (
+            "incoming",
+            np.array([3.4, 0.0, 0.0, 0.0, -0.1, 0.0, -1.2, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            np.array([2.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            {"lam": 0.0, "u_prev": np.zeros(4)},
+        ),
+        False,
+    ),
+    "instance": (
+        "barycenter",
+        np.array([-27.7, 49.7, 0.0, 0.0, 0.0, 0.0, -2.4, 0.0, 0.0, 2.0, 0.0, 0.0]),
+        np.array([-13.6, 25.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        {
+            "lam": 0.0,
+            "cell": (
+                np.array([[0.66, 0.75], [-0.98, -0.22], [0.49, -0.87]]),
+                np.array([18.8, 16.4, -28.4]),
+            ),
+            "cell_center": np.array([-16.7, 30.9]),
+            "workspace": (
+                np.array(
+                    [
+                        [0.53, -0.85],
+                        [0.97, -0.23],
+                        [0.85, 0.53],
+                        [0.66, 0.75],
+                        [-0.98, -0.22],
+                        [-0.95, -0.3],
+                        [-0.7, -0.72],
+                    ]
+                ),
+                np.array([24.8, 22.9, 17.8, 18.8, 16.4, 16.3, 18.4]),
+            ),
+            "u_prev": np.zeros(4),
+        },
+    ),
+}
+
+
+@_settings(500)
 @given(previous=previous_solves, instance=qp_instances())
+@example(previous=None, instance=SOFT_MAX_ITER_DEPLOY)
+@example(**SOFT_MAX_ITER_AFTER_WARM_START)
 def test_soft_qp_is_feasible_and_optimal(solver: MpcSolver, previous, instance) -> None:
     """With soft constraints the solver always answers, and its answer is the QP's: feasible
     for qp_data (condensed form) to 1e-8 and optimal (PIQP, or a KKT certificate where PIQP
@@ -600,7 +659,7 @@ def test_soft_qp_is_feasible_and_optimal(solver: MpcSolver, previous, instance) 
     _assert_solves(qp, _solution_vector(sol, kw), ref, use)
 
 
-@_settings(250)
+@_settings(500)
 @given(previous=previous_solves, instance=qp_instances())
 @example(previous=None, instance=HARD_MAX_ITER_NO_POLYGON)
 @example(previous=None, instance=HARD_MAX_ITER_DEPLOY)
