@@ -213,6 +213,15 @@ static void ws_remove(uavmpc_qp_work *work, int j) {
     work->nw = n - 1;
 }
 
+/* x = L'^-1 x in place, for the current working set */
+static void ldl_back(const uavmpc_qp_work *work, double *x) {
+    for (int k = work->nw - 1; k >= 0; --k) {
+        double s = x[k];
+        for (int r = k + 1; r < work->nw; ++r) s -= work->L[r * NZ + k] * x[r];
+        x[k] = s;
+    }
+}
+
 /* x = (L D L')^-1 rhs, for the current working set */
 static void ldl_solve(const uavmpc_qp_work *work, const double *rhs, double *x) {
     int n = work->nw;
@@ -223,11 +232,7 @@ static void ldl_solve(const uavmpc_qp_work *work, const double *rhs, double *x) 
         x[k] = s;
     }
     for (int k = 0; k < n; ++k) x[k] /= work->D[k];
-    for (int k = n - 1; k >= 0; --k) {
-        double s = x[k];
-        for (int r = k + 1; r < n; ++r) s -= work->L[r * NZ + k] * x[r];
-        x[k] = s;
-    }
+    ldl_back(work, x);
 }
 
 /* A row with lo == hi (a slack fixed at 0 in hard mode) is an equality: its multiplier
@@ -349,13 +354,13 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
             ws_push(work, row, side, pivot, lam_new);
             return UAVMPC_QP_OPTIMAL;
         }
-        /* dependent: mnew = M_W' q; move lam_new by side * t and lam_W by -side * t q */
+        /* dependent: mnew = M_W' q with q = (M_W M_W')^-1 M_W mnew = L'^-1 l, l the row
+         * ldl_append just computed; move lam_new by side * t and lam_W by -side * t q */
         int n = work->nw;
-        double *q = work->lam_star, *dir = work->tmp;
-        for (int k = 0; k < n; ++k) q[k] = dot(work->Mw + k * NZ, work->mnew, NZ);
-        ldl_solve(work, q, dir);
+        double *dir = work->tmp;
+        memcpy(dir, work->L + n * NZ, n * sizeof(double));
+        ldl_back(work, dir);
         for (int k = 0; k < n; ++k) dir[k] *= -side;
-        double t = 0.0;
         int block = -1;
         double t_min = INFINITY;
         for (int k = 0; k < n; ++k) {
@@ -368,7 +373,7 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
             }
         }
         if (block < 0) return UAVMPC_QP_INFEASIBLE;
-        t = t_min < 0.0 ? 0.0 : t_min;
+        double t = t_min < 0.0 ? 0.0 : t_min;
         for (int k = 0; k < n; ++k) work->lam[k] += t * dir[k];
         lam_new += side * t;
         work->lam[block] = 0.0;
