@@ -202,8 +202,21 @@ def discretize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
     block = np.zeros((NX + NU, NX + NU))
     block[:NX, :NX] = A
     block[:NX, NX:] = B
-    phi = scipy.linalg.expm(block * p.Ts)
+    phi = scipy.linalg.expm(block * p.Ts) * _reachable(block)
     return phi[:NX, :NX], phi[:NX, NX:]
+
+
+def _reachable(M: np.ndarray) -> np.ndarray:
+    """1 where ``expm(M)`` can be nonzero (j reaches i in the graph of M), else 0.
+
+    Outside this pattern every power of M, so the exponential, is exactly zero; expm's
+    Pade solve leaves roundoff there (1e-53 to 2e-16, depending on the processor's BLAS),
+    which would otherwise change the generated code's sparsity from machine to machine.
+    """
+    reach = (np.eye(len(M)) + (M != 0)) > 0
+    for _ in range(int(np.ceil(np.log2(len(M))))):  # paths of length <= n by squaring
+        reach = (reach.astype(np.int64) @ reach.astype(np.int64)) > 0
+    return reach.astype(float)
 
 
 def riccati_terminal_weight(
