@@ -17,12 +17,14 @@ from datetime import UTC, datetime
 from importlib.metadata import version
 from pathlib import Path
 
+import codegen_report
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 RESULTS_JSON = HERE / "results.json"
 RESULTS_MD = HERE / "RESULTS.md"
 SCALING_PNG = HERE / "scaling.png"
+CODEGEN_PNG = HERE / "codegen.png"
 COMMAND = "python bench/report.py"
 LIBRARIES = ("numpy", "scipy", "piqp", "casadi", "pytest-benchmark", "uavmpc")
 
@@ -251,6 +253,7 @@ def write_report(data: dict) -> str:
     ]
     lines += [f"| {f} | {v['median_us']} | {v['p99_us']} |" for f, v in fam.items()]
     lines += ["", "![scaling](scaling.png)", ""]
+    lines += codegen_report.section(rs, CODEGEN_PNG.name)
     return "\n".join(lines)
 
 
@@ -271,7 +274,8 @@ def main(argv: list[str]) -> int:
     data = json.loads(RESULTS_JSON.read_text())
     RESULTS_MD.write_text(write_report(data))
     scaling_plot(rows(data["benchmarks"]), SCALING_PNG)
-    print(f"wrote {RESULTS_MD}, {SCALING_PNG} and {RESULTS_JSON}")
+    codegen_report.plot(rows(data["benchmarks"]), CODEGEN_PNG)
+    print(f"wrote {RESULTS_MD}, {SCALING_PNG}, {CODEGEN_PNG} and {RESULTS_JSON}")
     return 0
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from uavmpc_codegen.emit import generate
@@ -50,6 +53,18 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+@contextmanager
+def _timed(name: str) -> Iterator[None]:
+    print(f"  {name} ...", end="", flush=True)
+    t0 = time.perf_counter()
+    yield
+    print(f" {time.perf_counter() - t0:.1f} s", flush=True)
+
+
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 1e6:.2f} MB" if n_bytes >= 1e6 else f"{n_bytes / 1e3:.1f} kB"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -62,10 +77,27 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"uavmpc-codegen: {err}", file=sys.stderr)
         return 2
-    paths = generate(design, args.out)
-    print(f"wrote {len(paths)} files to {args.out}")
+    t0 = time.perf_counter()
+    print(
+        f"generating Np = {design.horizon}, Ts = {design.params.Ts} s, "
+        f"{design.max_faces} cell faces, {design.max_workspace_edges} workspace edges"
+    )
+    paths = generate(design, args.out, _timed)
+    total = sum(p.stat().st_size for p in paths)
+    print(f"wrote {len(paths)} files ({_size(total)}) to {args.out.resolve()}:")
+    for path in sorted(paths, key=lambda p: -p.stat().st_size)[:4]:
+        print(f"  {path.name:<20} {_size(path.stat().st_size)}")
     if not args.no_compile:
-        print(f"compiled {_build.build_library(args.out)}")
+        sources = sorted(p.name for p in paths if p.suffix == ".c")
+        cached = _build.cache_root() / _build.source_digest(args.out) / _build.LIBRARY_NAME
+        if cached.exists():
+            print(f"these sources are compiled already: {cached}")
+        else:
+            cmd = " ".join(_build.compiler() + list(_build.CFLAGS))
+            with _timed(f"compiling {len(sources)} C sources ({cmd})"):
+                lib = _build.build_library(args.out)
+            print(f"compiled {', '.join(sources)}\n  into {lib}")
+    print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

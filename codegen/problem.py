@@ -76,6 +76,35 @@ def _finite_or_inf(theta: ca.SX, value: ca.SX) -> ca.SX:
     return ca.if_else(theta == ca.inf, ca.inf, value)
 
 
+@dataclass(frozen=True)
+class StandardForm:
+    """One standard form of eq. (23) in CasADi symbols: variables ``w``, the cost (23a),
+    the equality rows (``= 0``) and the basis values whose combinations are the rows."""
+
+    name: str
+    w: ca.SX
+    cost: ca.SX
+    equalities: ca.SX
+    basis: ca.SX
+
+
+def _csc_pattern(sp: ca.Sparsity) -> dict[str, object]:
+    return {"shape": [sp.size1(), sp.size2()], "colind": list(sp.colind()), "row": list(sp.row())}
+
+
+def _constant_csc(expr: ca.SX, p: ca.SX) -> dict[str, object]:
+    """``expr`` as CSC (its structural pattern and values); it must not depend on p."""
+    if ca.depends_on(expr, p):
+        raise AssertionError("a map of the standard form depends on the parameters")
+    value = ca.Function("constant", [p], [expr])(np.zeros(p.shape[0]))
+    return {**_csc_pattern(expr.sparsity()), "data": [float(v) for v in value.nonzeros()]}
+
+
+def _at_zero(expr: ca.SX, p: ca.SX) -> list[float]:
+    value = ca.Function("at_zero", [p], [ca.densify(expr)])(np.zeros(p.shape[0]))
+    return [float(v) for v in np.array(value).ravel(order="F")]
+
+
 class QpProblem:
     """Symbolic eq. (23) for one ``MpcDesign``; see the module docstring."""
 
@@ -243,35 +272,25 @@ class QpProblem:
         J += ca.dot(ca.DM(d.slack_weights), s) + 0.5 * d.slack_quadratic * ca.sumsqr(s)
         return J
 
-    # --- the two standard forms ---------------------------------------------------------------
-    def sparse_form(self) -> ca.Function:
-        """``min 1/2 w'Pw + q'w + offset  s.t.  l <= A w <= u``,
-        ``w = [v_0, x_1, ..., v_{N-1}, x_N, s]``.
-
-        Rows: the dynamics (23c) as equalities, then the inequality rows of ``self.groups``.
-        """
+    # --- the two standard forms, as constant tables ----------------------------------------
+    def sparse_form(self) -> StandardForm:
+        """``w = [v_0, x_1, ..., v_{N-1}, x_N, s]``; the dynamics (23c) as equality rows."""
         N = self.N
         V = ca.SX.sym("v", NU, N)
         X = ca.SX.sym("x", NX, N)
         s = ca.SX.sym("s", len(SLACK_GROUPS))
         w = ca.vertcat(*[ca.vertcat(V[:, l], X[:, l]) for l in range(N)], s)
-        x_prev = self.par["x0"]
-        dyn = []
-        for l in range(N):
-            dyn.append(
-                X[:, l] - ca.mtimes(ca.DM(self.F), x_prev) - ca.mtimes(ca.DM(self.G), V[:, l])
-            )
-            x_prev = X[:, l]
-        g = ca.vertcat(*dyn, self.row_values(self.basis_values(X, V, s, self.par["x0"])))
-        zeros = ca.DM.zeros(NX * N)
-        return self._standard_form(
-            "uavmpc_qp_sparse",
-            self.cost(X, V, s),
-            g,
-            w,
-            ca.vertcat(zeros, self.row_lo),
-            ca.vertcat(zeros, self.row_hi),
-        )
+        F, G = ca.DM(self.F), ca.DM(self.G)
+        starts = ca.horzcat(self.par["x0"], X[:, :-1])
+        dyn = [X[:, l] - ca.mtimes(F, starts[:, l]) - ca.mtimes(G, V[:, l]) for l in range(N)]
+        y = self.basis_values(X, V, s, self.par["x0"])
+        return StandardForm("sparse", w, self.cost(X, V, s), ca.vertcat(*dyn), y)
+
+    def condensed_form(self) -> StandardForm:
+        """``z = [v_0, ..., v_{N-1}, s]``, the states eliminated: the problem the C solves."""
+        z, V, s, X = self.condensed_variables()
+        y = self.basis_values(X, V, s, self.par["x0"])
+        return StandardForm("condensed", z, self.cost(X, V, s), ca.SX(0, 1), y)
 
     def condensed_variables(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         z = ca.SX.sym("z", self.nz)
@@ -279,24 +298,35 @@ class QpProblem:
         s = z[NU * self.N :]
         return z, V, s, self.predicted_states(V, self.par["x0"])
 
-    def condensed_form(self) -> ca.Function:
-        """The same QP with the states eliminated: z = [v_0, ..., v_{N-1}, s]."""
-        z, V, s, X = self.condensed_variables()
-        g = self.row_values(self.basis_values(X, V, s, self.par["x0"]))
-        return self._standard_form(
-            "uavmpc_qp_condensed", self.cost(X, V, s), g, z, self.row_lo, self.row_hi
-        )
+    def form_tables(self, form: StandardForm) -> dict[str, object]:
+        """The constant maps from which ``uavmpc.forms`` assembles ``form`` numerically.
 
-    def _standard_form(self, name, J, g, w, lo, hi) -> ca.Function:
-        H, grad = ca.hessian(J, w)
-        zero = ca.DM.zeros(w.shape)
-        q = ca.substitute(grad, w, zero)
-        A = ca.jacobian(g, w)
-        g0 = ca.substitute(g, w, zero)
-        offset = ca.substitute(J, w, zero)
-        names = ["P", "q", "A", "l", "u", "offset"]
-        # P is constant; keep its upper triangle's structure as CasADi reports it
-        return ca.Function(name, [self.p], [H, q, A, lo - g0, hi - g0, offset], ["p"], names)
+        The cost is quadratic in w and p, the equality rows and the basis values are affine;
+        only the inequality rows' coefficients depend nonlinearly on p, and those come from
+        the generated row kernel. So the data is ``P``; ``q = Jq p + q0``;
+        ``offset = 1/2 p'Ho p + go'p + c0``; equalities ``Ew w + Ep p = 0``; basis values
+        ``y = Sw w + Sp p``; and the CSC pattern of A (rows: equalities, then the
+        inequality rows ``sum_t coef_t y[basis_t]``).
+        """
+        w, p, J = form.w, self.p, form.cost
+        zero_w = ca.DM.zeros(w.shape)
+        q = ca.substitute(ca.gradient(J, w), w, zero_w)
+        offset = ca.substitute(J, w, zero_w)
+        rows = self.row_values(form.basis)
+        a_pattern = ca.jacobian(ca.vertcat(form.equalities, rows), w).sparsity()
+        return {
+            "P": _constant_csc(ca.hessian(J, w)[0], p),
+            "Jq": _constant_csc(ca.jacobian(q, p), p),
+            "q0": _at_zero(q, p),
+            "Ho": _constant_csc(ca.hessian(offset, p)[0], p),
+            "go": _at_zero(ca.gradient(offset, p), p),
+            "c0": float(_at_zero(offset, p)[0]),
+            "Ew": _constant_csc(ca.jacobian(form.equalities, w), p),
+            "Ep": _constant_csc(ca.jacobian(form.equalities, p), p),
+            "Sw": _constant_csc(ca.jacobian(form.basis, w), p),
+            "Sp": _constant_csc(ca.jacobian(form.basis, p), p),
+            "A_pattern": _csc_pattern(a_pattern),
+        }
 
     # --- what the generated solver needs -----------------------------------------------------
     def condensed_hessian(self) -> np.ndarray:
@@ -344,15 +374,3 @@ class QpProblem:
         Jp, g0, S = (np.array(a) for a in maps(zero_p))
         Hinv = np.linalg.inv(H)
         return {"Kz": -Hinv @ Jp, "kz0": (-Hinv @ g0).ravel(), "S": S}
-
-
-def chebyshev_lp_form(max_faces: int) -> ca.Function:
-    """Eq. (21) as ``min c'x  s.t.  A x <= b``, x = [center, radius], for up to M rows
-    (the last row is ``-r <= 0``); padded rows (zero normal, theta = +inf) stay disabled."""
-    H = ca.SX.sym("H", max_faces, 2)
-    theta = ca.SX.sym("theta", max_faces)
-    norms = ca.sqrt(ca.sum2(H * H))
-    A = ca.vertcat(ca.horzcat(H, norms), ca.DM([[0, 0, -1]]))
-    b = ca.vertcat(theta, 0)
-    cost = ca.DM([0, 0, -1])
-    return ca.Function("uavmpc_lp_form", [H, theta], [cost, A, b], ["H", "theta"], ["c", "A", "b"])

@@ -92,12 +92,10 @@ void uavmpc_qp_reset(uavmpc_qp_work *work);
 int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
                     uavmpc_qp_info *info);
 
-/* The same QP in standard form (for other solvers), nonzeros in the CSC patterns of the
- * manifest: sparse (states kept, dynamics as equalities) and condensed. */
-int uavmpc_qp_sparse_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
-                          double *A, double *l, double *u, double *offset);
-int uavmpc_qp_condensed_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
-                             double *A, double *l, double *u, double *offset);
+/* The inequality rows (23d-f) for p: coefficients (UAVMPC_NROWS x UAVMPC_TERMS, row-major,
+ * on the basis values uavmpc_qp_row_basis names) and bounds, from which the standard forms
+ * for other solvers are assembled (uavmpc.forms). Returns nonzero if the kernel failed. */
+int uavmpc_qp_rows(uavmpc_qp_work *work, const double *p, double *coef, double *lo, double *hi);
 
 /* SHA-256 of the model and design this code was generated for. */
 const char *uavmpc_design_digest(void);

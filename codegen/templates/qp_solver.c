@@ -16,7 +16,6 @@
 #include <string.h>
 #include <time.h>
 
-#include "uavmpc_forms.h"
 #include "uavmpc_kernels.h"
 #include "uavmpc_qp_data.h"
 
@@ -59,12 +58,16 @@ static double dot(const double *a, const double *b, int n) {
 
 /* ---- per-solve data ------------------------------------------------------------------- */
 
-static int call_row_data(uavmpc_qp_work *work, const double *p) {
+int uavmpc_qp_rows(uavmpc_qp_work *work, const double *p, double *coef, double *lo, double *hi) {
     work->cas_arg[0] = p;
-    work->cas_res[0] = work->coef;
-    work->cas_res[1] = work->lo;
-    work->cas_res[2] = work->hi;
+    work->cas_res[0] = coef;
+    work->cas_res[1] = lo;
+    work->cas_res[2] = hi;
     return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+}
+
+static int call_row_data(uavmpc_qp_work *work, const double *p) {
+    return uavmpc_qp_rows(work, p, work->coef, work->lo, work->hi);
 }
 
 /* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s, tilt mid-interval] for z = [v, s] and
@@ -483,30 +486,4 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
         info->solve_time_s = now_s() - t0;
     }
     return status;
-}
-
-/* ---- standard forms -------------------------------------------------------------------- */
-
-static int call_form(uavmpc_qp_work *work,
-                     int (*fn)(const double **, double **, UAVMPC_CASADI_INT *, double *, int),
-                     const double *p, double *P, double *q, double *A, double *l, double *u,
-                     double *offset) {
-    work->cas_arg[0] = p;
-    work->cas_res[0] = P;
-    work->cas_res[1] = q;
-    work->cas_res[2] = A;
-    work->cas_res[3] = l;
-    work->cas_res[4] = u;
-    work->cas_res[5] = offset;
-    return fn(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
-}
-
-int uavmpc_qp_sparse_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
-                          double *A, double *l, double *u, double *offset) {
-    return call_form(work, uavmpc_qp_sparse, p, P, q, A, l, u, offset);
-}
-
-int uavmpc_qp_condensed_form(uavmpc_qp_work *work, const double *p, double *P, double *q,
-                             double *A, double *l, double *u, double *offset) {
-    return call_form(work, uavmpc_qp_condensed, p, P, q, A, l, u, offset);
 }

@@ -14,8 +14,6 @@ from pathlib import Path
 
 LIBRARY_NAME = "libuavmpc.so"
 CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall")
-#: Sources that only build problem data for other solvers: compiled fast, not optimised.
-SLOW_SOURCES = {"uavmpc_forms.c": ("-O1",)}
 
 
 class BuildError(RuntimeError):
@@ -61,17 +59,17 @@ def _sources(src: Path) -> list[Path]:
 
 
 def source_digest(src: Path) -> str:
-    """Hash of every generated file and of the compiler command."""
+    """Hash of every generated C file, the manifest and the compiler command (not of the
+    forms' tables, which Python reads and nothing compiles)."""
     h = hashlib.sha256(" ".join(compiler() + list(CFLAGS)).encode())
-    for path in sorted(src.glob("*.[ch]")) + sorted(src.glob("*.json")):
+    for path in sorted(src.glob("*.[ch]")) + sorted(src.glob("manifest.json")):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:24]
 
 
 def _compile(cc: list[str], source: Path, obj: Path) -> None:
-    flags = list(CFLAGS) + list(SLOW_SOURCES.get(source.name, ()))
-    cmd = [*cc, *flags, "-c", str(source), "-o", str(obj)]
+    cmd = [*cc, *CFLAGS, "-c", str(source), "-o", str(obj)]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         raise BuildError(f"compiling {source} failed:\n{shlex.join(cmd)}\n{run.stderr[-4000:]}")

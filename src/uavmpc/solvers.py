@@ -16,10 +16,10 @@ from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 from uavmpc import _build
 from uavmpc.design import MpcDesign
+from uavmpc.forms import FORMS, QpData, StandardForms
 from uavmpc.model import NU, NX, discretize
 from uavmpc.model import QuadrotorParams as _Params
 
@@ -109,9 +109,8 @@ class SolverLibrary:
             ctypes.POINTER(_QpInfo),
         ]
         lib.uavmpc_qp_solve.restype = ctypes.c_int
-        for name in ("uavmpc_qp_sparse_form", "uavmpc_qp_condensed_form"):
-            getattr(lib, name).argtypes = [ctypes.c_void_p] + [_dbl_p] * 7
-            getattr(lib, name).restype = ctypes.c_int
+        lib.uavmpc_qp_rows.argtypes = [ctypes.c_void_p] + [_dbl_p] * 4
+        lib.uavmpc_qp_rows.restype = ctypes.c_int
         lib.uavmpc_chebyshev_center.argtypes = [
             _dbl_p,
             _dbl_p,
@@ -145,6 +144,20 @@ class SolverLibrary:
         batched = ("voronoi_cells", "chebyshev_batch", "qp_solve_batch", "plant_advance")
         for name in (*batched, "plant_advance_disturbed"):
             getattr(lib, f"uavmpc_{name}").restype = ctypes.c_int
+
+    @cached_property
+    def forms(self) -> StandardForms:
+        """The tables of the standard forms (``uavmpc_forms.json``), read on first use."""
+        path = self.src / "uavmpc_forms.json"
+        if not path.exists():
+            raise StaleSolverError(f"{path} is missing; run `uavmpc-codegen`")
+        forms = StandardForms(path)
+        if forms.design_digest != self.manifest["design_digest"]:
+            raise StaleSolverError(
+                f"{path} describes design {forms.design_digest[:12]}, not the manifest's "
+                f"{self.manifest['design_digest'][:12]}; run `uavmpc-codegen`"
+            )
+        return forms
 
     @cached_property
     def discrete_model(self) -> tuple[np.ndarray, np.ndarray]:
@@ -355,22 +368,6 @@ class MpcSolution:
     @property
     def ok(self) -> bool:
         return self.status == QpStatus.OPTIMAL
-
-
-@dataclass(frozen=True)
-class QpData:
-    """``min 1/2 z'Pz + q'z + offset  s.t.  l <= A z <= u`` (sparse CSC matrices).
-
-    ``offset`` is the constant part of the cost (23a), so that the optimal value equals it.
-    Equality rows have ``l == u``.
-    """
-
-    P: sp.csc_matrix
-    q: np.ndarray
-    A: sp.csc_matrix
-    l: np.ndarray
-    u: np.ndarray
-    offset: float
 
 
 def _vector(name: str, value, n: int, default: float | None = None) -> np.ndarray:
@@ -708,29 +705,21 @@ class MpcSolver:
         as equality rows; ``form="condensed"``: ``[v_0, ..., v_{Np-1}, s]``, the problem the
         generated code solves. ``v`` are effective inputs ``effectiveness * u_tilde``.
         """
-        if form not in ("sparse", "condensed"):
+        if form not in FORMS:
             raise ValueError(f"form must be 'sparse' or 'condensed', got {form!r}")
         return self.qp_data_packed(self.pack(x0, x_obj, **kwargs), form)
 
     def qp_data_packed(self, p: np.ndarray, form: str = "sparse") -> QpData:
         """:meth:`qp_data` for a parameter vector (from :meth:`pack`, or recorded by
         ``simulate(..., record=True)``)."""
-        if form not in ("sparse", "condensed"):
+        if form not in FORMS:
             raise ValueError(f"form must be 'sparse' or 'condensed', got {form!r}")
         p = np.ascontiguousarray(p, dtype=float)
         if p.shape != self._p.shape:
             raise ValueError(f"p must have shape {self._p.shape}, got {p.shape}")
-        pat = self.library.manifest[f"{form}_form"]
-        P_pat, A_pat = pat["P"], pat["A"]
-        P = np.zeros(len(P_pat["row"]))
-        A = np.zeros(len(A_pat["row"]))
-        m = A_pat["shape"][0]
-        q, l, u, offset = np.zeros(P_pat["shape"][0]), np.zeros(m), np.zeros(m), np.zeros(1)
-        fn = getattr(self.library.lib, f"uavmpc_qp_{form}_form")
-        if fn(self._work, _ptr(p), _ptr(P), _ptr(q), _ptr(A), _ptr(l), _ptr(u), _ptr(offset)) != 0:
-            raise SolverError(f"the generated {form} QP data function failed")
-
-        def csc(vals, pattern):
-            return sp.csc_matrix((vals, pattern["row"], pattern["colind"]), shape=pattern["shape"])
-
-        return QpData(csc(P, P_pat), q, csc(A, A_pat), l, u, float(offset[0]))
+        dims = self.library.dims
+        coef = np.empty(dims["nrows"] * self.library.forms.row_basis.shape[1])
+        lo, hi = np.empty(dims["nrows"]), np.empty(dims["nrows"])
+        if self.library.lib.uavmpc_qp_rows(self._work, _ptr(p), _ptr(coef), _ptr(lo), _ptr(hi)):
+            raise SolverError("the generated row kernel failed")
+        return self.library.forms.assemble(form, p, coef, lo, hi)
