@@ -102,7 +102,7 @@ def plot(rs: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    for faces, marker in ((16, "o"), (32, "s")):
+    for faces, marker, color in ((16, "o", "C0"), (32, "s", "C1")):
         sel = [
             r["extra"] | {"total": r["median_us"] / 1e6}
             for r in cases

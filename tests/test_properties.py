@@ -49,7 +49,8 @@ HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e
 FREE = (None, None)
 
 
-#: multiplies every example count (e.g. 20 for a nightly run); 1 keeps the file under ~60 s
+#: multiplies every example count: 1 keeps the file near a minute on one core; `.ci/run`
+#: runs it again at 5 (the QP properties then see 500 examples each); 20 for a nightly run
 SCALE = float(os.environ.get("UAVMPC_HYPOTHESIS_SCALE", "1"))
 
 
@@ -640,7 +641,7 @@ SOFT_MAX_ITER_AFTER_WARM_START = {
 }
 
 
-@_settings(500)
+@_settings(100)
 @given(previous=previous_solves, instance=qp_instances())
 @example(previous=None, instance=SOFT_MAX_ITER_DEPLOY)
 @example(**SOFT_MAX_ITER_AFTER_WARM_START)
@@ -659,7 +660,7 @@ def test_soft_qp_is_feasible_and_optimal(solver: MpcSolver, previous, instance) 
     _assert_solves(qp, _solution_vector(sol, kw), ref, use)
 
 
-@_settings(500)
+@_settings(100)
 @given(previous=previous_solves, instance=qp_instances())
 @example(previous=None, instance=HARD_MAX_ITER_NO_POLYGON)
 @example(previous=None, instance=HARD_MAX_ITER_DEPLOY)
