@@ -16,6 +16,13 @@ from uavmpc.design import MpcDesign
 from uavmpc.model import QuadrotorParams
 
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
+#: each design from the command line's horizon, Ts and limits
+DESIGNS = {
+    "paper": lambda base: base,
+    "flight": lambda base: MpcDesign.flight(
+        **{k: getattr(base, k) for k in ("horizon", "max_faces", "max_workspace_edges", "params")}
+    ),
+}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -49,6 +56,13 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--ts", type=float, default=p.Ts, help="sampling time [s] (default: %(default)s)"
     )
+    ap.add_argument(
+        "--design",
+        choices=("all", *DESIGNS),
+        default="all",
+        help="which controller design: the paper's into OUT, the flight design (motor lag "
+        "and disturbance in the model) into OUT/flight; all: both (default)",
+    )
     ap.add_argument("--no-compile", action="store_true", help="only write the sources")
     return ap
 
@@ -65,10 +79,34 @@ def _size(n_bytes: int) -> str:
     return f"{n_bytes / 1e6:.2f} MB" if n_bytes >= 1e6 else f"{n_bytes / 1e3:.1f} kB"
 
 
+def _generate_one(design: MpcDesign, out: Path, compile_it: bool) -> None:
+    print(
+        f"generating the {design.name} design (Np = {design.horizon}, Ts = "
+        f"{design.params.Ts} s, {design.max_faces} cell faces, {design.max_workspace_edges} "
+        "workspace edges)"
+    )
+    paths = generate(design, out, _timed)
+    total = sum(p.stat().st_size for p in paths)
+    print(f"wrote {len(paths)} files ({_size(total)}) to {out.resolve()}:")
+    for path in sorted(paths, key=lambda p: -p.stat().st_size)[:4]:
+        print(f"  {path.name:<20} {_size(path.stat().st_size)}")
+    if not compile_it:
+        return
+    sources = sorted(p.name for p in paths if p.suffix == ".c")
+    cached = _build.cache_root() / _build.source_digest(out) / _build.LIBRARY_NAME
+    if cached.exists():
+        print(f"these sources are compiled already: {cached}")
+        return
+    cmd = " ".join(_build.compiler() + list(_build.CFLAGS))
+    with _timed(f"compiling {len(sources)} C sources ({cmd})"):
+        lib = _build.build_library(out)
+    print(f"compiled {', '.join(sources)}\n  into {lib}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        design = MpcDesign(
+        base = MpcDesign(
             horizon=args.horizon,
             max_faces=args.max_faces,
             max_workspace_edges=args.max_workspace_edges,
@@ -78,25 +116,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"uavmpc-codegen: {err}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    print(
-        f"generating Np = {design.horizon}, Ts = {design.params.Ts} s, "
-        f"{design.max_faces} cell faces, {design.max_workspace_edges} workspace edges"
-    )
-    paths = generate(design, args.out, _timed)
-    total = sum(p.stat().st_size for p in paths)
-    print(f"wrote {len(paths)} files ({_size(total)}) to {args.out.resolve()}:")
-    for path in sorted(paths, key=lambda p: -p.stat().st_size)[:4]:
-        print(f"  {path.name:<20} {_size(path.stat().st_size)}")
-    if not args.no_compile:
-        sources = sorted(p.name for p in paths if p.suffix == ".c")
-        cached = _build.cache_root() / _build.source_digest(args.out) / _build.LIBRARY_NAME
-        if cached.exists():
-            print(f"these sources are compiled already: {cached}")
-        else:
-            cmd = " ".join(_build.compiler() + list(_build.CFLAGS))
-            with _timed(f"compiling {len(sources)} C sources ({cmd})"):
-                lib = _build.build_library(args.out)
-            print(f"compiled {', '.join(sources)}\n  into {lib}")
+    names = list(DESIGNS) if args.design == "all" else [args.design]
+    for name in names:
+        out = args.out / _build.DESIGN_DIRS[name] if args.design == "all" else args.out
+        _generate_one(DESIGNS[name](base), out, not args.no_compile)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 

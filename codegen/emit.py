@@ -110,7 +110,8 @@ class Generated:
         }
         defs = {
             "UAVMPC_HORIZON": d.horizon,
-            "UAVMPC_NX": NX,
+            "UAVMPC_NX": d.nx,  # the prediction state (23c)
+            "UAVMPC_PLANT_NX": NX,  # the quadrotor's state (eq. 2)
             "UAVMPC_NU": NU,
             "UAVMPC_NZ": pb.nz,
             "UAVMPC_NBASIS": pb.nbasis,
@@ -207,7 +208,7 @@ class Generated:
             "casadi_version": ca.__version__,
             "dims": {
                 "horizon": d.horizon,
-                "nx": NX,
+                "nx": d.nx,
                 "nu": NU,
                 "nz": pb.nz,
                 "nbasis": pb.nbasis,

@@ -13,14 +13,13 @@ expressions.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from uavmpc.design import BOUNDED_STATES, INTERSAMPLE_STATES, SLACK_GROUPS, STATE_SLACK, MpcDesign
-from uavmpc.model import NU, NX, discretize, riccati_terminal_weight
+from uavmpc.model import NU
 
 TERMS = 3  # basis values per row
 
@@ -40,8 +39,8 @@ def param_layout(design: MpcDesign) -> list[tuple[str, tuple[int, ...]]]:
     E, M = design.max_workspace_edges, design.max_faces
     nb = len(BOUNDED_STATES)
     return [
-        ("x0", (NX,)),
-        ("x_obj", (NX,)),
+        ("x0", (design.nx,)),
+        ("x_obj", (design.nx,)),
         ("u_obj", (NU,)),
         ("u_prev", (NU,)),
         ("u_min", (NU,)),
@@ -111,31 +110,32 @@ class QpProblem:
     def __init__(self, design: MpcDesign) -> None:
         self.design = design
         self.N = N = design.horizon
-        self.F, self.G = discretize(design.params)
-        half = dataclasses.replace(design.params, Ts=design.params.Ts / 2)
-        self.F_half, self.G_half = discretize(half)  # to the middle of a sampling interval
+        self.nx = design.nx
+        self.F, self.G = design.prediction_model()
+        # to the middle of a sampling interval
+        self.F_half, self.G_half = design.prediction_model(design.params.Ts / 2)
         self.n_mid = len(INTERSAMPLE_STATES) if design.intersample else 0
-        self.P = riccati_terminal_weight(self.F, self.G, design.Q, design.R1)
+        self.P = design.terminal_weight()
         self.p, self.par = _split_params(design)
         self.nz = NU * N + len(SLACK_GROUPS)
-        self.nbasis = (NX + NU) * N + len(SLACK_GROUPS) + self.n_mid * N
+        self.nbasis = (self.nx + NU) * N + len(SLACK_GROUPS) + self.n_mid * N
         self._build_rows()
 
     # --- basis values: x_1..x_N, v_0..v_{N-1}, slacks -------------------------------------
     def basis_index_state(self, l: int, j: int) -> int:
         """Basis index of state j of x_{l+1}."""
-        return NX * l + j
+        return self.nx * l + j
 
     def basis_index_input(self, l: int, j: int) -> int:
-        return NX * self.N + NU * l + j
+        return self.nx * self.N + NU * l + j
 
     def basis_index_slack(self, g: int) -> int:
-        return (NX + NU) * self.N + g
+        return (self.nx + NU) * self.N + g
 
     def basis_index_mid(self, l: int, k: int) -> int:
         """Basis index of ``INTERSAMPLE_STATES[k]`` in the middle of the interval from x_l to
         x_{l+1}."""
-        return (NX + NU) * self.N + len(SLACK_GROUPS) + self.n_mid * l + k
+        return (self.nx + NU) * self.N + len(SLACK_GROUPS) + self.n_mid * l + k
 
     def predicted_states(self, v: ca.SX, x0: ca.SX) -> ca.SX:
         """Eq. (23c) rolled out: columns x_1..x_N for inputs v (NU x N)."""
@@ -258,7 +258,7 @@ class QpProblem:
     # --- objective (23a) --------------------------------------------------------------------
     def cost(self, X: ca.SX, V: ca.SX, s: ca.SX) -> ca.SX:
         par, d = self.par, self.design
-        Q, R1, R2, P = (ca.DM(a) for a in (d.Q, d.R1, d.R2, self.P))
+        Q, R1, R2, P = (ca.DM(a) for a in (d.Q_prediction, d.R1, d.R2, self.P))
         J = 0
         v_prev = par["u_prev"]
         for l in range(self.N):
@@ -277,7 +277,7 @@ class QpProblem:
         """``w = [v_0, x_1, ..., v_{N-1}, x_N, s]``; the dynamics (23c) as equality rows."""
         N = self.N
         V = ca.SX.sym("v", NU, N)
-        X = ca.SX.sym("x", NX, N)
+        X = ca.SX.sym("x", self.nx, N)
         s = ca.SX.sym("s", len(SLACK_GROUPS))
         w = ca.vertcat(*[ca.vertcat(V[:, l], X[:, l]) for l in range(N)], s)
         F, G = ca.DM(self.F), ca.DM(self.G)
@@ -336,14 +336,14 @@ class QpProblem:
 
     def step_function(self) -> ca.Function:
         """``x+ = F x + G v``, eq. (22), as straight-line code over the nonzeros of F and G."""
-        x = ca.SX.sym("x", NX)
+        x = ca.SX.sym("x", self.nx)
         v = ca.SX.sym("v", NU)
         x_next = ca.mtimes(ca.sparsify(ca.DM(self.F)), x) + ca.mtimes(ca.sparsify(ca.DM(self.G)), v)
         return ca.Function("uavmpc_qp_step", [x, v], [x_next], ["x", "v"], ["x_next"])
 
     def midpoint_function(self) -> ca.Function:
         """The tilt angles half an interval after (x, v), for the intersample rows."""
-        x = ca.SX.sym("x", NX)
+        x = ca.SX.sym("x", self.nx)
         v = ca.SX.sym("v", NU)
         return ca.Function(
             "uavmpc_qp_midpoint", [x, v], [self.midpoints(x, v)], ["x", "v"], ["mid"]

@@ -126,19 +126,19 @@ int uavmpc_qp_solve_batch(int n, uavmpc_qp_work *works, const int *slot, const d
     return failed;
 }
 
-/* Closest pair of the n points x[i*UAVMPC_NX + 0..1] by a sweep along the first axis;
+/* Closest pair of the n points x[i*UAVMPC_PLANT_NX + 0..1] by a sweep along the first axis;
  * order is kept sorted by insertion (nearly sorted from the last sub-step). */
 static void closest_pair(int n, const double *x, int *order, double *best, int *a, int *b) {
     for (int k = 1; k < n; ++k) {
         int o = order[k], j = k - 1;
-        double key = x[o * UAVMPC_NX];
-        while (j >= 0 && x[order[j] * UAVMPC_NX] > key) order[j + 1] = order[j], --j;
+        double key = x[o * UAVMPC_PLANT_NX];
+        while (j >= 0 && x[order[j] * UAVMPC_PLANT_NX] > key) order[j + 1] = order[j], --j;
         order[j + 1] = o;
     }
     for (int k = 0; k < n; ++k) {
-        const double *p = x + order[k] * UAVMPC_NX;
+        const double *p = x + order[k] * UAVMPC_PLANT_NX;
         for (int l = k + 1; l < n; ++l) {
-            const double *q = x + order[l] * UAVMPC_NX;
+            const double *q = x + order[l] * UAVMPC_PLANT_NX;
             if (q[0] - p[0] >= *best) break;
             double d = hypot(q[0] - p[0], q[1] - p[1]);
             if (d < *best) *best = d, *a = order[k], *b = order[l];
@@ -153,11 +153,11 @@ static int advance(int n, double *x, double *rotor, const double *u, const doubl
     const double *arg[UAVMPC_PLANT_SZ_ARG];
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
-    double w[UAVMPC_PLANT_SZ_W], next[UAVMPC_NX], r_next[UAVMPC_NU];
+    double w[UAVMPC_PLANT_SZ_W], next[UAVMPC_PLANT_NX], r_next[UAVMPC_NU];
     for (int i = 0; i < n; ++i) order[i] = i;
     for (int s = 1; s <= substeps; ++s) {
         for (int i = 0; i < n; ++i) {
-            double *xi = x + i * UAVMPC_NX, *pk = peak + i * UAVMPC_NX;
+            double *xi = x + i * UAVMPC_PLANT_NX, *pk = peak + i * UAVMPC_PLANT_NX;
             res[0] = next;
             if (rotor) {
                 arg[0] = xi, arg[1] = rotor + i * UAVMPC_NU, arg[2] = u + i * UAVMPC_NU;
@@ -172,7 +172,7 @@ static int advance(int n, double *x, double *rotor, const double *u, const doubl
                 arg[0] = xi, arg[1] = u + i * UAVMPC_NU, arg[2] = eta + i * UAVMPC_NU, arg[3] = &h;
                 uavmpc_plant_rk4(arg, res, iw, w, 0);
             }
-            for (int k = 0; k < UAVMPC_NX; ++k) {
+            for (int k = 0; k < UAVMPC_PLANT_NX; ++k) {
                 if (!isfinite(next[k])) return i + 1;
                 xi[k] = next[k];
                 if (!(fabs(next[k]) <= pk[k])) pk[k] = fabs(next[k]); /* NaN peak: first */

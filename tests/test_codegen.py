@@ -31,14 +31,15 @@ def _assert_same_text(a: str, b: str, name: str) -> None:
     np.testing.assert_allclose(nums_a, nums_b, rtol=1e-12, atol=1e-14, err_msg=name)
 
 
-def test_regenerating_reproduces_the_committed_sources(tmp_path: Path) -> None:
-    committed = generated_dir()
+@pytest.mark.parametrize("design", [MpcDesign(), MpcDesign.flight()], ids=lambda d: d.name)
+def test_regenerating_reproduces_the_committed_sources(tmp_path: Path, design: MpcDesign) -> None:
+    committed = generated_dir(design.name)
     manifest = json.loads((committed / "manifest.json").read_text())
     assert casadi.__version__ == manifest["casadi_version"], (
         f"generated/ was made with casadi {manifest['casadi_version']}; "
         f"install that version to compare (found {casadi.__version__})"
     )
-    generate(MpcDesign(), tmp_path)
+    generate(design, tmp_path)
     names = sorted(p.name for p in committed.iterdir() if p.suffix in (".c", ".h", ".json"))
     assert names == sorted(p.name for p in tmp_path.iterdir())
     for name in names:

@@ -9,16 +9,24 @@ import pytest
 from qp_cases import FAMILIES, instance
 from uavmpc_codegen.problem import QpProblem
 
-from uavmpc import MpcSolver
+from uavmpc import MpcSolver, load_library
 from uavmpc.forms import FORMS
 
 #: relative to the largest entry of each output (the condensed Hessian spans 1e4..1e9)
 RTOL = 1e-12
 
 
-@pytest.fixture(scope="module")
-def solver() -> MpcSolver:
-    return MpcSolver()
+@pytest.fixture(scope="module", params=["paper", "flight"])
+def solver(request) -> MpcSolver:
+    return MpcSolver(load_library(design=request.param))
+
+
+def _flight_instance(design, rng, x0, x_obj, kw):
+    """The flight design's states around a paper instance: rotors lagging, a wind."""
+    eta = kw.get("effectiveness", np.ones(4))
+    d = rng.uniform(-1.0, 1.0, 2)
+    rotors = eta * rng.uniform(-design.input_bound, design.input_bound, 4)
+    return design.prediction_state(x0, rotors, d), design.objective(x_obj, d)
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +71,8 @@ def test_assembled_forms_equal_casadi_differentiation(
     rng = np.random.default_rng(7)
     for k in range(40):
         x0, x_obj, kw = instance(FAMILIES[k % len(FAMILIES)], rng, solver.design)
+        if solver.design.nx > len(x0):
+            x0, x_obj = _flight_instance(solver.design, rng, x0, x_obj, kw)
         p = solver.pack(x0, x_obj, soft=bool(k % 3), **kw)
         data = solver.qp_data_packed(p, form)
         P, q, A, lo, hi, offset = symbolic[form](p)

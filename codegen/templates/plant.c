@@ -12,17 +12,17 @@ int uavmpc_plant_rk4_batch(const double *x, const double *u, const double *eta, 
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
     double w[UAVMPC_PLANT_SZ_W];
-    double next[UAVMPC_NX];
+    double next[UAVMPC_PLANT_NX];
     int bad = 0;
     for (int i = 0; i < n; ++i) {
-        arg[0] = x + i * UAVMPC_NX;
+        arg[0] = x + i * UAVMPC_PLANT_NX;
         arg[1] = u + i * UAVMPC_NU;
         arg[2] = eta + i * UAVMPC_NU;
         arg[3] = &h;
         res[0] = next;
         uavmpc_plant_rk4(arg, res, iw, w, 0);
-        for (int k = 0; k < UAVMPC_NX; ++k) bad |= !isfinite(next[k]);
-        memcpy(x_out + i * UAVMPC_NX, next, sizeof(next));
+        for (int k = 0; k < UAVMPC_PLANT_NX; ++k) bad |= !isfinite(next[k]);
+        memcpy(x_out + i * UAVMPC_PLANT_NX, next, sizeof(next));
     }
     return bad;
 }
@@ -34,10 +34,10 @@ int uavmpc_plant_rk4_disturbed_batch(const double *x, const double *r, const dou
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
     double w[UAVMPC_PLANT_SZ_W];
-    double next[UAVMPC_NX], r_next[UAVMPC_NU];
+    double next[UAVMPC_PLANT_NX], r_next[UAVMPC_NU];
     int bad = 0;
     for (int i = 0; i < n; ++i) {
-        arg[0] = x + i * UAVMPC_NX;
+        arg[0] = x + i * UAVMPC_PLANT_NX;
         arg[1] = r + i * UAVMPC_NU;
         arg[2] = u + i * UAVMPC_NU;
         arg[3] = eta + i * UAVMPC_NU;
@@ -47,9 +47,9 @@ int uavmpc_plant_rk4_disturbed_batch(const double *x, const double *r, const dou
         res[0] = next;
         res[1] = r_next;
         uavmpc_plant_rk4_disturbed(arg, res, iw, w, 0);
-        for (int k = 0; k < UAVMPC_NX; ++k) bad |= !isfinite(next[k]);
+        for (int k = 0; k < UAVMPC_PLANT_NX; ++k) bad |= !isfinite(next[k]);
         for (int k = 0; k < UAVMPC_NU; ++k) bad |= !isfinite(r_next[k]);
-        memcpy(x_out + i * UAVMPC_NX, next, sizeof(next));
+        memcpy(x_out + i * UAVMPC_PLANT_NX, next, sizeof(next));
         memcpy(r_out + i * UAVMPC_NU, r_next, sizeof(r_next));
     }
     return bad;

@@ -20,16 +20,23 @@ class BuildError(RuntimeError):
     """The generated C could not be compiled."""
 
 
-def generated_dir() -> Path:
-    """Directory of the generated sources: ``$UAVMPC_GENERATED_DIR`` or the packaged copy."""
+#: where each controller design's generated tree lives, inside the generated directory
+DESIGN_DIRS = {"paper": ".", "flight": "flight"}
+
+
+def generated_dir(design: str = "paper") -> Path:
+    """Directory of a design's generated sources: ``$UAVMPC_GENERATED_DIR`` or the packaged
+    copy, and its ``flight/`` subdirectory for the flight design."""
+    if design not in DESIGN_DIRS:
+        raise ValueError(f"design must be one of {sorted(DESIGN_DIRS)}, got {design!r}")
     env = os.environ.get("UAVMPC_GENERATED_DIR")
     if env:
-        return Path(env)
+        return (Path(env) / DESIGN_DIRS[design]).resolve()
     import uavmpc_generated  # a namespace package (no __init__), mapped onto generated/
 
     for entry in uavmpc_generated.__path__:
         if (Path(entry) / "manifest.json").is_file():
-            return Path(entry)
+            return (Path(entry) / DESIGN_DIRS[design]).resolve()
     raise BuildError("the packaged generated/ directory has no manifest.json; run `uavmpc-codegen`")
 
 

@@ -15,7 +15,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavmpc.model import NU, NX, QuadrotorParams
+from uavmpc.model import (
+    DISTURBANCE_STATES,
+    NU,
+    NX,
+    QuadrotorParams,
+    augmented_linearization,
+    riccati_terminal_weight,
+    zoh,
+)
 
 #: Indices of the bounded states of X, eqs. (16)-(17): phi, theta, psi, vx, vy, vz.
 BOUNDED_STATES = (3, 4, 5, 6, 7, 8)
@@ -66,6 +74,14 @@ class MpcDesign:
         start 11 m from its cell tilted to 3.1 rad and fell).
     slack_quadratic : float
         Small quadratic penalty on the slacks, which keeps the Hessian positive definite.
+    rotor_lag : bool
+        Predict with the motor lag of eq. (14) (``params.tau_m``): the state gains the four
+        rotor inputs and the QP's decision variables are the commands. The paper neglects
+        it (False); the flight design keeps it (:meth:`flight`).
+    disturbance : bool
+        Predict with a constant horizontal acceleration disturbance as two more states
+        (offset-free MPC), estimated on board; the objective is then the steady state that
+        cancels it. False in the paper's design.
     intersample : bool
         Also bound ``INTERSAMPLE_STATES`` (phi, theta, vx, vy; eqs. 16-17) at the middle of
         every sampling interval. The angle rates are not bounded in X and the torque
@@ -85,7 +101,20 @@ class MpcDesign:
     slack_weights: tuple[float, ...] = (1.0e8, 1.0e7, 1.0e6, 1.0e6)
     slack_quadratic: float = 1.0e4
     intersample: bool = True
+    rotor_lag: bool = False
+    disturbance: bool = False
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
+
+    @classmethod
+    def flight(cls, **changes: object) -> MpcDesign:
+        """The flight design: the paper's weights and bounds, with the motor lag in the
+        prediction model and a disturbance model for offset-free tracking."""
+        return cls(**{"rotor_lag": True, "disturbance": True, **changes})
+
+    @property
+    def name(self) -> str:
+        """``"paper"`` or ``"flight"`` (the prediction model's name)."""
+        return "flight" if self.rotor_lag or self.disturbance else "paper"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -115,6 +144,55 @@ class MpcDesign:
     @property
     def R2(self) -> np.ndarray:
         return self.r2 * np.eye(NU)
+
+    @property
+    def nx(self) -> int:
+        """Size of the prediction state: eq. (2)'s 12, plus 4 rotors and 2 disturbances."""
+        return NX + NU * self.rotor_lag + len(DISTURBANCE_STATES) * self.disturbance
+
+    @property
+    def Q_prediction(self) -> np.ndarray:
+        """``Q`` on the prediction state: the rotors and the disturbance carry no weight."""
+        Q = np.zeros((self.nx, self.nx))
+        Q[:NX, :NX] = self.Q
+        return Q
+
+    def prediction_model(self, Ts: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, G)`` of the prediction (23c), exact at ``Ts`` (default: the model's)."""
+        A, B = augmented_linearization(self.params, self.rotor_lag, self.disturbance)
+        return zoh(A, B, self.params.Ts if Ts is None else Ts)
+
+    def terminal_weight(self) -> np.ndarray:
+        """``P`` of eq. (24) on the controllable part (the disturbance is not: the objective
+        is the steady state for the current disturbance, so the error does not see it)."""
+        F, G = self.prediction_model()
+        n = self.nx - len(DISTURBANCE_STATES) * self.disturbance
+        P = np.zeros((self.nx, self.nx))
+        P[:n, :n] = riccati_terminal_weight(F[:n, :n], G[:n], self.Q_prediction[:n, :n], self.R1)
+        return P
+
+    def prediction_state(
+        self, x: np.ndarray, rotors: np.ndarray | None = None, disturbance: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The prediction state of quadrotor state ``x`` (12): with the flight design, the
+        rotors' effective inputs and the disturbance appended (default 0)."""
+        parts = [np.asarray(x, dtype=float)]
+        if self.rotor_lag:
+            parts.append(np.zeros(NU) if rotors is None else np.asarray(rotors, dtype=float))
+        if self.disturbance:
+            parts.append(np.zeros(2) if disturbance is None else np.asarray(disturbance, float))
+        return np.concatenate(parts)
+
+    def objective(self, x_obj: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
+        """The equilibrium (23b) at hover state ``x_obj`` (12) under a constant horizontal
+        acceleration ``disturbance``: the tilt that cancels it, ``g theta = -ax`` and
+        ``g phi = ay`` (the steady-state target of offset-free MPC, Maeder, Borrelli and
+        Morari 2009), the rotors at their hover deviation 0."""
+        x = np.array(x_obj, dtype=float)
+        if self.disturbance and disturbance is not None:
+            ax, ay = disturbance
+            x[3], x[4] = ay / self.params.g, -ax / self.params.g
+        return self.prediction_state(x, None, disturbance)
 
     def to_dict(self) -> dict[str, object]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "params"}

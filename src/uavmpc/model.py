@@ -198,12 +198,47 @@ def linearize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
 
 def discretize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation at ``Ts``, eq. (22): ``(F, G)``."""
+    return zoh(*linearize(p), p.Ts)
+
+
+#: Extra prediction states of the flight design: the four rotors' (effective) inputs, which
+#: follow the commands with the motor lag of eq. (14), then a constant horizontal
+#: acceleration disturbance (wind) on vx and vy.
+ROTOR_STATES = tuple(range(NX, NX + NU))
+DISTURBANCE_STATES = (NX + NU, NX + NU + 1)
+
+
+def augmented_linearization(
+    p: QuadrotorParams, rotor_lag: bool, disturbance: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (15) with the rotors of eq. (14) and a disturbance as states, for the flight design.
+
+    With ``rotor_lag`` the state gains the rotor inputs ``r`` (``r' = (u - r) / tau_m``, the
+    input u is the command); with ``disturbance`` it gains ``d = [ax, ay]`` (``d' = 0``,
+    added to ``vx'`` and ``vy'``), the constant-disturbance model of offset-free MPC
+    (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009). Both False: eq. (15).
+    """
     A, B = linearize(p)
-    block = np.zeros((NX + NU, NX + NU))
-    block[:NX, :NX] = A
-    block[:NX, NX:] = B
-    phi = scipy.linalg.expm(block * p.Ts) * _reachable(block)
-    return phi[:NX, :NX], phi[:NX, NX:]
+    if rotor_lag:
+        A = np.block([[A, B], [np.zeros((NU, NX)), -np.eye(NU) / p.tau_m]])
+        B = np.vstack([np.zeros((NX, NU)), np.eye(NU) / p.tau_m])
+    if disturbance:
+        n = len(A)
+        E = np.zeros((n, 2))
+        E[6, 0] = E[7, 1] = 1.0
+        A = np.block([[A, E], [np.zeros((2, n + 2))]])
+        B = np.vstack([B, np.zeros((2, NU))])
+    return A, B
+
+
+def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``x' = A x + B u`` at ``Ts``: ``(F, G)``."""
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = A
+    block[:n, n:] = B
+    phi = scipy.linalg.expm(block * Ts) * _reachable(block)
+    return phi[:n, :n], phi[:n, n:]
 
 
 def _reachable(M: np.ndarray) -> np.ndarray:

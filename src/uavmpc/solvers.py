@@ -20,7 +20,7 @@ import numpy as np
 from uavmpc import _build
 from uavmpc.design import MpcDesign
 from uavmpc.forms import FORMS, QpData, StandardForms
-from uavmpc.model import NU, NX, discretize
+from uavmpc.model import NU
 from uavmpc.model import QuadrotorParams as _Params
 
 _dbl_p = ctypes.POINTER(ctypes.c_double)
@@ -161,8 +161,8 @@ class SolverLibrary:
 
     @cached_property
     def discrete_model(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(F, G)`` of eq. (22) for the library's model."""
-        return discretize(self.design.params)
+        """``(F, G)`` of the prediction (eq. 22, or the flight design's augmented model)."""
+        return self.design.prediction_model()
 
     def check_model(self, params: _Params) -> None:
         """Refuse a library generated for other quadrotor parameters than ``params``."""
@@ -188,9 +188,10 @@ def _load(src: str) -> SolverLibrary:
     return SolverLibrary(Path(src))
 
 
-def load_library(src: Path | str | None = None) -> SolverLibrary:
-    """The compiled solvers of ``src`` (default: the packaged ``generated/``)."""
-    return _load(str(Path(src) if src is not None else _build.generated_dir()))
+def load_library(src: Path | str | None = None, design: str = "paper") -> SolverLibrary:
+    """The compiled solvers of ``src`` (default: the packaged generated tree of ``design``,
+    ``"paper"`` or ``"flight"``)."""
+    return _load(str(Path(src) if src is not None else _build.generated_dir(design)))
 
 
 # --- the Chebyshev LP ----------------------------------------------------------------------
@@ -568,8 +569,10 @@ class MpcSolver:
 
         Parameters
         ----------
-        x0, x_obj : (12,) arrays
-            Current state and objective state (model coordinates, see the class notes).
+        x0, x_obj : (nx,) arrays
+            Current state and objective state (model coordinates, see the class notes):
+            12 values for the paper's design; the flight design appends the four rotors'
+            effective inputs and the disturbance estimate (``MpcDesign.nx``).
         u_prev : (4,) array, optional
             Rotor input deviation applied at the previous step (R2 term); default 0.
         u_obj : (4,) array, optional
@@ -598,7 +601,8 @@ class MpcSolver:
         eta = _vector("effectiveness", effectiveness, NU, default=1.0)
         if not np.all((eta > 0) & (eta <= 1)):
             raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
-        x0, x_obj = _vector("x0", x0, NX), _vector("x_obj", x_obj, NX)
+        nx = self.design.nx
+        x0, x_obj = _vector("x0", x0, nx), _vector("x_obj", x_obj, nx)
         u_prev, u_obj = _vector("u_prev", u_prev, NU, 0.0), _vector("u_obj", u_obj, NU, 0.0)
         if np.max(np.abs(self.F @ x_obj + self.G @ (eta * u_obj) - x_obj)) > 1e-9 * (
             1 + np.max(np.abs(x_obj))
@@ -679,11 +683,11 @@ class MpcSolver:
         status = QpStatus(status)
         if status == QpStatus.OPTIMAL:
             inputs = z[: NU * N].reshape(N, NU) / eta
-            states = y[: NX * N].reshape(N, NX).copy()
+            states = y[: self.design.nx * N].reshape(N, self.design.nx).copy()
             slacks = z[NU * N :].copy()
         else:
             inputs = np.full((N, NU), np.nan)
-            states = np.full((N, NX), np.nan)
+            states = np.full((N, self.design.nx), np.nan)
             slacks = np.full(z.size - NU * N, np.nan)
         return MpcSolution(
             inputs[0].copy(),
