@@ -109,14 +109,22 @@ def plot(rs: list[dict], path: Path) -> None:
             if r["extra"]["faces"] == faces
         ]
         n = [e["horizon"] for e in sel]
-        a.plot(n, [e["total"] for e in sel], marker + "-", label=f"end to end, M = {faces}")
-        a.plot(n, [e["compile_s"] for e in sel], marker + ":", label=f"compile, M = {faces}")
-        b.plot(n, [e["all_c_bytes"] / 1e6 for e in sel], marker + "-", label=f"all C, M = {faces}")
+        style = {"marker": marker, "color": color}
+        a.plot(n, [e["total"] for e in sel], "-", **style, label=f"end to end, M = {faces}")
+        a.plot(n, [e["compile_s"] for e in sel], ":", **style, label=f"compile, M = {faces}")
+        b.plot(
+            n,
+            [e["all_c_bytes"] / 1e6 for e in sel],
+            "-",
+            **style,
+            label=f"all C (code and tables), M = {faces}",
+        )
         b.plot(
             n,
             [e["kernels_c_bytes"] / 1e6 for e in sel],
-            marker + ":",
-            label=f"kernels C (code), M = {faces}",
+            ":",
+            **style,
+            label=f"kernels C (code only), M = {faces}",
         )
     a.set(xlabel="horizon Np", ylabel="[s]", title="uavmpc-codegen time", ylim=(0, None))
     b.set(xlabel="horizon Np", ylabel="[MB]", title="generated C size", ylim=(0, None))

@@ -18,7 +18,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from uavmpc.design import BOUNDED_STATES, INTERSAMPLE_STATES, SLACK_GROUPS, STATE_SLACK, MpcDesign
+from uavmpc.design import (
+    BOUNDED_STATES,
+    INTERSAMPLE_STATES,
+    SLACK_GROUPS,
+    STATE_SLACK,
+    MpcDesign,
+)
 from uavmpc.model import NU
 
 TERMS = 3  # basis values per row

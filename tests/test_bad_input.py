@@ -669,6 +669,17 @@ DICT_ERRORS = {
         "faults[1].exit_target",
         ['at most one coordinate may be "current"'],
     ),
+    "unknown design": (
+        {"controller": {"design": "fast"}},
+        "controller.design",
+        ["got 'fast'", "'paper' or 'flight'"],
+    ),
+    "realism not a table": ({"realism": 0.1}, "realism", ["must be a table"]),
+    "negative rotor_tau": (
+        {"realism": {"rotor_tau": -0.05}},
+        "realism.rotor_tau",
+        ["got -0.05", "allowed"],
+    ),
     "fault on agent 2 before it joins": (
         {
             "faults": [
@@ -825,6 +836,12 @@ CLI_ERRORS = {
         BASE_TOML + "[[agents]]\nposition = [0.0, 0.0]\n",
         1,
         "the simulation stopped: at t = 0 s: voronoi_cells: agents [(0, 1)] coincide",
+    ),
+    "unknown design": (
+        ["--scenario", "deploy", "--design", "fast"],
+        None,
+        2,
+        "--design: got 'fast'; allowed: paper or flight",
     ),
     "file too wide for the solver": (
         ["--scenario", "{file}"],

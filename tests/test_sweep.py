@@ -350,12 +350,25 @@ def test_dask_gives_the_rows_of_the_process_pool(pool_campaign, tmp_path):
         ({"--duration": "-3"}, "--duration: got -3"),
         ({"--format": "xlsx"}, "argument --format: invalid choice: 'xlsx'"),
         ({"--scheduler": "tcp://127.0.0.1:9"}, "--scheduler: cannot reach a Dask scheduler at"),
+        ({"--design": "fast"}, "argument --design: invalid choice: 'fast'"),
+        ({"--realism": "{missing}"}, "--realism: {missing}: (file): cannot read it"),
+        ({"--realism": "{not a table}"}, "--realism: {not a table}: realism: must be a table"),
+        ({"--realism": "{negative tau}"}, "realism.rotor_tau: got -1.0; allowed"),
+        ({"--realism": "{no realism}"}, "realism: missing; allowed: a [realism] table"),
     ],
 )
 def test_bad_options_exit_2_with_one_line(tmp_path, capsys, monkeypatch, change, message):
     monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1.0)
     out = tmp_path / "out"
     args = campaign(out, "deploy", 2)
+    files = {"{missing}": None, "{not a table}": "realism = 3\n"}
+    files |= {"{negative tau}": "[realism]\nrotor_tau = -1.0\n", "{no realism}": "x = 1\n"}
+    for name, text in files.items():
+        path = tmp_path / (name.strip("{}").replace(" ", "-") + ".toml")
+        if text is not None:
+            path.write_text(text)
+        change = {k: v.replace(name, str(path)) for k, v in change.items()}
+        message = message.replace(name, str(path))
     for key, value in change.items():
         if key in args:
             args[args.index(key) + 1] = value

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from uavmpc.controllers import DESIGNS
 from uavmpc.metrics import check_success, summarize
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
 from uavmpc.simulation import SimulationError, Trajectory, n_samples, simulate
@@ -50,6 +51,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
     ap.add_argument("--lam", type=float, metavar="L", help="terminal set contraction lambda")
     ap.add_argument(
+        "--design",
+        help="controller design: paper (the paper's MPC) or flight (motor lag, disturbance "
+        "and estimator in the MPC); default: the scenario's",
+    )
+    ap.add_argument(
         "--ts",
         type=float,
         metavar="TS",
@@ -59,10 +65,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
+    if args.design is not None and args.design not in DESIGNS:
+        allowed = " or ".join(DESIGNS)
+        raise UserError(f"--design: got {args.design!r}; allowed: {allowed}")
     if args.ts is not None:
-        check_generated("command line", "ts", args.ts, "--ts")
+        check_generated("command line", "ts", args.ts, "--ts", args.design or "paper")
     scenario = load_scenario(args.scenario, seed=args.seed)
-    return scenario.with_overrides(duration=args.duration, lam=args.lam)
+    return scenario.with_overrides(duration=args.duration, lam=args.lam, design=args.design)
 
 
 def _run_dir(args: argparse.Namespace, scenario: Scenario) -> Path:

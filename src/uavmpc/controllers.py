@@ -61,6 +61,7 @@ from enum import IntEnum
 import numpy as np
 
 from uavmpc.design import SLACK_GROUPS
+from uavmpc.estimation import KalmanEstimator
 from uavmpc.geometry import Tessellation, VoronoiCell, Workspace, barycenter_target
 from uavmpc.model import NU, NX
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
@@ -118,6 +119,12 @@ class ControllerSettings:
         so that two joining agents, or a joining agent and the formation, keep apart; the
         target stays the closest point of W. Not in the paper: with ``"direct"`` two agents
         joining near one corner of W came 0.87 m apart in a campaign (``uavmpc-sweep``).
+    design : str
+        The controller design: ``"paper"`` (the paper's model, eq. 15, acting on the
+        measurement) or ``"flight"`` (``MpcDesign.flight``: the motor lag and a disturbance
+        in the model, acting on a Kalman estimate, ``uavmpc.estimation``; neighbours'
+        broadcasts predicted to the present from their time stamp and velocity). Each has
+        its own generated solver (``generated/`` and ``generated/flight``).
     corridor : float
         Half-width ``d`` of the corridor around each outgoing agent's path left free by
         ``"regions"`` [m]: 1.5, the 1.0 m safety distance of the scenarios and a 0.5 m
@@ -144,6 +151,7 @@ class ControllerSettings:
     avoidance: str = "barycenter"
     corridor: float = 1.5
     joining: str = "direct"
+    design: str = "paper"
 
     def __post_init__(self) -> None:
         for name, (ok, allowed) in SETTING_RULES.items():
@@ -156,6 +164,8 @@ class ControllerSettings:
 AVOIDANCE = ("barycenter", "regions")
 #: How joining agents approach W (``ControllerSettings.joining``).
 JOINING = ("direct", "cells")
+#: The controller designs (``ControllerSettings.design``).
+DESIGNS = ("paper", "flight")
 #: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).
 SETTING_RULES = {
     "lam": (lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
@@ -165,6 +175,7 @@ SETTING_RULES = {
     "avoidance": (lambda v: v in AVOIDANCE, " or ".join(map(repr, AVOIDANCE))),
     "corridor": (lambda v: v > 0, "a positive number"),
     "joining": (lambda v: v in JOINING, " or ".join(map(repr, JOINING))),
+    "design": (lambda v: v in DESIGNS, " or ".join(map(repr, DESIGNS))),
 }
 
 
@@ -286,7 +297,10 @@ class AgentController:
         self.solver = solver
         self.workspace = workspace
         self.settings = settings
+        self.design = solver.design
         self.params = solver.design.params  # the model the solver was generated for
+        #: the flight design's estimate (None: the paper's design acts on the measurement)
+        self.estimator = KalmanEstimator(self.design) if self.design.nx > NX else None
         self.mode = mode
         self.effectiveness = np.ones(NU)
         self.exit_target: np.ndarray | None = None
@@ -312,6 +326,9 @@ class AgentController:
         eta = np.asarray(effectiveness, dtype=float)
         if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
             raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        if self.estimator is not None:
+            hover = self.params.m * self.params.g / (4.0 * self.params.K)
+            self.estimator.rotor_fault(self.effectiveness, eta, hover)
         self.effectiveness = eta
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode = Mode.OUTGOING
@@ -375,13 +392,17 @@ class AgentController:
         solved by ``solver.solve_filled()`` or with the swarm's ``QpBatch``."""
         if uses_cell(self.mode) and view is None:
             raise ValueError(f"an agent in {self.mode.name} needs its Neighbourhood")
-        self._target = target = np.asarray(self.target(x[:2], view), dtype=float)
         x_model = x.copy()
         x_model[2] -= self.params.z_bar
+        if self.estimator is not None:
+            x_model = self.estimator.correct(x_model)
+        self._target = target = np.asarray(self.target(x_model[:2], view), dtype=float)
         x_obj = np.zeros(NX)
         x_obj[:2] = target
         if self.altitude is not None:  # a hover state at any altitude is an equilibrium (23b)
             x_obj[2] = self.altitude - self.params.z_bar
+        if self.estimator is not None:  # the steady state that cancels the disturbance
+            x_obj = self.design.objective(x_obj, self.estimator.disturbance)
         bound = self.input_bounds
         polygons = {}
         if view is not None and (uses_cell(self.mode) or self.mode == Mode.INCOMING):
@@ -411,6 +432,8 @@ class AgentController:
         else:
             fallback, u = self._fallback()
         self._u_prev = u
+        if self.estimator is not None:
+            self.estimator.predict(self.effectiveness * u)
         return Command(u, self._target, sol.status, fallback, sol.slacks, sol.solve_time)
 
     def _fallback(self) -> tuple[Fallback, np.ndarray]:

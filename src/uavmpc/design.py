@@ -38,6 +38,14 @@ SLACK_GROUPS = ("attitude", "velocity", "workspace", "terminal_cell")
 STATE_SLACK = (0, 0, 0, 1, 1, 1)
 
 
+#: Weights of ``MpcDesign.flight`` (its docstring says how they were chosen).
+FLIGHT_WEIGHTS = {
+    "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
+    "r1": 1000.0,
+    "r2": 1.0e6,
+}
+
+
 @dataclass(frozen=True)
 class MpcDesign:
     """Fixed-size MPC problem (23) and its limits.
@@ -107,9 +115,17 @@ class MpcDesign:
 
     @classmethod
     def flight(cls, **changes: object) -> MpcDesign:
-        """The flight design: the paper's weights and bounds, with the motor lag in the
-        prediction model and a disturbance model for offset-free tracking."""
-        return cls(**{"rotor_lag": True, "disturbance": True, **changes})
+        """The flight design: the motor lag in the prediction model, a disturbance model for
+        offset-free tracking, and weights retuned for robustness to the motor lag.
+
+        The weights (``FLIGHT_WEIGHTS``) come from a search on the linearised closed loop
+        (MPC without constraints, Kalman filter, plant with motor lags from 0 to 0.12 s):
+        the paper's ``R2`` made 100 times larger slows the input changes and the roll and
+        pitch rates weigh 30, which keeps the loop stable for every lag in that range
+        (spectral radius <= 0.89) where the paper's weights are unstable below 20 ms of
+        lag; the position weight 100 keeps a 1 m step settling in 1.6 s. The bounds are
+        the paper's."""
+        return cls(**{"rotor_lag": True, "disturbance": True, **FLIGHT_WEIGHTS, **changes})
 
     @property
     def name(self) -> str:

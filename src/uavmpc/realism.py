@@ -243,8 +243,10 @@ class Network:
     ----------
     known : (n, n) bool array
         ``known[r, s]``: receiver r got at least one broadcast from s.
-    position : (n, n, 2) array
-        Last position r received from s (NaN if none).
+    position, velocity : (n, n, 2) arrays
+        Last position and velocity r received from s (NaN if none).
+    stamp : (n, n) array
+        When s sent that broadcast [s] (its time stamp).
     member : (n, n) bool array
         Whether s was in the tessellation when it sent that broadcast.
     """
@@ -254,18 +256,26 @@ class Network:
         self.rng = np.random.default_rng([seed, STREAMS["network"]])
         self.known = np.zeros((n, n), dtype=bool)
         self.position = np.full((n, n, 2), np.nan)
+        self.velocity = np.full((n, n, 2), np.nan)
+        self.stamp = np.full((n, n), np.nan)
         self.member = np.zeros((n, n), dtype=bool)
-        self._in_flight: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self._in_flight: deque[tuple[np.ndarray, ...]] = deque()
 
     def exchange(
-        self, positions: np.ndarray, member: np.ndarray, sent: np.ndarray, listening: np.ndarray
+        self,
+        positions: np.ndarray,
+        member: np.ndarray,
+        sent: np.ndarray,
+        listening: np.ndarray,
+        velocities: np.ndarray | None = None,
+        time: float = np.nan,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample: send this sample's broadcasts, deliver those sent ``delay_steps`` ago.
 
         Parameters
         ----------
         positions : (n, 2) array
-            What each agent broadcasts.
+            What each agent broadcasts, with its ``velocities`` (n, 2) and the ``time``.
         member : (n,) bool array
             Whether each sender is in the tessellation.
         sent : (n,) bool array
@@ -279,18 +289,27 @@ class Network:
             ``[r, s]``: a broadcast of s reached r's antenna / was received (not lost).
         """
         n = self.n
-        self._in_flight.append((positions.copy(), member.copy(), sent.copy()))
+        v = np.full_like(positions, np.nan) if velocities is None else velocities
+        self._in_flight.append((positions.copy(), v.copy(), time, member.copy(), sent.copy()))
         lost = self.rng.random((n, n)) < self.packet_loss  # drawn at every sample
         attempted = np.zeros((n, n), dtype=bool)
         if len(self._in_flight) <= self.delay_steps:
             return attempted, attempted.copy()
-        pos, mem, snt = self._in_flight.popleft()
+        pos, vel, when, mem, snt = self._in_flight.popleft()
         attempted = listening[:, None] & snt[None, :] & ~np.eye(n, dtype=bool)
         delivered = attempted & ~lost
         self.position = np.where(delivered[..., None], pos[None], self.position)
+        self.velocity = np.where(delivered[..., None], vel[None], self.velocity)
+        self.stamp = np.where(delivered, when, self.stamp)
         self.member = np.where(delivered, mem[None], self.member)
         self.known |= delivered
         return attempted, delivered
+
+    def predicted(self, receiver: int, senders: np.ndarray, now: float) -> np.ndarray:
+        """Where ``receiver`` takes ``senders`` to be at ``now``: each last broadcast moved
+        on at its velocity for its age (the flight design's stale-information rule)."""
+        age = now - self.stamp[receiver, senders]
+        return self.position[receiver, senders] + self.velocity[receiver, senders] * age[:, None]
 
     def neighbours(self, receiver: int) -> np.ndarray:
         """Agents ``receiver`` believes to be in the tessellation (sorted)."""

@@ -39,6 +39,10 @@ Beyond the paper (any convex W, and the time-varying W of its conclusion):
     ``deploy`` with every option of ``uavmpc.realism`` on, at the levels of an indoor
     motion-capture testbed (``NOISY``): 2 ms rotor lag, 1 cm / 2 cm/s sensor noise, 0.2 s
     delay and 10 % packet loss, a 0.05 m/s^2 draft with 0.02 m/s^2 gusts.
+``qball`` (60 s)
+    ``deploy`` on the Qball-X4 as it is (``QBALL``): its own 1/15 s rotors, 1 cm / 2 cm/s
+    noise, 0.2 s delay, 10 % loss, a 0.3 m/s^2 wind with 0.05 m/s^2 gusts, flown by the
+    flight design (``design = "flight"``).
 
 TOML schema (every key but ``duration`` and ``workspace`` is optional)::
 
@@ -83,6 +87,7 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     avoidance = "barycenter"        # or "regions": working regions of several outgoing agents
     corridor = 1.5                  # half-width of the corridor around each exit path [m]
     joining = "direct"              # or "cells": joining agents keep to their cells (IV-C)
+    design = "paper"                # or "flight": motor lag, disturbance, estimator in the MPC
     safety_distance = 1.0           # [m]
     substeps = 10                   # RK4 steps per Ts
     # ts, horizon, q_diag, r1, r2: only the values the solver was generated for
@@ -126,7 +131,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.controllers import SETTING_RULES, ControllerSettings
+from uavmpc.controllers import DESIGNS, SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
 from uavmpc.solvers import load_library
@@ -160,6 +165,7 @@ DURATIONS = {
     "shrinking": 60.0,
     "multi-outgoing": 60.0,
     "noisy": 60.0,
+    "qball": 60.0,
 }
 BUILTINS = tuple(DURATIONS)
 #: The ``noisy`` built-in: ``deploy`` with every realism option on, at the levels of an
@@ -182,6 +188,19 @@ NOISY = Realism(
     packet_loss=0.1,
     wind_mean=(0.05, 0.0),
     wind_gust=0.02,
+)
+#: The ``qball`` built-in: ``deploy`` with the Qball-X4 as it is, flown by the flight design
+#: (``ControllerSettings.design``): its own 1/15 s rotors (``realism.ROTOR_TAU``), 1 cm /
+#: 2 cm/s sensor noise, neighbours' broadcasts 0.2 s old with 10 % lost, a 0.3 m/s^2 wind
+#: along +x with 0.05 m/s^2 gusts. The paper's design diverges in it.
+QBALL = Realism(
+    rotor_tau=ROTOR_TAU,
+    position_noise=0.01,
+    velocity_noise=0.02,
+    delay=0.2,
+    packet_loss=0.1,
+    wind_mean=(0.3, 0.0),
+    wind_gust=0.05,
 )
 #: Side of the paper's square W [m].
 PAPER_SIDE = 20.0
@@ -293,6 +312,8 @@ class Scenario:
         ``"barycenter"`` (IV-B) or ``"regions"`` (``ControllerSettings.avoidance``).
     joining : str
         ``"direct"`` (IV-C) or ``"cells"`` (``ControllerSettings.joining``).
+    design : str
+        ``"paper"`` or ``"flight"`` (``ControllerSettings.design``).
     safety_distance : float
         Minimum allowed distance between two agents [m] (success criterion).
     substeps : int
@@ -320,6 +341,7 @@ class Scenario:
     avoidance: str = ControllerSettings.avoidance
     corridor: float = ControllerSettings.corridor
     joining: str = ControllerSettings.joining
+    design: str = ControllerSettings.design
     safety_distance: float = DEFAULT_SAFETY_DISTANCE
     substeps: int = 10
     workspace_schedule: WorkspaceSchedule | None = None
@@ -413,6 +435,7 @@ class Scenario:
             self.avoidance,
             self.corridor,
             self.joining,
+            self.design,
         )
 
     def altitude_at(self, t: float) -> float | None:
@@ -461,7 +484,7 @@ class Scenario:
                 ],
                 "controller": {
                     **{k: getattr(self, k) for k in _SETTING_KEYS},
-                    **generated_settings(),
+                    **generated_settings(self.design),
                 },
             }
             | ({"realism": self.realism.to_dict()} if self.realism.enabled else {})
@@ -479,11 +502,16 @@ class Scenario:
         return cls.from_dict(_read_toml(Path(path)), source=str(path))
 
     def with_overrides(
-        self, *, duration: float | None = None, lam: float | None = None
+        self,
+        *,
+        duration: float | None = None,
+        lam: float | None = None,
+        design: str | None = None,
     ) -> Scenario:
-        """A copy with a new duration and/or lambda (the run-time overridable settings)."""
-        changes = {k: v for k, v in (("duration", duration), ("lam", lam)) if v is not None}
-        return dataclasses.replace(self, **changes)
+        """A copy with a new duration, lambda and/or controller design (the run-time
+        overridable settings)."""
+        pairs = (("duration", duration), ("lam", lam), ("design", design))
+        return dataclasses.replace(self, **{k: v for k, v in pairs if v is not None})
 
 
 def _workspace_dict(W: Workspace, schedule: WorkspaceSchedule | None) -> dict[str, Any]:
@@ -538,8 +566,7 @@ def _check_values(sc: Scenario, src: str) -> None:
         raise ScenarioError(src, "duration", f"got {sc.duration!r}; allowed: a finite number > 0")
     if not (_index(sc.seed) and sc.seed >= 0):
         raise ScenarioError(src, "seed", f"got {sc.seed!r}; allowed: an integer >= 0")
-    strings = ("avoidance", "joining")
-    rules = {n: allowed for n, (_, allowed) in SETTING_RULES.items() if n not in strings}
+    rules = {n: allowed for n, (_, allowed) in SETTING_RULES.items() if n not in _STRING_SETTINGS}
     rules["safety_distance"] = "a finite number > 0"
     for name, allowed in rules.items():
         if not _finite(getattr(sc, name)):
@@ -664,7 +691,8 @@ def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
         seed,
         avoidance=avoidance,
         workspace_schedule=schedule,
-        realism=NOISY if name == "noisy" else Realism(),
+        design="flight" if name == "qball" else ControllerSettings.design,
+        realism={"noisy": NOISY, "qball": QBALL}.get(name, Realism()),
     )
 
 
@@ -706,7 +734,8 @@ _RANDOM_KEYS = ("count", "min_separation", "margin")
 _AGENT_KEYS = ("position", "velocity", "join_time")
 _FAULT_KEYS = ("agent", "rotor", "effectiveness", "time", "exit_target")
 _SETTING_KEYS = ("lam", "w", "kappa", "exit_radius", "avoidance", "corridor", "joining")
-_SETTING_KEYS += ("safety_distance", "substeps")
+_SETTING_KEYS += ("design", "safety_distance", "substeps")
+_STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
 #: Settings baked into the generated solver: allowed only with the generated value.
 _GENERATED_KEYS = ("ts", "horizon", "q_diag", "r1", "r2")
@@ -943,16 +972,17 @@ class _Reader:
         settings = {
             k: self.get(c, k, "controller", lambda v, key: self.number(v, key, allowed="a number"))
             for k in _SETTING_KEYS
-            if k in c and k not in ("substeps", "avoidance", "joining")
+            if k in c and k not in ("substeps", *_STRING_SETTINGS)
         }
         if "substeps" in c:
             settings["substeps"] = self.integer(c["substeps"], "controller.substeps", 1)
-        for k in ("avoidance", "joining"):  # strings, checked with the settings by Scenario
+        for k in _STRING_SETTINGS:  # checked with the settings by Scenario
             if k in c:
                 settings[k] = c[k]
+        design = c.get("design") if c.get("design") in DESIGNS else "paper"
         for k in _GENERATED_KEYS:
             if k in c:
-                check_generated(self.source, k, c[k], f"controller.{k}")
+                check_generated(self.source, k, c[k], f"controller.{k}", design)
         return settings
 
     def altitude(self, value: Any, key: str) -> tuple[tuple[float, float], ...]:
@@ -983,9 +1013,18 @@ class _Reader:
         return Realism(**values)
 
 
-def generated_settings() -> dict[str, Any]:
-    """Ts, horizon and weights of the generated solver, under their TOML keys."""
-    design = load_library().design
+def load_realism(path: Path) -> Realism:
+    """The ``[realism]`` table of a TOML file (``uavmpc-sweep --realism``); the file's other
+    tables, if any, are ignored (a scenario file may serve)."""
+    data = _read_toml(Path(path))
+    if "realism" not in data:
+        raise ScenarioError(str(path), "realism", "missing; allowed: a [realism] table")
+    return _Reader(str(path)).realism(data)
+
+
+def generated_settings(design: str = "paper") -> dict[str, Any]:
+    """Ts, horizon and weights of a design's generated solver, under their TOML keys."""
+    design = load_library(design=design).design
     return {
         "ts": design.params.Ts,
         "horizon": design.horizon,
@@ -995,7 +1034,7 @@ def generated_settings() -> dict[str, Any]:
     }
 
 
-def check_generated(source: str, key: str, value: Any, label: str) -> None:
+def check_generated(source: str, key: str, value: Any, label: str, design: str = "paper") -> None:
     """Accept a setting baked into the generated solver only with its generated value.
 
     Parameters
@@ -1008,13 +1047,15 @@ def check_generated(source: str, key: str, value: Any, label: str) -> None:
         The requested value.
     label : str
         The key as the user wrote it (``controller.ts``, ``--ts``).
+    design : str
+        The controller design whose generated solver decides.
 
     Raises
     ------
     ScenarioError
         The value differs from the generated one; says how to regenerate.
     """
-    built = generated_settings()[key]
+    built = generated_settings(design)[key]
     if value == built:
         return
     if key in ("ts", "horizon"):

@@ -452,8 +452,16 @@ class _Run:
         member[members] = True
         net, rec = self.network, self.realism_rec
         rec["attempted"][k], rec["delivered"][k] = net.exchange(
-            self.xm[:, :2], member, present, present
+            self.xm[:, :2], member, present, present, self.xm[:, 6:8], float(self.t[k])
         )
+        # the flight design predicts each broadcast to the present; the paper's uses it as is
+        predict = self.settings.design == "flight"
+
+        def received(i: int, senders: np.ndarray) -> np.ndarray:
+            if predict:
+                return net.predicted(i, senders, float(self.t[k]))
+            return net.position[i, senders]
+
         if not members:
             return {}
         regions = getattr(self.settings, "avoidance", "") == "regions"
@@ -466,11 +474,11 @@ class _Run:
         def view(i: int) -> tuple[np.ndarray, np.ndarray]:
             senders = net.neighbours(i)
             senders = senders[senders != i]
-            return senders, net.position[i, senders]
+            return senders, received(i, senders)
 
         def leaving_position(i: int, j: int) -> np.ndarray:
             # the alarm is reliable; the position is the last one received, if any
-            return net.position[i, j] if net.known[i, j] else self.xm[j, :2]
+            return received(i, np.array([j]))[0] if net.known[i, j] else self.xm[j, :2]
 
         return self.own_neighbourhoods(k, members, view, leaving_position)
 
@@ -849,12 +857,26 @@ def simulate(
     """
     if settle is not None and not settle >= 0:
         raise ValueError(f"settle must be a number of seconds >= 0, got {settle!r}")
-    return _Run(scenario, library or load_library(), record).run(progress, settle)
+    return _Run(scenario, _library(scenario, library), record).run(progress, settle)
+
+
+def _library(scenario: Scenario, library: SolverLibrary | None) -> SolverLibrary:
+    """The generated solvers of the scenario's controller design (or ``library``, which
+    must be of that design)."""
+    design = scenario.controller_settings.design
+    if library is None:
+        return load_library(design=design)
+    if library.design.name != design:
+        raise ValueError(
+            f"the scenario's controller design is {design!r} but the library in "
+            f"{library.src} was generated for the {library.design.name!r} design"
+        )
+    return library
 
 
 def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:
     """Number of samples a run of ``scenario`` records (for a progress bar)."""
-    Ts = (library or load_library()).design.params.Ts
+    Ts = _library(scenario, library).design.params.Ts
     return int(np.ceil(scenario.duration / Ts - 1e-9)) + 1
 
 

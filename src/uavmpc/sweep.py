@@ -76,15 +76,18 @@ from scipy.stats import binomtest
 from tqdm import tqdm
 
 from uavmpc.cli import UserError, _Parser
-from uavmpc.controllers import AVOIDANCE, SLACK_NAMES, Fallback
+from uavmpc.controllers import AVOIDANCE, DESIGNS, SLACK_NAMES, Fallback
 from uavmpc.controllers import JOINING as JOINING_RULES
 from uavmpc.geometry import Workspace
 from uavmpc.metrics import ANGLE_TOL, INPUT_TOL, SPEED_TOL, check_success, summarize
+from uavmpc.realism import Realism
 from uavmpc.scenarios import (
     DEFAULT_SAFETY_DISTANCE,
     AgentSpec,
     FaultSpec,
     Scenario,
+    ScenarioError,
+    load_realism,
     random_positions,
 )
 from uavmpc.simulation import Trajectory, simulate
@@ -302,15 +305,16 @@ class TrialSpec:
     duration : float or None
         Override of :func:`trial_duration` (``--duration``).
     settings : tuple of (name, value) pairs
-        Controller settings of every trial (``--avoidance``, ``--joining``), e.g.
-        ``(("avoidance", "regions"),)``; empty: the paper's rules.
+        Scenario settings of every trial (``--avoidance``, ``--joining``, ``--design``, and
+        ``realism``, a :class:`~uavmpc.realism.Realism`, from ``--realism``), e.g.
+        ``(("avoidance", "regions"),)``; empty: the paper's rules and plant.
     """
 
     kind: str
     seed: int
     n_agents: int
     duration: float | None = None
-    settings: tuple[tuple[str, str], ...] = ()
+    settings: tuple[tuple[str, Any], ...] = ()
 
 
 def describe(scenario: Scenario) -> dict[str, Any]:
@@ -808,6 +812,15 @@ def _parser() -> argparse.ArgumentParser:
         default=JOINING_RULES[0],
         help="IV-C rule (default: paper)",
     )
+    ap.add_argument(
+        "--design", choices=DESIGNS, default=DESIGNS[0], help="controller design (default: paper)"
+    )
+    ap.add_argument(
+        "--realism",
+        type=Path,
+        metavar="FILE.toml",
+        help="run every trial with the [realism] table of FILE (uavmpc.realism)",
+    )
     return ap
 
 
@@ -849,6 +862,13 @@ def _options(args: argparse.Namespace) -> tuple[int, int]:
     return lo, hi
 
 
+def _realism(path: Path) -> Realism:
+    try:
+        return load_realism(path)
+    except ScenarioError as err:
+        raise UserError(f"--realism: {err}") from None
+
+
 def _check_campaign(out: Path, campaign: dict[str, Any]) -> None:
     """Refuse to mix campaigns in one folder; record this one's identity."""
     path = out / "campaign.json"
@@ -860,8 +880,8 @@ def _check_campaign(out: Path, campaign: dict[str, Any]) -> None:
         if before != campaign:
             raise UserError(
                 f"--out: {out} holds another campaign ({before}); use another folder or "
-                f"the same --scenario, --agents, --duration, --format, --avoidance and "
-                f"--joining ({campaign})"
+                f"the same --scenario, --agents, --duration, --format, --avoidance, "
+                f"--joining, --design and --realism ({campaign})"
             )
     out.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(campaign, indent=2) + "\n")
@@ -878,7 +898,12 @@ def main(argv: list[str] | None = None) -> int:
             campaign = {"scenario": args.scenario, "agents": [lo, hi]}
             campaign |= {"duration": args.duration, "format": args.format}
             settings = (("avoidance", args.avoidance), ("joining", args.joining))
+            settings += (("design", args.design),)
             campaign |= dict(settings)
+            if args.realism is not None:
+                realism = _realism(args.realism)
+                settings += (("realism", realism),)
+                campaign["realism"] = realism.to_dict()
             _check_campaign(args.out, campaign)
             table = TrialTable(args.out / f"{TABLE}.{args.format}")
             done = set(table.read()["seed"].dropna().astype(int))
@@ -925,7 +950,7 @@ def _run(specs: list[TrialSpec], args: argparse.Namespace, client: Any, table: T
         else:
             from uavmpc.solvers import load_library
 
-            load_library()  # compile the C once, before the workers need it
+            load_library(design=args.design)  # compile the C once, before the workers need it
             run_local(specs, args.workers or os.cpu_count() or 1, progress)
     finally:
         progress.close()

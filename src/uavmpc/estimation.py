@@ -1,0 +1,135 @@
+"""On-board estimation for the flight design: a steady-state Kalman filter on the
+prediction model (rotors and disturbance as states).
+
+The flight design (``MpcDesign.flight``) predicts with the motor lag of eq. (14) and a
+constant horizontal acceleration disturbance. Neither is measured: the rotors' states
+follow from the commands through the model, and the disturbance shows as the part of the
+measured velocity change that the commands do not explain. The filter estimates both,
+with the 12 measured states, so that the MPC acts on an estimate, never on the raw noisy
+measurement, and its objective is the steady state that cancels the estimated disturbance
+(offset-free MPC: Pannocchia and Rawlings 2003; Maeder, Borrelli and Morari 2009, whose
+condition holds here: the disturbance states are observable and as many as the tracked
+positions). The gain is the stationary one of the discrete algebraic Riccati equation
+(Anderson and Moore, *Optimal Filtering*, 1979): constant, so one matrix product per step.
+
+Coordinates are the model's (``MpcSolver``): deviations from hover with absolute x, y and
+``z - z_bar``; the rotors' states are effective inputs ``eta * u``, as the QP's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from uavmpc.design import MpcDesign
+from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Noise levels that set the filter's gain (standard deviations).
+
+    Attributes
+    ----------
+    position_noise, velocity_noise : float
+        Of the measured position [m] and velocity [m/s] (the Qball-X4's motion capture:
+        1 cm, 2 cm/s; ``uavmpc.realism``'s ``qball`` levels).
+    attitude_noise, rate_noise : float
+        Of the measured angles [rad] and body rates [rad/s] (an IMU's).
+    acceleration_noise : float
+        Unmodelled horizontal and vertical acceleration per sample [m/s^2]: gusts, the
+        nonlinear terms of eqs. (3)-(12) that eq. (15) drops.
+    angular_acceleration_noise : float
+        Unmodelled angular acceleration per sample [rad/s^2]: a motor lag unlike
+        ``tau_m``, the gyroscopic terms of eqs. (10)-(12). Large against the IMU's noise, so
+        the estimate follows the measured attitude and rates and corrects the rotors.
+    rotor_noise : float
+        Of the rotors' effective inputs per sample: a motor lag unlike ``tau_m``.
+    disturbance_drift : float
+        Change of the disturbance per sample [m/s^2]: how fast the estimate follows a
+        changing wind (a random walk in the filter's model).
+    """
+
+    position_noise: float = 0.01
+    velocity_noise: float = 0.02
+    attitude_noise: float = 1e-3
+    rate_noise: float = 1e-2
+    acceleration_noise: float = 0.05
+    angular_acceleration_noise: float = 2.0
+    rotor_noise: float = 3e-3
+    disturbance_drift: float = 0.02
+
+
+def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
+    """Stationary gain ``L`` (nx, 12) of the filter ``x += L (y - C x)``, ``C = [I 0]``."""
+    F, _ = design.prediction_model()
+    nx, s, Ts = design.nx, settings, design.params.Ts
+    C = np.eye(NX, nx)
+    V = np.diag(
+        np.repeat([s.position_noise, s.attitude_noise, s.velocity_noise, s.rate_noise], 3) ** 2
+    )
+    W = np.zeros(nx)
+    W[0:3] = (0.5 * s.acceleration_noise * Ts**2) ** 2
+    W[6:9] = (s.acceleration_noise * Ts) ** 2
+    W[3:6] = (0.5 * s.angular_acceleration_noise * Ts**2) ** 2
+    W[9:12] = (s.angular_acceleration_noise * Ts) ** 2
+    if design.rotor_lag:
+        W[list(ROTOR_STATES)] = s.rotor_noise**2
+    if design.disturbance:
+        W[list(DISTURBANCE_STATES)] = s.disturbance_drift**2
+    P = scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V)
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+
+
+class KalmanEstimator:
+    """The flight design's state, rotor and disturbance estimate for one agent.
+
+    Parameters
+    ----------
+    design : MpcDesign
+        The design the agent's solver was generated for (its prediction model).
+    settings : EstimatorSettings, optional
+
+    Notes
+    -----
+    Each sample: :meth:`correct` with the measurement, then the MPC, then :meth:`predict`
+    with the effective input applied. The first measurement initialises the estimate
+    (rotors at hover, no disturbance).
+    """
+
+    def __init__(self, design: MpcDesign, settings: EstimatorSettings | None = None) -> None:
+        self.design = design
+        self.settings = settings or EstimatorSettings()
+        self.F, self.G = design.prediction_model()
+        self.L = kalman_gain(design, self.settings)
+        self.x: np.ndarray | None = None
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The estimated horizontal acceleration disturbance [m/s^2] (2,)."""
+        if not self.design.disturbance or self.x is None:
+            return np.zeros(2)
+        return self.x[list(DISTURBANCE_STATES)].copy()
+
+    def correct(self, y: np.ndarray) -> np.ndarray:
+        """The estimate after the measurement ``y`` (12, model coordinates); returns it."""
+        y = np.asarray(y, dtype=float)
+        if self.x is None:
+            self.x = self.design.prediction_state(y)
+        else:
+            self.x = self.x + self.L @ (y - self.x[:NX])
+        return self.x.copy()
+
+    def predict(self, v: np.ndarray) -> None:
+        """The estimate at the next sample for the effective input ``v = eta * u_tilde``."""
+        self.x = self.F @ self.x + self.G @ np.asarray(v, dtype=float)
+
+    def rotor_fault(self, eta_old: np.ndarray, eta_new: np.ndarray, hover: float) -> None:
+        """A change of rotor effectiveness: the rotors' physical inputs stay continuous, so
+        their effective deviations ``eta (u_bar + r) - hover`` jump (``hover = m g / 4K``)."""
+        if self.x is None or not self.design.rotor_lag:
+            return
+        r = self.x[list(ROTOR_STATES)]
+        self.x[list(ROTOR_STATES)] = eta_new / eta_old * (r + hover) - hover

@@ -1,0 +1,119 @@
+"""The flight design (``design = "flight"``): its prediction model against hand-derived
+entries, the estimator, offset-free tracking under a steady wind on the nonlinear plant,
+stale broadcasts predicted to the present, its small-signal robustness to the motor lag,
+and the ``qball`` built-in."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from linear_loop import spectral_radius, steady_offset
+
+from uavmpc import MpcSolver, load_library
+from uavmpc.design import MpcDesign
+from uavmpc.estimation import KalmanEstimator
+from uavmpc.geometry import Workspace
+from uavmpc.metrics import check_success
+from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
+from uavmpc.realism import ROTOR_TAU, Network, Realism
+from uavmpc.scenarios import AgentSpec, Scenario, builtin
+from uavmpc.simulation import simulate
+
+FLIGHT = MpcDesign.flight()
+
+
+def test_prediction_model_has_the_motor_lag_and_the_disturbance() -> None:
+    F, G = FLIGHT.prediction_model()
+    Ts, tau = FLIGHT.params.Ts, FLIGHT.params.tau_m
+    rotors, dist = list(ROTOR_STATES), list(DISTURBANCE_STATES)
+    assert F.shape == (18, 18) and G.shape == (18, 4)
+    np.testing.assert_allclose(F[np.ix_(rotors, rotors)], np.exp(-Ts / tau) * np.eye(4))
+    np.testing.assert_allclose(G[rotors], (1 - np.exp(-Ts / tau)) * np.eye(4))
+    np.testing.assert_allclose(F[np.ix_(dist, dist)], np.eye(2))  # a constant disturbance
+    # it accelerates vx and vy only: v += d Ts, position += d Ts^2 / 2
+    np.testing.assert_allclose(F[[6, 7], dist[0]], [Ts, 0.0])
+    np.testing.assert_allclose(F[[0, 1], dist[1]], [0.0, Ts**2 / 2])
+    assert not F[8, dist].any() and not F[np.ix_(rotors, dist)].any()
+
+
+def test_objective_is_the_equilibrium_that_cancels_the_disturbance() -> None:
+    F, G = FLIGHT.prediction_model()
+    d = np.array([0.3, -0.2])
+    x_obj = FLIGHT.objective(np.r_[2.0, -1.0, np.zeros(NX - 2)], d)
+    np.testing.assert_allclose(F @ x_obj, x_obj, atol=1e-15)
+    g = FLIGHT.params.g
+    np.testing.assert_allclose(x_obj[[3, 4]], [d[1] / g, -d[0] / g])  # g phi = ay, g theta = -ax
+
+
+def test_estimator_finds_a_constant_wind_and_the_rotor_states() -> None:
+    F, G = FLIGHT.prediction_model()
+    rng = np.random.default_rng(1)
+    truth = FLIGHT.prediction_state(np.zeros(NX), disturbance=np.array([0.4, -0.25]))
+    est = KalmanEstimator(FLIGHT)
+    for _ in range(150):
+        y = truth[:NX] + rng.normal(0, [0.01] * 3 + [1e-3] * 3 + [0.02] * 3 + [1e-2] * 3)
+        est.correct(y)
+        v = rng.uniform(-0.01, 0.01, 4)
+        est.predict(v)
+        truth = F @ truth + G @ v
+    np.testing.assert_allclose(est.disturbance, [0.4, -0.25], atol=0.03)
+    np.testing.assert_allclose(est.x[list(ROTOR_STATES)], truth[list(ROTOR_STATES)], atol=2e-3)
+
+
+def _one_agent(design: str, realism: Realism) -> Scenario:
+    W = Workspace.square(20.0)
+    return Scenario(
+        "wind", W, (AgentSpec((4.0, -3.0)),), 40.0, (), 0, design=design, realism=realism
+    )
+
+
+def test_a_steady_wind_leaves_no_offset_with_the_flight_design() -> None:
+    """Alone in W its cell is W and its center (0, 0). The paper's design (on its ideal
+    plant) has no integral action: it settles where the position error pays for the tilt
+    that holds it against the wind (the linear loop's steady state, derived independently
+    in ``linear_loop``). The flight design, on the Qball-X4 with its own rotors, estimates
+    the wind and settles on the center."""
+    wind = (0.5, 0.0)
+    paper = simulate(_one_agent("paper", Realism(wind_mean=wind)))
+    flight = simulate(_one_agent("flight", Realism(wind_mean=wind, rotor_tau=ROTOR_TAU)))
+    expected = steady_offset(MpcDesign(), np.array(wind))[:2]
+    assert expected[0] > 0.2  # downwind, 0.45 m per m/s^2
+    np.testing.assert_allclose(paper.x[-25:, 0, :2].mean(axis=0), expected, atol=0.01)
+    np.testing.assert_allclose(flight.x[-25:, 0, :2].mean(axis=0), [0.0, 0.0], atol=0.005)
+
+
+def test_stale_broadcasts_are_predicted_at_their_velocity() -> None:
+    net = Network(2, delay_steps=2, packet_loss=0.0, seed=0)
+    positions, velocities = np.array([[0.0, 0.0], [1.0, 2.0]]), np.array([[0.0, 0.0], [3.0, -1]])
+    both = np.ones(2, dtype=bool)
+    for k in range(3):
+        net.exchange(positions, both, both, both, velocities, time=0.2 * k)
+    # receiver 0 holds agent 1's broadcast of t = 0; at t = 0.5 it is 0.5 s old
+    np.testing.assert_allclose(net.predicted(0, np.array([1]), 0.5), [[2.5, 1.5]])
+    np.testing.assert_allclose(net.position[0, 1], [1.0, 2.0])  # what was received
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.005, 0.02, ROTOR_TAU, 0.1, 0.12])
+def test_flight_loop_is_stable_for_every_motor_lag(tau: float) -> None:
+    assert spectral_radius(FLIGHT, tau) < 0.9
+
+
+def test_paper_loop_is_unstable_with_the_qball_motor_lag() -> None:
+    """What the flight design is for: the paper's MPC on the Qball-X4's own rotors."""
+    assert spectral_radius(MpcDesign(), ROTOR_TAU) > 1.0
+    assert spectral_radius(MpcDesign(), 0.0) < 0.9
+
+
+def test_flight_library_is_the_flight_design() -> None:
+    lib = load_library(design="flight")
+    assert lib.design == FLIGHT and lib.dims["nx"] == 18
+    with pytest.raises(ValueError, match="controller design is 'paper'"):
+        simulate(builtin("deploy"), library=lib)
+    assert MpcSolver(lib).design.nx == 18
+
+
+def test_qball_builtin_meets_its_criteria() -> None:
+    sc = builtin("qball")
+    assert sc.design == "flight" and sc.realism.rotor_tau == ROTOR_TAU
+    traj = simulate(sc)
+    assert check_success(traj) == []
