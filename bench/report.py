@@ -18,6 +18,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 import codegen_report
+import flight_report
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -253,6 +254,7 @@ def write_report(data: dict) -> str:
     ]
     lines += [f"| {f} | {v['median_us']} | {v['p99_us']} |" for f, v in fam.items()]
     lines += ["", "![scaling](scaling.png)", ""]
+    lines += flight_report.section(rs)
     lines += codegen_report.section(rs, CODEGEN_PNG.name)
     return "\n".join(lines)
 

@@ -1,10 +1,15 @@
-"""How each realism option alone degrades the deployment: writes docs/realism.png and
-docs/realism.json (``python docs/realism_sweep.py [--workers N]``, about a minute).
+"""How each realism option alone degrades the deployment, with the paper's controller
+design and the flight design side by side: writes docs/realism.png and docs/realism.json
+(``python docs/realism_sweep.py [--workers N]``, a few minutes).
 
 The ``deploy`` built-in (7 agents, seeds 0-3, 60 s), one option of ``uavmpc.realism`` on at
-a time at 4-5 levels; per run the convergence time (``metrics.convergence_time``, with the
-rest window under random excitation), the closest approach of two agents over the RK4
-sub-steps, and whether the run met ``metrics.check_success``.
+a time at 4-6 levels (the plant's values: the flight design's model keeps the Qball-X4's
+1/15 s rotors whatever the plant's), for each design; the flight design flies the aircraft
+it is designed for, so its plant keeps the Qball-X4's rotors under every other option
+(its "none" is that plant alone); per run the convergence time
+(``metrics.convergence_time``, with the rest window under random excitation), the closest
+approach of two agents over the RK4 sub-steps, and whether the run met
+``metrics.check_success``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -30,8 +36,9 @@ from uavmpc.scenarios import builtin
 from uavmpc.simulation import SimulationError, simulate
 
 SCENARIO, DURATION, SEEDS = "deploy", 60.0, (0, 1, 2, 3)
+DESIGNS = ("paper", "flight")
 LEVELS = {
-    "rotor_tau": (0.002, 0.005, 0.01, 0.02, ROTOR_TAU),  # [s]; 1/15 s: the Qball-X4's
+    "rotor_tau": (0.002, 0.005, 0.01, 0.02, ROTOR_TAU, 0.1),  # [s]; 1/15 s: the Qball-X4's
     "position_noise": (0.005, 0.01, 0.02, 0.05),  # [m]
     "velocity_noise": (0.01, 0.02, 0.05, 0.1),  # [m/s]
     "delay": (0.2, 0.4, 0.6, 1.0),  # [s]
@@ -42,12 +49,16 @@ LEVELS = {
 HERE = Path(__file__).resolve().parent
 
 
-def run(job: tuple[str, float, int]) -> dict:
-    option, level, seed = job
+def run(job: tuple[str, str, float, int]) -> dict:
+    design, option, level, seed = job
     value = (level, 0.0) if option == "wind_mean" else level
-    realism = Realism(**({option: value} if level else {}))
-    sc = dataclasses.replace(builtin(SCENARIO, seed), duration=DURATION, realism=realism)
-    row = {"option": option, "level": level, "seed": seed}
+    options = {option: value} if level else {}
+    if design == "flight" and option != "rotor_tau":  # on the aircraft it is designed for
+        options["rotor_tau"] = ROTOR_TAU
+    realism = Realism(**options)
+    sc = builtin(SCENARIO, seed).with_overrides(duration=DURATION, design=design)
+    sc = dataclasses.replace(sc, realism=realism)
+    row = {"design": design, "option": option, "level": level, "seed": seed}
     try:
         traj = simulate(sc)
     except SimulationError as err:
@@ -68,34 +79,60 @@ def run(job: tuple[str, float, int]) -> dict:
     }
 
 
+def side_by_side(pngs: list[Path], out: Path) -> None:
+    from PIL import Image
+
+    images = [Image.open(p) for p in pngs]
+    canvas = Image.new(
+        "RGB", (sum(i.width for i in images), max(i.height for i in images)), "white"
+    )
+    x = 0
+    for image in images:
+        canvas.paste(image, (x, 0))
+        x += image.width
+    canvas.save(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    jobs = [("none", 0.0, s) for s in SEEDS]
-    jobs += [(o, lv, s) for o, levels in LEVELS.items() for lv in levels for s in SEEDS]
+    jobs = []
+    for d in DESIGNS:
+        jobs += [(d, "none", 0.0, s) for s in SEEDS]
+        jobs += [(d, o, lv, s) for o, levels in LEVELS.items() for lv in levels for s in SEEDS]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, jobs))
     (HERE / "realism.json").write_text(json.dumps(rows, indent=1) + "\n")
     sc = builtin(SCENARIO)
-    realism_figure(rows, HERE / "realism.png", DURATION, sc.safety_distance)
+    with tempfile.TemporaryDirectory() as tmp:
+        pngs = [Path(tmp) / f"{d}.png" for d in DESIGNS]
+        for d, png in zip(DESIGNS, pngs, strict=True):
+            mine = [r for r in rows if r["design"] == d]
+            realism_figure(mine, png, DURATION, sc.safety_distance, f"the {d} design")
+        side_by_side(pngs, HERE / "realism.png")
     print(
-        f"{'option':>15} {'level':>7} {'conv [s]':>9} {'n.c.':>4} {'min sep [m]':>11} "
-        f"{'offset [m]':>10} {'tilt+ [rad]':>11} {'pass':>4}"
+        f"{'design':>7} {'option':>15} {'level':>7} {'conv [s]':>9} {'n.c.':>4} "
+        f"{'min sep [m]':>11} {'offset [m]':>10} {'tilt+ [rad]':>11} {'pass':>4}"
     )
-    for option in ("none", *LEVELS):
-        for level in sorted({r["level"] for r in rows if r["option"] == option}):
-            here = [r for r in rows if r["option"] == option and r["level"] == level]
-            t = np.array([r["convergence_time"] for r in here])
-            ok = np.isfinite(t)
-            conv = f"{np.median(t[ok]):9.1f}" if ok.any() else f"{'-':>9}"
-            offs = [r.get("final_offset", np.nan) for r in here]
-            tilt = [r.get("tilt_excess", np.nan) for r in here]
-            print(
-                f"{option:>15} {level:>7.3g} {conv} {(~ok).sum():>4} "
-                f"{min(r['min_separation'] for r in here):>11.2f} {np.nanmax(offs):>10.3f} "
-                f"{np.nanmax(tilt):>11.3f} {sum(r['success'] for r in here):>2}/{len(here)}"
-            )
+    for d in DESIGNS:
+        for option in ("none", *LEVELS):
+            mine = [r for r in rows if r["design"] == d and r["option"] == option]
+            for level in sorted({r["level"] for r in mine}):
+                print(f"{d:>7} {_line(option, level, [r for r in mine if r['level'] == level])}")
+
+
+def _line(option: str, level: float, here: list[dict]) -> str:
+    t = np.array([r["convergence_time"] for r in here])
+    ok = np.isfinite(t)
+    conv = f"{np.median(t[ok]):9.1f}" if ok.any() else f"{'-':>9}"
+    offs = [r.get("final_offset", np.nan) for r in here]
+    tilt = [r.get("tilt_excess", np.nan) for r in here]
+    return (
+        f"{option:>15} {level:>7.3g} {conv} {(~ok).sum():>4} "
+        f"{min(r['min_separation'] for r in here):>11.2f} {np.nanmax(offs):>10.3f} "
+        f"{np.nanmax(tilt):>11.3f} {sum(r['success'] for r in here):>2}/{len(here)}"
+    )
 
 
 if __name__ == "__main__":

@@ -50,14 +50,18 @@ def test_estimator_finds_a_constant_wind_and_the_rotor_states() -> None:
     rng = np.random.default_rng(1)
     truth = FLIGHT.prediction_state(np.zeros(NX), disturbance=np.array([0.4, -0.25]))
     est = KalmanEstimator(FLIGHT)
-    for _ in range(150):
+    winds, rotor_errors = [], []
+    for k in range(200):
         y = truth[:NX] + rng.normal(0, [0.01] * 3 + [1e-3] * 3 + [0.02] * 3 + [1e-2] * 3)
         est.correct(y)
+        if k >= 100:  # converged: the estimate is unbiased, its noise averages out
+            winds.append(est.disturbance)
+            rotor_errors.append(est.x[list(ROTOR_STATES)] - truth[list(ROTOR_STATES)])
         v = rng.uniform(-0.01, 0.01, 4)
         est.predict(v)
         truth = F @ truth + G @ v
-    np.testing.assert_allclose(est.disturbance, [0.4, -0.25], atol=0.03)
-    np.testing.assert_allclose(est.x[list(ROTOR_STATES)], truth[list(ROTOR_STATES)], atol=2e-3)
+    np.testing.assert_allclose(np.mean(winds, axis=0), [0.4, -0.25], atol=0.01)
+    assert np.abs(rotor_errors).max() < 2e-3  # of commands up to 1e-2
 
 
 def _one_agent(design: str, realism: Realism) -> Scenario:

@@ -43,6 +43,7 @@ FLIGHT_WEIGHTS = {
     "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
     "r1": 1000.0,
     "r2": 1.0e6,
+    "state_bounds": (np.pi / 12, np.pi / 12, 0.1, 5.0, 5.0, 0.1),
 }
 
 
@@ -123,8 +124,15 @@ class MpcDesign:
         the paper's ``R2`` made 100 times larger slows the input changes and the roll and
         pitch rates weigh 30, which keeps the loop stable for every lag in that range
         (spectral radius <= 0.89) where the paper's weights are unstable below 20 ms of
-        lag; the position weight 100 keeps a 1 m step settling in 1.6 s. The bounds are
-        the paper's."""
+        lag; the position weight 100 keeps a 1 m step settling in 1.6 s.
+
+        The bounds are the paper's but for ``|psi| <= 0.1`` rad (the paper's 0.01). The
+        linear model (15) lacks the Euler-rate coupling ``psi' = (wy sin phi + wz cos phi) /
+        cos theta``, so no design holds 0.01 on the nonlinear plant while it manoeuvres (the
+        paper's reaches 0.054-0.08); held at 0.01 through the attitude slack, the MPC spends
+        the rotors' whole differential range on yaw torque (inputs (+, +, -, -) at their
+        bounds) and loses roll and pitch, which with a motor lag unlike the model's grew
+        into a swinging of several metres."""
         return cls(**{"rotor_lag": True, "disturbance": True, **FLIGHT_WEIGHTS, **changes})
 
     @property

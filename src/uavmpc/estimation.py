@@ -34,8 +34,10 @@ class EstimatorSettings:
     Attributes
     ----------
     position_noise, velocity_noise : float
-        Of the measured position [m] and velocity [m/s] (the Qball-X4's motion capture:
-        1 cm, 2 cm/s; ``uavmpc.realism``'s ``qball`` levels).
+        Of the measured position [m] and velocity [m/s]: the Qball-X4's motion capture
+        measures 1 cm and 2 cm/s (``scenarios.QBALL``); the filter assumes 5 cm/s, so that it
+        does not trust the velocity too much where it is noisier (``docs/realism_sweep.py``:
+        with 2 cm/s assumed, 0.1 m/s of velocity noise passed 1 of 4 seeds, with 5 cm/s 4).
     attitude_noise, rate_noise : float
         Of the measured angles [rad] and body rates [rad/s] (an IMU's).
     acceleration_noise : float
@@ -49,17 +51,18 @@ class EstimatorSettings:
         Of the rotors' effective inputs per sample: a motor lag unlike ``tau_m``.
     disturbance_drift : float
         Change of the disturbance per sample [m/s^2]: how fast the estimate follows a
-        changing wind (a random walk in the filter's model).
+        changing wind (a random walk in the filter's model). 0.05 follows gusts of 2 s
+        correlation well enough for 0.1 m/s^2 of them (0.02: the estimate lags them).
     """
 
     position_noise: float = 0.01
-    velocity_noise: float = 0.02
+    velocity_noise: float = 0.05
     attitude_noise: float = 1e-3
     rate_noise: float = 1e-2
     acceleration_noise: float = 0.05
     angular_acceleration_noise: float = 2.0
     rotor_noise: float = 3e-3
-    disturbance_drift: float = 0.02
+    disturbance_drift: float = 0.05
 
 
 def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:

@@ -752,7 +752,11 @@ REALISM_UNITS = {
 
 
 def realism_figure(
-    rows: list[dict], path: Path | str, duration: float, safety_distance: float
+    rows: list[dict],
+    path: Path | str,
+    duration: float,
+    safety_distance: float,
+    title: str | None = None,
 ) -> Path:
     """How each realism option alone degrades convergence and separation (``uavmpc.realism``;
     the sweep is ``docs/realism_sweep.py``).
@@ -769,6 +773,8 @@ def realism_figure(
         Simulated time of the runs [s]: non-converged runs are drawn at it.
     safety_distance : float
         Drawn as a dashed line [m].
+    title : str, optional
+        Added to the figure's title (e.g. the controller design).
 
     Returns
     -------
@@ -856,7 +862,6 @@ def realism_figure(
             title="k/n: runs meeting the criteria",
             title_fontsize=8,
         )
-    fig.suptitle(
-        "Each realism option alone (deploy, 7 agents; seeds as dots, median line)", fontsize=10
-    )
+    what = "Each realism option alone (deploy, 7 agents; seeds as dots, median line)"
+    fig.suptitle(f"{what}: {title}" if title else what, fontsize=10)
     return _save(fig, Path(path))
