@@ -19,6 +19,7 @@ Coordinates are the model's (``MpcSolver``): deviations from hover with absolute
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import scipy.linalg
@@ -86,6 +87,13 @@ def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
     return P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
 
 
+@cache
+def _filter(design: MpcDesign, settings: EstimatorSettings) -> tuple[np.ndarray, ...]:
+    """``(F, G, L)``, once per design and settings (an expm and a Riccati equation)."""
+    F, G = design.prediction_model()
+    return F, G, kalman_gain(design, settings)
+
+
 class KalmanEstimator:
     """The flight design's state, rotor and disturbance estimate for one agent.
 
@@ -105,8 +113,7 @@ class KalmanEstimator:
     def __init__(self, design: MpcDesign, settings: EstimatorSettings | None = None) -> None:
         self.design = design
         self.settings = settings or EstimatorSettings()
-        self.F, self.G = design.prediction_model()
-        self.L = kalman_gain(design, self.settings)
+        self.F, self.G, self.L = _filter(design, self.settings)
         self.x: np.ndarray | None = None
 
     @property
