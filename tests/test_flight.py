@@ -5,6 +5,8 @@ and the ``qball`` built-in."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from linear_loop import spectral_radius, steady_offset
@@ -16,7 +18,7 @@ from uavmpc.geometry import Workspace
 from uavmpc.metrics import check_success
 from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
 from uavmpc.realism import ROTOR_TAU, Network, Realism
-from uavmpc.scenarios import AgentSpec, Scenario, builtin
+from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism
 from uavmpc.simulation import simulate
 
 FLIGHT = MpcDesign.flight()
@@ -121,3 +123,8 @@ def test_qball_builtin_meets_its_criteria() -> None:
     assert sc.design == "flight" and sc.realism.rotor_tau == ROTOR_TAU
     traj = simulate(sc)
     assert check_success(traj) == []
+
+
+def test_example_realism_file_is_the_qball_builtins() -> None:
+    path = Path(__file__).resolve().parent.parent / "examples" / "qball-realism.toml"
+    assert load_realism(path) == QBALL
