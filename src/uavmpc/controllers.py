@@ -49,6 +49,10 @@ Documented choices
 * On a fault the hover input ``u_bar`` jumps to ``m g / (4 K eta)`` (the paper's 66.6 %
   compensation) while ``u_tilde`` stays continuous: ``u_prev`` is the last deviation. The
   previous plan is dropped, since it was computed for the healthy model.
+* The flight design (``ControllerSettings.design = "flight"``) acts on its Kalman
+  estimate (``uavmpc.estimation``), tracks the steady state that cancels the estimated
+  wind, and moves its objective towards the mode's target at ``OBJECTIVE_SPEED`` at most
+  (except a faulty agent on its way out).
 * A QP that does not return ``OPTIMAL`` is a failure: the agent applies its previous plan
   shifted by one step if one is left, else hovers (``u_tilde = 0``). The caller logs it.
 """
@@ -68,6 +72,14 @@ from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 
 #: How far inside W a joining agent aims with ``joining = "cells"`` [m].
 JOIN_MARGIN = 0.2
+#: Speed at which the flight design's objective may move towards its target [m/s] (a
+#: reference governor, after Bemporad 1998). When a Chebyshev center jumps (a cell changes
+#: its shape), the MPC's answer to the jump is saturated torque, and with a motor lag unlike
+#: its model's (2-10 ms, or 0.1 s, against the model's 1/15 s) that grew into an oscillation
+#: although the linearised loop is stable. At 1-2 m/s every lag from 0 to 0.1 s met the
+#: criteria (deploy, seeds 0-3); at 3 m/s 0, 5 ms and 0.1 s failed again. The paper's
+#: design tracks its target at once, as in Section IV.
+OBJECTIVE_SPEED = 2.0
 #: A slack above this counts as an activation of its soft constraint.
 SLACK_TOL = 1e-6
 #: Names of the soft-constraint slacks of ``MpcSolution.slacks``, in order.
@@ -301,6 +313,7 @@ class AgentController:
         self.params = solver.design.params  # the model the solver was generated for
         #: the flight design's estimate (None: the paper's design acts on the measurement)
         self.estimator = KalmanEstimator(self.design) if self.design.nx > NX else None
+        self._objective: np.ndarray | None = None  # the governed objective (flight design)
         self.mode = mode
         self.effectiveness = np.ones(NU)
         self.exit_target: np.ndarray | None = None
@@ -396,7 +409,10 @@ class AgentController:
         x_model[2] -= self.params.z_bar
         if self.estimator is not None:
             x_model = self.estimator.correct(x_model)
-        self._target = target = np.asarray(self.target(x_model[:2], view), dtype=float)
+        target = np.asarray(self.target(x_model[:2], view), dtype=float)
+        if self.estimator is not None:
+            target = self._governed(target, x_model[:2])
+        self._target = target
         x_obj = np.zeros(NX)
         x_obj[:2] = target
         if self.altitude is not None:  # a hover state at any altitude is an equilibrium (23b)
@@ -424,6 +440,17 @@ class AgentController:
             lam=self.settings.lam,
             **polygons,
         )
+
+    def _governed(self, target: np.ndarray, position: np.ndarray) -> np.ndarray:
+        """The flight design's reference governor: the objective moves towards ``target`` at
+        ``OBJECTIVE_SPEED`` at most (a faulty agent, alone on its way out, goes straight)."""
+        start = position if self._objective is None else self._objective
+        step = target - start
+        reach = OBJECTIVE_SPEED * self.params.Ts
+        if self.mode != Mode.OUTGOING and np.linalg.norm(step) > reach:
+            target = start + step * (reach / np.linalg.norm(step))
+        self._objective = target
+        return target
 
     def finish(self, sol: MpcSolution) -> Command:
         """The second half of :meth:`step`: apply the solution of the prepared QP."""

@@ -39,7 +39,7 @@ Beyond the paper (any convex W, and the time-varying W of its conclusion):
     ``deploy`` with every option of ``uavmpc.realism`` on, at the levels of an indoor
     motion-capture testbed (``NOISY``): 2 ms rotor lag, 1 cm / 2 cm/s sensor noise, 0.2 s
     delay and 10 % packet loss, a 0.05 m/s^2 draft with 0.02 m/s^2 gusts.
-``qball`` (60 s)
+``qball`` (80 s)
     ``deploy`` on the Qball-X4 as it is (``QBALL``): its own 1/15 s rotors, 1 cm / 2 cm/s
     noise, 0.2 s delay, 10 % loss, a 0.3 m/s^2 wind with 0.05 m/s^2 gusts, flown by the
     flight design (``design = "flight"``).
@@ -165,7 +165,7 @@ DURATIONS = {
     "shrinking": 60.0,
     "multi-outgoing": 60.0,
     "noisy": 60.0,
-    "qball": 60.0,
+    "qball": 80.0,
 }
 BUILTINS = tuple(DURATIONS)
 #: The ``noisy`` built-in: ``deploy`` with every realism option on, at the levels of an
