@@ -426,3 +426,11 @@ def test_a_table_with_other_columns_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "written with other columns (missing: qp_failures; unknown: qp_fails)" in err
     assert path.read_text().count("\n") == 2  # nothing appended
+
+
+def test_defaults_are_the_papers_swarm_and_a_fresh_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert sweep.main(["--scenario", "deploy", "--trials", "1", "--quiet"]) == 0
+    (out,) = tmp_path.glob("uavmpc-sweep-deploy-*")
+    assert f"outputs in {out}" in capsys.readouterr().out
+    assert list(read_rows(out)["n_agents"]) == [7]

@@ -83,7 +83,12 @@ def _run_dir(args: argparse.Namespace, scenario: Scenario) -> Path:
             problem = f"{parent} is not a writable directory"
             raise UserError(f"--out: cannot create {args.out}: {problem}")
         return args.out
-    stem = f"uavmpc-run-{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}"
+    return fresh_directory(f"uavmpc-run-{scenario.name}")
+
+
+def fresh_directory(prefix: str) -> Path:
+    """``./PREFIX-TIME`` (with ``-2``, ``-3``, ... if that exists): a run's default folder."""
+    stem = f"{prefix}-{datetime.now():%Y%m%d-%H%M%S}"
     out, n = Path.cwd() / stem, 1
     while out.exists():
         n += 1

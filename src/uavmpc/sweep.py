@@ -75,7 +75,7 @@ import pandas as pd
 from scipy.stats import binomtest
 from tqdm import tqdm
 
-from uavmpc.cli import UserError, _Parser
+from uavmpc.cli import UserError, _Parser, fresh_directory
 from uavmpc.controllers import AVOIDANCE, DESIGNS, SLACK_NAMES, Fallback
 from uavmpc.controllers import JOINING as JOINING_RULES
 from uavmpc.geometry import Workspace
@@ -99,6 +99,8 @@ SIDE = 20.0
 #: Random starts of the formation: distance apart and from the border of W [m].
 MIN_SEPARATION = 2.0
 MARGIN = 1.0
+#: The paper's swarm: the default of ``--agents``.
+N_PAPER = 7
 #: Largest N accepted by ``--agents`` (see the module docstring).
 MAX_AGENTS = 50
 #: Fewest agents per kind: a faulty agent needs someone to avoid it, a joining agent a
@@ -795,8 +797,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--scenario", required=True, choices=KINDS, help="scenario kind")
     ap.add_argument("--trials", required=True, type=int, help="number of trials")
-    ap.add_argument("--agents", required=True, metavar="A:B", help="N uniform in A..B (or N)")
-    ap.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    ap.add_argument(
+        "--agents",
+        default=str(N_PAPER),
+        metavar="A:B",
+        help="N uniform in A..B (or N; default: the paper's %(default)s)",
+    )
+    ap.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default: ./uavmpc-sweep-KIND-TIME)"
+    )
     ap.add_argument("--seed", type=int, default=0, metavar="BASE", help="seed of trial 0")
     ap.add_argument("--workers", type=int, metavar="K", help="processes (default: all cores)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://h:8786")
@@ -845,6 +854,8 @@ def parse_agents(text: str, kind: str) -> tuple[int, int]:
 
 def _options(args: argparse.Namespace) -> tuple[int, int]:
     lo, hi = parse_agents(args.agents, args.scenario)
+    if args.out is None:
+        args.out = fresh_directory(f"uavmpc-sweep-{args.scenario}")
     if args.trials < 1:
         raise UserError(f"--trials: got {args.trials}; allowed: an integer >= 1")
     if args.seed < 0:
