@@ -8,8 +8,10 @@ from functools import cache
 
 import numpy as np
 
+from uavmpc import load_library
 from uavmpc.controllers import Mode
 from uavmpc.geometry import Workspace
+from uavmpc.model import NU, NX
 from uavmpc.scenarios import AgentSpec, Scenario, builtin, random_positions
 from uavmpc.simulation import simulate
 
@@ -79,3 +81,12 @@ def large_swarm(n_agents: int, duration: float, seed: int = 0) -> Scenario:
     starts = random_positions(W, n_agents, seed)
     agents = tuple(AgentSpec((float(x), float(y))) for x, y in starts)
     return Scenario(f"swarm-{n_agents}", W, agents, duration, seed=seed)
+
+
+def inputs_and_slacks(x: np.ndarray, form: str) -> np.ndarray:
+    """``[v_0..v_{Np-1}, s]`` (the condensed variables) from a solution of either form."""
+    if form == "condensed":
+        return x
+    N, nz = load_library().dims["horizon"], load_library().dims["nz"]
+    stage = (NX + NU) * N  # [v_0, x_1, ..., v_{N-1}, x_N] then the slacks
+    return np.concatenate([x[:stage].reshape(N, NX + NU)[:, :NU].ravel(), x[stage:]])[:nz]

@@ -251,7 +251,165 @@ def write_report(data: dict) -> str:
     ]
     lines += [f"| {f} | {v['median_us']} | {v['p99_us']} |" for f, v in fam.items()]
     lines += ["", "![scaling](scaling.png)", ""]
+    lines += peer_section(rs)
     return "\n".join(lines)
+
+
+# ---- issue 13: peers on the same QPs, and its targets --------------------------------------
+PEER_LABELS = {
+    "test_peer_generated": "generated (this project)",
+    "test_peer_daqp_update_solve": "DAQP C, hot start, daqp_update_ldp + daqp_solve",
+    "test_peer_daqp_changed_rows": "DAQP C, hot start, only changed rows of M (harness)",
+    "test_peer_piqp_dense": "PIQP dense (condensed form)",
+    "test_peer_piqp_sparse": "PIQP sparse (sparse form)",
+    "test_peer_osqp[defaults]": "OSQP sparse, warm, defaults",
+    "test_peer_osqp[tuned]": "OSQP sparse, warm, tuned",
+    "test_peer_proxqp_dense[defaults]": "ProxQP dense, warm, defaults",
+    "test_peer_proxqp_dense[tuned]": "ProxQP dense, warm, tuned",
+}
+
+
+def _peer_rows(rs: list[dict]) -> list[tuple[str, float, float, dict, dict]]:
+    """(label, Python-level median, p99, internal percentiles, extra) of the peer runs."""
+    out = []
+    for r in rs:
+        if r["group"] == "peers":
+            label = PEER_LABELS.get(r["name"], r["name"].removeprefix("test_"))
+            out.append((label, r["median_us"], r["p99_us"], r["extra"]["internal"], r["extra"]))
+            if r["name"] == "test_peer_daqp_update_solve":
+                alone = r["extra"]["daqp_solve_alone"]
+                out.append(("DAQP C, daqp_solve alone (LDP ready-made)", None, None, alone, {}))
+    return sorted(out, key=lambda row: row[3]["median_us"])
+
+
+def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
+    """(target, goal, measured, met) for the targets of issue 13 that this run measured."""
+    names = {r["name"]: r for r in rs}
+    out = []
+    gen = names.get("test_peer_generated")
+    daqp = names.get("test_peer_daqp_update_solve")
+    changed = names.get("test_peer_daqp_changed_rows")
+    if gen and daqp and changed:
+        g = gen["extra"]["internal"]["median_us"]
+        alone = daqp["extra"]["daqp_solve_alone"]["median_us"]
+        best = min(
+            daqp["extra"]["internal"]["median_us"], changed["extra"]["internal"]["median_us"]
+        )
+        out += [
+            (
+                "QP median vs DAQP's hot-started solve alone",
+                "<= 0.7x",
+                f"{g:.2f} / {alone:.2f} us = {g / alone:.2f}x",
+                g <= 0.7 * alone,
+            ),
+            (
+                "QP median vs the best DAQP wiring",
+                "<= 0.3x",
+                f"{g:.2f} / {best:.2f} us = {g / best:.2f}x",
+                g <= 0.3 * best,
+            ),
+            (
+                "QP accuracy vs the tight reference",
+                "<= 1e-6",
+                f"{gen['extra']['max_err']} (failed {gen['extra']['failed']})",
+                float(gen["extra"]["max_err"]) <= 1e-6 and gen["extra"]["failed"] == 0,
+            ),
+        ]
+    qp = names.get("test_qp_generated_ctypes")
+    if qp:
+        c = qp["extra"]["inside_c"]
+        fam = qp["extra"]["inside_c_by_family"]
+        worst = max(fam, key=lambda f: fam[f]["p99_us"] / fam[f]["median_us"])
+        w = fam[worst]
+        out += [
+            (
+                "QP p99 overall (inside C, all recorded QPs)",
+                "<= 3x median",
+                f"{c['p99_us']:.1f} / {c['median_us']:.2f} us = "
+                f"{c['p99_us'] / c['median_us']:.1f}x",
+                c["p99_us"] <= 3 * c["median_us"],
+            ),
+            (
+                "QP p99 per family (worst)",
+                "<= 3x median",
+                f"{worst}: {w['p99_us']:.1f} / {w['median_us']:.2f} us = "
+                f"{w['p99_us'] / w['median_us']:.1f}x",
+                all(v["p99_us"] <= 3 * v["median_us"] for v in fam.values()),
+            ),
+        ]
+    inside = names.get("test_lp_generated_inside_c")
+    raw = names.get("test_lp_generated_ctypes_raw")
+    batch = names.get("test_lp_generated_batch")
+    api = names.get("test_lp_generated_python_api")
+    if inside:
+        m = inside["median_us"]
+        out.append(("LP median raw, inside C", "<= 1 us", f"{m:.3f} us", m <= 1.0))
+    if raw and batch:
+        a, b = raw["median_us"], batch["median_us"]
+        out.append(("LP batch per LP vs raw ctypes call", "<= 1x", f"{b:.2f} / {a:.2f} us", b <= a))
+    if raw and api:
+        a, b = raw["median_us"], api["median_us"]
+        out.append(
+            (
+                "LP Python API vs raw ctypes call",
+                "<= 5x",
+                f"{b:.2f} / {a:.2f} us = {b / a:.1f}x",
+                b <= 5 * a,
+            )
+        )
+    return out
+
+
+def peer_section(rs: list[dict]) -> list[str]:
+    """The peers table (issue 13) and its targets; empty if the run had no peers."""
+    peers = _peer_rows(rs)
+    if not peers:
+        return []
+    gen = next((p for p in peers if p[0] == PEER_LABELS["test_peer_generated"]), None)
+    n = gen[4].get("instances", "?") if gen else "?"
+    lines = [
+        "## Peers on the same QPs (issue 13)",
+        "",
+        f"Whole closed-loop streams ({n} QPs, every family; `bench/test_bench_peers.py`),",
+        "replayed in order with one solver per agent, each warm- or hot-started as in control.",
+        "*internal*: the solver's own time (DAQP and the generated solver: CLOCK_MONOTONIC",
+        "inside C; PIQP, OSQP, ProxQP: their reported run time, update included); *Python*:",
+        "the call from Python, timed by pytest-benchmark. *wrong*: reported solved but farther",
+        "than 1e-6 from the tight reference (PIQP, eps 1e-9, sparse form); *max err* over the",
+        "solved QPs. *gen / this*: the generated solver's internal median over this one's.",
+        "",
+        "| solver | internal median [us] | internal p99 [us] | Python median [us] | "
+        "Python p99 [us] | QPs | failed | wrong | max err | gen / this | notes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    skip = {"internal", "instances", "failed", "wrong", "max_err", "internal_by_family"}
+    for label, py_med, py_p99, internal, extra in peers:
+        ratio = f"{gen[3]['median_us'] / internal['median_us']:.3g}x" if gen else ""
+        notes = ", ".join(f"{k}={v}" for k, v in extra.items() if k not in skip)
+        cells = [
+            label,
+            f"{internal['median_us']:.2f}",
+            f"{internal['p99_us']:.2f}",
+            "" if py_med is None else f"{py_med:.2f}",
+            "" if py_p99 is None else f"{py_p99:.2f}",
+            str(extra.get("instances", "")),
+            str(extra.get("failed", "")),
+            str(extra.get("wrong", "")),
+            str(extra.get("max_err", "")),
+            ratio,
+            notes,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "### Targets of issue 13",
+        "",
+        "| target | goal | measured | met |",
+        "|---|---|---|---|",
+        *[f"| {t} | {g} | {m} | {'yes' if ok else 'no'} |" for t, g, m, ok in issue13_targets(rs)],
+        "",
+    ]
+    return lines
 
 
 def main(argv: list[str]) -> int:

@@ -9,11 +9,10 @@ import itertools
 import numpy as np
 import piqp
 import pytest
-from instances import scenario_qps
+from instances import inputs_and_slacks, scenario_qps
 from reference import PiqpSession, solve_piqp
 
-from uavmpc import MpcSolver, load_library
-from uavmpc.model import NU, NX
+from uavmpc import MpcSolver
 from uavmpc.solvers import QpBatch
 
 #: PIQP runs on every PIQP_STRIDE-th instance (an interior-point method has no warm start
@@ -26,15 +25,6 @@ def qps():
     return scenario_qps()
 
 
-def _inputs_and_slacks(x: np.ndarray, form: str) -> np.ndarray:
-    """``[v_0..v_{Np-1}, s]`` from a solution of either form."""
-    if form == "condensed":
-        return x
-    N, nz = load_library().dims["horizon"], load_library().dims["nz"]
-    stage = (NX + NU) * N  # [v_0, x_1, ..., v_{N-1}, x_N] then the slacks
-    return np.concatenate([x[:stage].reshape(N, NX + NU)[:, :NU].ravel(), x[stage:]])[:nz]
-
-
 @pytest.fixture(scope="module")
 def references(qps):
     """High-accuracy solutions (PIQP on the sparse form, eps_abs 1e-9, eps_rel down to
@@ -42,7 +32,7 @@ def references(qps):
     instances, whose slack weights reach 1e8) of the instances PIQP is timed on."""
     solver = MpcSolver()
     data = [solver.qp_data_packed(p, "sparse") for p in qps.params[::PIQP_STRIDE]]
-    return [_inputs_and_slacks(solve_piqp(d)[1], "sparse") for d in data]
+    return [inputs_and_slacks(solve_piqp(d)[1], "sparse") for d in data]
 
 
 def _replay(qps):
@@ -144,7 +134,7 @@ def _piqp(benchmark, qps, references, form: str, dense: bool, with_update: bool)
     errs, solved = [], 0
     for d, x_ref in zip(data, references, strict=True):
         session.update(d)
-        x = _inputs_and_slacks(session.solve(), form)
+        x = inputs_and_slacks(session.solve(), form)
         solved += session.solver.result.info.status == piqp.PIQP_SOLVED
         errs.append(np.max(np.abs(x - x_ref)))
     benchmark.extra_info.update(instances=len(data), solved=solved, max_err=f"{max(errs):.1e}")
