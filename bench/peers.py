@@ -66,29 +66,50 @@ def _daqp_sources(root: Path) -> Path:
     return csrc
 
 
+def build_shared(name: str, sources: list[Path], cflags: tuple[str, ...], hashed=()) -> Path:
+    """Compile ``sources`` into a shared library in the cache (keyed by the content of the
+    ``hashed`` files and the command); returns its path."""
+    cc = _build.compiler()
+    key = hashlib.sha256(" ".join(cc + list(cflags)).encode())
+    for path in hashed:
+        key.update(Path(path).read_bytes())
+    root = _build.cache_root() / "peers"
+    lib = root / f"{name}-{key.hexdigest()[:16]}.so"
+    if not lib.exists():
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = lib.with_suffix(".tmp.so")
+        cmd = [*cc, *cflags, "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
+        run = subprocess.run(cmd, capture_output=True, text=True)
+        if run.returncode != 0:
+            raise PeerUnavailable(
+                f"building {name} failed:\n{shlex.join(cmd)}\n{run.stderr[-3000:]}"
+            )
+        tmp.replace(lib)
+    return lib
+
+
 def daqp_library() -> ctypes.CDLL:
     """DAQP's C sources and the harness compiled into one shared library (cached)."""
     harness = HERE / "daqp_harness.c"
-    cc = _build.compiler()
-    key = hashlib.sha256(harness.read_bytes() + " ".join(cc + list(DAQP_CFLAGS)).encode())
-    root = _build.cache_root() / "peers"
-    lib = root / f"daqp-{DAQP_VERSION}-{key.hexdigest()[:16]}.so"
-    if not lib.exists():
-        csrc = _daqp_sources(root)
-        sources = sorted(str(p) for p in (csrc / "src").glob("*.c")) + [str(harness)]
-        tmp = lib.with_suffix(".tmp.so")
-        cmd = [*cc, *DAQP_CFLAGS, "-shared", f"-I{csrc / 'include'}", *sources]
-        cmd += ["-o", str(tmp), "-lm"]
-        run = subprocess.run(cmd, capture_output=True, text=True)
-        if run.returncode != 0:
-            raise PeerUnavailable(f"building DAQP failed:\n{shlex.join(cmd)}\n{run.stderr[-3000:]}")
-        tmp.replace(lib)
-    dll = ctypes.CDLL(str(lib))
+    csrc = _daqp_sources(_build.cache_root() / "peers")
+    sources = sorted((csrc / "src").glob("*.c")) + [harness]
+    flags = (*DAQP_CFLAGS, f"-I{csrc / 'include'}")
+    dll = ctypes.CDLL(str(build_shared(f"daqp-{DAQP_VERSION}", sources, flags, [harness])))
     dll.dqb_new.restype = ctypes.c_void_p
     dll.dqb_new.argtypes = [ctypes.c_int] * 3 + [_dbl] * 5 + [ctypes.c_double]
     dll.dqb_step.restype = ctypes.c_int
     dll.dqb_step.argtypes = [ctypes.c_void_p, ctypes.c_int] + [_dbl] * 7 + [_int] * 2
     dll.dqb_free.argtypes = [ctypes.c_void_p]
+    return dll
+
+
+def lp_timing_library() -> ctypes.CDLL:
+    """``bench/lp_timing.c``: times the generated LP one call at a time inside C."""
+    src = HERE / "lp_timing.c"
+    dll = ctypes.CDLL(str(build_shared("lp_timing", [src], ("-O2", "-fPIC"), hashed=[src])))
+    dll.time_lps.restype = ctypes.c_int
+    dll.time_lps.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, _dbl, _dbl, _int]
+    dll.time_lps.argtypes += [_dbl, _dbl]
     return dll
 
 

@@ -342,7 +342,7 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     batch = names.get("test_lp_generated_batch")
     api = names.get("test_lp_generated_python_api")
     if inside:
-        m = inside["median_us"]
+        m = inside["extra"]["inside_c"]["median_us"]
         out.append(("LP median raw, inside C", "<= 1 us", f"{m:.3f} us", m <= 1.0))
     if raw and batch:
         a, b = raw["median_us"], batch["median_us"]

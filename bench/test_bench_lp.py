@@ -10,6 +10,7 @@ import numpy as np
 import piqp
 import pytest
 from instances import scenario_cells
+from peers import PeerUnavailable, lp_timing_library
 from scipy.optimize import linprog
 
 from uavmpc import load_library, solve_chebyshev
@@ -77,6 +78,43 @@ def test_lp_generated_ctypes_raw(benchmark, lp_cases, highs_centers):
     benchmark.pedantic(lambda: fn(*next(cycle)), rounds=len(args), warmup_rounds=100)
     radii = np.array([solve_chebyshev(H, t).radius for H, t in lp_cases])
     benchmark.extra_info.update(instances=len(args), max_err=_radius_error(radii, highs_centers))
+
+
+def test_lp_generated_inside_c(benchmark, cells, highs_centers):
+    """The C function timed inside C, one LP at a time (``bench/lp_timing.c``): every cell
+    once per round; the row is the mean per LP, ``inside_c`` the distribution per LP."""
+    try:
+        timing = lp_timing_library()
+    except PeerUnavailable as e:
+        pytest.skip(str(e))
+    H, theta, nfaces = (np.ascontiguousarray(a) for a in cells)
+    nfaces = nfaces.astype(np.intc)
+    n, t, radii = len(nfaces), np.zeros(len(nfaces)), np.zeros(len(nfaces))
+    fn = ctypes.cast(load_library().lib.uavmpc_chebyshev_center, ctypes.c_void_p)
+    args = (fn, n, H.shape[1], *(a.ctypes.data_as(_dbl) for a in (H, theta)))
+    args += (nfaces.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), _ptr(t), _ptr(radii))
+    per_round = []
+
+    def solve_all():
+        failed = timing.time_lps(*args)
+        per_round.append(t.copy())
+        return failed
+
+    benchmark.group = "lp"
+    benchmark.pedantic(solve_all, rounds=5, warmup_rounds=1)
+    us = np.concatenate(per_round) * 1e6
+    benchmark.extra_info.update(
+        divide_by=n,
+        inside_c={
+            "median_us": round(float(np.median(us)), 3),
+            "p99_us": round(float(np.percentile(us, 99)), 3),
+        },
+        max_err=_radius_error(radii, highs_centers),
+    )
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dbl)
 
 
 def test_lp_generated_batch(benchmark, cells, highs_centers):

@@ -3,6 +3,8 @@ against the per-agent ones they replace in the simulator."""
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 from polygon_cases import bounded_cases, infeasible_cases, unbounded_cases
@@ -87,6 +89,38 @@ def test_chebyshev_centers_equal_single_solves() -> None:
     assert {LpStatus.OPTIMAL, LpStatus.INFEASIBLE, LpStatus.UNBOUNDED} <= set(status.tolist())
     with pytest.raises(ValueError, match="nfaces"):
         chebyshev_centers(H, theta, nfaces + m)
+
+
+def test_lp_results_own_their_arrays_and_threads_keep_apart() -> None:
+    """The LP entry points reuse per-thread buffers: a result must not change with later
+    calls, and threads solving at the same time must each get their own answers."""
+    cases = [c[:2] for c in bounded_cases("irregular", 40)]
+    refs = [solve_chebyshev(H, t) for H, t in cases]
+    kept = refs[0].center.copy()
+    m = load_library().dims["max_faces"]
+    H, theta = np.zeros((2, m, 2)), np.full((2, m), np.inf)
+    for i in range(2):
+        H[i, : len(cases[i][1])], theta[i, : len(cases[i][1])] = cases[i]
+    nfaces = np.array([len(cases[0][1]), len(cases[1][1])])
+    centers, radii, _ = chebyshev_centers(H, theta, nfaces)
+    chebyshev_centers(H[::-1], theta[::-1], nfaces[::-1])
+    solve_chebyshev(*cases[1])
+    np.testing.assert_array_equal(refs[0].center, kept)
+    np.testing.assert_array_equal(centers[0], kept)
+    assert radii[1] == refs[1].radius
+
+    def worker(offset: int) -> list:
+        return [solve_chebyshev(*cases[(i + offset) % len(cases)]) for i in range(300)]
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(worker, range(4)))
+    for offset, res in enumerate(results):
+        for i, r in enumerate(res):
+            ref = refs[(i + offset) % len(cases)]
+            np.testing.assert_array_equal(r.center, ref.center)
+            assert r.radius == ref.radius and r.status == ref.status
+    with pytest.raises(ValueError, match="nfaces"):
+        chebyshev_centers(H, theta, np.array([-1, 3]))
 
 
 def test_qp_batch_equals_one_solver_per_agent() -> None:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
 import reprlib
+import threading
 from dataclasses import dataclass
 from enum import IntEnum
 from functools import cache, cached_property
@@ -175,9 +177,18 @@ def _load(src: str) -> SolverLibrary:
     return SolverLibrary(Path(src))
 
 
+@cache
+def _load_default(env: str | None) -> SolverLibrary:
+    # keyed on $UAVMPC_GENERATED_DIR: finding the packaged directory costs ~15 us per call
+    return _load(str(_build.generated_dir()))
+
+
 def load_library(src: Path | str | None = None) -> SolverLibrary:
-    """The compiled solvers of ``src`` (default: the packaged ``generated/``)."""
-    return _load(str(Path(src) if src is not None else _build.generated_dir()))
+    """The compiled solvers of ``src`` (default: the packaged ``generated/``, or
+    ``$UAVMPC_GENERATED_DIR``)."""
+    if src is None:
+        return _load_default(os.environ.get("UAVMPC_GENERATED_DIR"))
+    return _load(str(Path(src)))
 
 
 # --- the Chebyshev LP ----------------------------------------------------------------------
@@ -208,6 +219,8 @@ class ChebyshevResult:
 
 def _real(name: str, value) -> np.ndarray:
     """``value`` as a float array; non-numeric and complex input are refused by name."""
+    if type(value) is np.ndarray and value.dtype == np.float64:  # the common case, fast
+        return value
     if np.iscomplexobj(value):
         raise ValueError(f"{name} must be real numbers, got complex values")
     try:
@@ -222,9 +235,9 @@ def _pair(name: str, value, what: str) -> tuple:
     return tuple(value)
 
 
-def _polygon(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: str):
-    H = np.ascontiguousarray(_real(f"{what}: H", H))
-    theta = np.ascontiguousarray(_real(f"{what}: theta", theta))
+def _polygon_shape(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: str):
+    """``(H, theta)`` as float arrays of shapes (m, 2) and (m,) with m <= ``limit``."""
+    H, theta = _real(f"{what}: H", H), _real(f"{what}: theta", theta)
     if H.ndim != 2 or H.shape[1] != 2 or theta.shape != (H.shape[0],):
         raise ValueError(
             f"{what}: H must have shape (m, 2) and theta shape (m,), "
@@ -235,9 +248,65 @@ def _polygon(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: st
             f"{what} has {H.shape[0]} rows but the generated solver allows at most {limit}; "
             f"regenerate with `uavmpc-codegen {option} {H.shape[0]}`"
         )
+    return H, theta
+
+
+def _polygon_values(H: np.ndarray, theta: np.ndarray, what: str) -> None:
     if not np.all(np.isfinite(H)) or np.any(np.isnan(theta)) or np.any(theta == -np.inf):
         raise ValueError(f"{what}: H must be finite and theta finite or +inf")
-    return H, theta
+
+
+def _polygon(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: str):
+    H, theta = _polygon_shape(H, theta, limit, option, what)
+    _polygon_values(H, theta, what)
+    return np.ascontiguousarray(H), np.ascontiguousarray(theta)
+
+
+class _LpBuffers(threading.local):
+    """One thread's input and output arrays for the LP calls, with their ctypes pointers
+    made once: making a pointer to a numpy array costs more than the LP itself (~0.3 us),
+    and so does validating values that the C code checks anyway. The functions are called
+    through their own pointers without ``argtypes`` (every argument is already a ctypes
+    object or an int), which saves ctypes ~1 us of conversions per call."""
+
+    def __init__(self, library: SolverLibrary) -> None:
+        m = library.dims["max_faces"]
+        self.fn = library.lib["uavmpc_chebyshev_center"]  # a new pointer: restype int
+        self.batch_fn = library.lib["uavmpc_chebyshev_batch"]
+        self.H, self.theta, self.out = np.zeros((m, 2)), np.zeros(m), np.zeros(3)
+        self.iters = ctypes.c_int()
+        self.args = (_ptr(self.H), _ptr(self.theta))
+        radius = ctypes.cast(self.out.ctypes.data + 2 * self.out.itemsize, _dbl_p)
+        self.out_args = (_ptr(self.out), radius, ctypes.byref(self.iters))
+        self.capacity = 0
+        self.max_faces = m
+
+    def grow(self, n: int) -> None:
+        """Make the batch arrays hold at least n polygons."""
+        if n <= self.capacity:
+            return
+        cap, m = max(n, 2 * self.capacity, 16), self.max_faces
+        self.bH, self.btheta = np.zeros((cap, m, 2)), np.zeros((cap, m))
+        self.bnfaces = np.zeros(cap, dtype=np.intc)
+        self.bcenter, self.bradius = np.zeros((cap, 2)), np.zeros(cap)
+        self.bstatus = np.zeros(cap, dtype=np.intc)
+        self.batch_args = (
+            _ptr(self.bH),
+            _ptr(self.btheta),
+            _iptr(self.bnfaces),
+            _ptr(self.bcenter),
+            _ptr(self.bradius),
+            _iptr(self.bstatus),
+        )
+        self.capacity = cap
+
+
+@cache
+def _lp_buffers(library: SolverLibrary) -> _LpBuffers:
+    return _LpBuffers(library)
+
+
+_LP_STATUSES = tuple(LpStatus)
 
 
 def solve_chebyshev(
@@ -245,14 +314,15 @@ def solve_chebyshev(
 ) -> ChebyshevResult:
     """Solve eq. (21) for the polygon ``{w : H w <= theta}`` and report the status."""
     lib = library or load_library()
-    H, theta = _polygon(H, theta, lib.dims["max_faces"], "--max-faces", "the polygon")
-    center = np.empty(2)
-    radius = ctypes.c_double()
-    iters = ctypes.c_int()
-    status = lib.lib.uavmpc_chebyshev_center(
-        _ptr(H), _ptr(theta), H.shape[0], _ptr(center), ctypes.byref(radius), ctypes.byref(iters)
+    H, theta = _polygon_shape(H, theta, lib.dims["max_faces"], "--max-faces", "the polygon")
+    io, m = _lp_buffers(lib), H.shape[0]
+    io.H[:m], io.theta[:m] = H, theta
+    status = io.fn(*io.args, m, *io.out_args)
+    if status == LpStatus.INVALID:  # the C code rejects NaN and inf: name the culprit
+        _polygon_values(H, theta, "the polygon")
+    return ChebyshevResult(
+        io.out[:2].copy(), float(io.out[2]), _LP_STATUSES[status], io.iters.value
     )
-    return ChebyshevResult(center, radius.value, LpStatus(status), iters.value)
 
 
 def chebyshev_center(H: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, float]:
@@ -294,20 +364,24 @@ def chebyshev_centers(
     """
     lib = library or load_library()
     m = lib.dims["max_faces"]
-    H = np.ascontiguousarray(H, dtype=float)
-    theta = np.ascontiguousarray(theta, dtype=float)
-    nfaces = np.ascontiguousarray(nfaces, dtype=np.intc)
     n = len(nfaces)
-    if H.shape != (n, m, 2) or theta.shape != (n, m) or np.any((nfaces < 0) | (nfaces > m)):
-        raise ValueError(
-            f"chebyshev_centers: need H (n, {m}, 2), theta (n, {m}) and 0 <= nfaces <= {m}, "
-            f"got {H.shape}, {theta.shape} and nfaces {nfaces.tolist()}"
-        )
-    centers, radii, status = np.empty((n, 2)), np.empty(n), np.empty(n, dtype=np.intc)
-    lib.lib.uavmpc_chebyshev_batch(
-        n, _ptr(H), _ptr(theta), _iptr(nfaces), _ptr(centers), _ptr(radii), _iptr(status)
+    H, theta = np.asarray(H, dtype=float), np.asarray(theta, dtype=float)
+    if H.shape != (n, m, 2) or theta.shape != (n, m):
+        _batch_error(H, theta, nfaces, m)
+    io = _lp_buffers(lib)
+    io.grow(n)
+    io.bH[:n], io.btheta[:n], io.bnfaces[:n] = H, theta, nfaces
+    if io.batch_fn(n, *io.batch_args) and np.any(io.bstatus[:n] == LpStatus.INVALID):
+        if np.any((io.bnfaces[:n] < 0) | (io.bnfaces[:n] > m)):
+            _batch_error(H, theta, nfaces, m)
+    return io.bcenter[:n].copy(), io.bradius[:n].copy(), io.bstatus[:n].copy()
+
+
+def _batch_error(H: np.ndarray, theta: np.ndarray, nfaces, m: int):
+    raise ValueError(
+        f"chebyshev_centers: need H (n, {m}, 2), theta (n, {m}) and 0 <= nfaces <= {m}, "
+        f"got {np.shape(H)}, {np.shape(theta)} and nfaces {np.asarray(nfaces).tolist()}"
     )
-    return centers, radii, status
 
 
 _LP_FAILURES = {
