@@ -52,10 +52,19 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* a . b with four independent partial sums: a single running sum is a chain of dependent
+ * adds (4 cycles each), which made the products by R^-1 and Kz latency-bound. */
 static double dot(const double *a, const double *b, int n) {
-    double s = 0.0;
-    for (int j = 0; j < n; ++j) s += a[j] * b[j];
-    return s;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        s0 += a[j] * b[j];
+        s1 += a[j + 1] * b[j + 1];
+        s2 += a[j + 2] * b[j + 2];
+        s3 += a[j + 3] * b[j + 3];
+    }
+    for (; j < n; ++j) s0 += a[j] * b[j];
+    return (s0 + s1) + (s2 + s3);
 }
 
 /* ---- per-solve data ------------------------------------------------------------------- */
@@ -105,25 +114,18 @@ static int setup(uavmpc_qp_work *work, const double *p) {
     /* z* = Kz p[Kz_params] + kz0 */
     double pk[UAVMPC_NKP];
     for (int q = 0; q < UAVMPC_NKP; ++q) pk[q] = p[uavmpc_qp_Kz_params[q]];
-    for (int j = 0; j < NZ; ++j) {
-        const double *k = uavmpc_qp_Kz + j * UAVMPC_NKP;
-        double acc = uavmpc_qp_kz0[j];
-        for (int q = 0; q < UAVMPC_NKP; ++q) acc += k[q] * pk[q];
-        work->zstar[j] = acc;
-    }
+    for (int j = 0; j < NZ; ++j)
+        work->zstar[j] = uavmpc_qp_kz0[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, UAVMPC_NKP);
     basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
-    work->nlive = 0;
+    int nlive = 0; /* a local count: through work->nlive every store would reload it */
+    memset(work->in_ws, 0, sizeof(work->in_ws));
+    memset(work->shifted, 0, sizeof(work->shifted));
     for (int i = 0; i < NR; ++i) {
-        work->in_ws[i] = 0;
-        work->dlo[i] = -INFINITY;
-        work->dhi[i] = INFINITY;
         if (work->lo[i] == -INFINITY && work->hi[i] == INFINITY) continue; /* disabled row */
-        double g = row_value(work, i, work->y0);
-        work->dlo[i] = work->lo[i] - g;
-        work->dhi[i] = work->hi[i] - g;
         work->nrm[i] = -1.0;
-        work->live[work->nlive++] = i;
+        work->live[nlive++] = i;
     }
+    work->nlive = nlive;
     return UAVMPC_QP_OPTIMAL;
 }
 
@@ -241,8 +243,21 @@ static int is_equality(const uavmpc_qp_work *work, int row) {
     return work->lo[row] == work->hi[row];
 }
 
-static double active_bound(const uavmpc_qp_work *work, int row, int side) {
+/* The bound of a working-set row in the least-distance variables, lo/hi minus the row at
+ * z*; computed when the row first enters W in a solve (most rows never do, and the
+ * violation check works on the full basis values y0 + dy against lo/hi instead). */
+static double active_bound(uavmpc_qp_work *work, int row, int side) {
+    if (!work->shifted[row]) {
+        double g = row_value(work, row, work->y0);
+        work->dlo[row] = work->lo[row] - g;
+        work->dhi[row] = work->hi[row] - g;
+        work->shifted[row] = 1;
+    }
     return side > 0 ? work->dhi[row] : work->dlo[row];
+}
+
+static int bound_is_finite(const uavmpc_qp_work *work, int row, int side) {
+    return isfinite(side > 0 ? work->hi[row] : work->lo[row]);
 }
 
 /* ---- primal check ---------------------------------------------------------------------- */
@@ -255,13 +270,9 @@ static void primal_point(uavmpc_qp_work *work) {
         for (int j = 0; j < NZ; ++j) work->u[j] -= lk * m[j];
     }
     /* w = R^-1 u (upper triangular) */
-    for (int i = 0; i < NZ; ++i) {
-        const double *r = uavmpc_qp_Rinv + i * NZ;
-        double acc = 0.0;
-        for (int j = i; j < NZ; ++j) acc += r[j] * work->u[j];
-        work->w[i] = acc;
-    }
+    for (int i = 0; i < NZ; ++i) work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, NZ - i);
     basis_values(work, work->w, NULL, work->dy);
+    for (int b = 0; b < NB; ++b) work->y[b] = work->y0[b] + work->dy[b];
 }
 
 /* Most violated row not in W; returns its index (side in *side) or -1 if none. */
@@ -271,8 +282,8 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
     for (int k = 0; k < work->nlive; ++k) {
         int i = work->live[k];
         if (work->in_ws[i]) continue;
-        double v = row_value(work, i, work->dy);
-        double viol_hi = v - work->dhi[i], viol_lo = work->dlo[i] - v;
+        double v = row_value(work, i, work->y);
+        double viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
         double viol = viol_hi > viol_lo ? viol_hi : viol_lo;
         if (viol <= tol) continue;
         double nrm = row_norm(work, i);
@@ -293,8 +304,8 @@ static int working_set_holds(const uavmpc_qp_work *work) {
     double tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k) {
         int i = work->ws_row[k];
-        double v = row_value(work, i, work->dy);
-        if (v - work->dhi[i] > tol || work->dlo[i] - v > tol) return 0;
+        double v = row_value(work, i, work->y);
+        if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
     }
     return 1;
 }
@@ -302,7 +313,7 @@ static int working_set_holds(const uavmpc_qp_work *work) {
 /* Multipliers that run off along a dual ray, M_W' lam ~ 0 with b_W' lam < 0 (a Farkas
  * certificate), prove the constraints infeasible; rounding can otherwise hide the
  * unbounded dual step and make the iterations cycle. Checked once |lam| is huge. */
-static int dual_ray(const uavmpc_qp_work *work) {
+static int dual_ray(uavmpc_qp_work *work) {
     int n = work->nw;
     double lmax = 0.0, bmax = 0.0, mmax = 0.0, blam = 0.0, rmax = 0.0;
     for (int k = 0; k < n; ++k) lmax = fmax(lmax, fabs(work->lam[k]));
@@ -386,7 +397,7 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
 static int same_rows(const uavmpc_qp_work *work) {
     for (int k = 0; k < work->nw; ++k) {
         int row = work->ws_row[k];
-        if (!isfinite(active_bound(work, row, work->ws_side[k]))) return 0;
+        if (!bound_is_finite(work, row, work->ws_side[k])) return 0;
         if (memcmp(work->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(double)) != 0)
             return 0;
     }
@@ -404,7 +415,7 @@ static void hot_start(uavmpc_qp_work *work) {
     work->nw = 0;
     for (int k = 0; k < work->prev_nw; ++k) {
         int row = work->prev_row[k], side = work->prev_side[k];
-        if (!isfinite(active_bound(work, row, side)) || work->in_ws[row]) continue;
+        if (!bound_is_finite(work, row, side) || work->in_ws[row]) continue;
         form_row(work, row, work->mnew);
         double nrm2 = dot(work->mnew, work->mnew, NZ);
         if (nrm2 <= 0.0) continue;
@@ -468,8 +479,7 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
     }
     if (status == UAVMPC_QP_OPTIMAL) {
         for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
-        if (y != NULL)
-            for (int b = 0; b < NB; ++b) y[b] = work->y0[b] + work->dy[b];
+        if (y != NULL) memcpy(y, work->y, NB * sizeof(double));
         snap_slacks(work, z, y);
         work->prev_nw = work->nw;
         memcpy(work->prev_row, work->ws_row, work->nw * sizeof(int));

@@ -51,9 +51,11 @@ typedef struct {
     double zstar[UAVMPC_NZ];
     double y0[UAVMPC_NBASIS];  /* basis values at z* */
     double dy[UAVMPC_NBASIS];  /* basis increments for the current u */
+    double y[UAVMPC_NBASIS];   /* basis values y0 + dy of the current point */
     double coef[UAVMPC_NROWS * UAVMPC_TERMS];
     double lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
-    double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS];
+    double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
+    signed char shifted[UAVMPC_NROWS];
     double nrm[UAVMPC_NROWS];  /* |M_i|, computed lazily (< 0: not yet) */
     int live[UAVMPC_NROWS];    /* rows with a finite bound (padding rows are skipped) */
     int nlive;
