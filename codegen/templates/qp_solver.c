@@ -116,15 +116,9 @@ static int setup(uavmpc_qp_work *work, const double *p) {
     for (int j = 0; j < NZ; ++j)
         work->zstar[j] = uavmpc_qp_kz0[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, UAVMPC_NKP);
     basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
-    int nlive = 0; /* a local count: through work->nlive every store would reload it */
     memset(work->in_ws, 0, sizeof(work->in_ws));
     memset(work->shifted, 0, sizeof(work->shifted));
-    for (int i = 0; i < NR; ++i) {
-        if (work->lo[i] == -INFINITY && work->hi[i] == INFINITY) continue; /* disabled row */
-        work->nrm[i] = -1.0;
-        work->live[nlive++] = i;
-    }
-    work->nlive = nlive;
+    for (int i = 0; i < NR; ++i) work->nrm[i] = -1.0;
     return UAVMPC_QP_OPTIMAL;
 }
 
@@ -278,8 +272,7 @@ static void primal_point(uavmpc_qp_work *work) {
 static int most_violated(uavmpc_qp_work *work, int *side) {
     int best = -1;
     double best_dist = 0.0, tol = work->settings.primal_tol;
-    for (int k = 0; k < work->nlive; ++k) {
-        int i = work->live[k];
+    for (int i = 0; i < NR; ++i) { /* disabled rows have infinite bounds: never violated */
         if (work->in_ws[i]) continue;
         double v = row_value(work, i, work->y);
         double viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;

@@ -57,8 +57,6 @@ typedef struct {
     double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
     signed char shifted[UAVMPC_NROWS];
     double nrm[UAVMPC_NROWS];  /* |M_i|, computed lazily (< 0: not yet) */
-    int live[UAVMPC_NROWS];    /* rows with a finite bound (padding rows are skipped) */
-    int nlive;
     double u[UAVMPC_NZ], w[UAVMPC_NZ];
     /* working set */
     int nw;
