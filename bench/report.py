@@ -400,6 +400,29 @@ def peer_section(rs: list[dict]) -> list[str]:
             notes,
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    qp = next((r for r in rs if r["name"] == "test_qp_generated_ctypes"), None)
+    if qp and "tail_by_family" in qp["extra"]:
+        fam, tail = qp["extra"]["inside_c_by_family"], qp["extra"]["tail_by_family"]
+        lines += [
+            "",
+            "### The generated QP's tail per family (all recorded QPs, inside C)",
+            "",
+            "The time of a hot-started solve is a fixed part (about the median of the solves",
+            "that keep the working set) plus about "
+            f"{qp['extra']['us_per_change']} us per active-set change; what sets each",
+            "family's p99 and worst case is how many changes its QPs need:",
+            "",
+            "| family | QPs | median [us] | p99 [us] | p99 / median | worst [us] | changes "
+            "at worst | changes median / p99 | no change |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for f, t in tail.items():
+            m, p99 = fam[f]["median_us"], fam[f]["p99_us"]
+            lines.append(
+                f"| {f} | {t['qps']} | {m} | {p99} | {p99 / m:.1f}x | {t['max_us']} | "
+                f"{t['changes_at_max']} | {t['changes_median']:.0f} / {t['changes_p99']:.0f} | "
+                f"{100 * t['no_change']:.1f} % |"
+            )
     lines += [
         "",
         "### Targets of issue 13",

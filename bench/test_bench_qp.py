@@ -51,6 +51,20 @@ def _percentiles(us: np.ndarray) -> dict:
     }
 
 
+def _tail(c_us: np.ndarray, iters: np.ndarray, keep: np.ndarray) -> dict:
+    """What sets a family's tail: its worst solve and the active-set changes."""
+    us, it = c_us[keep], iters[keep]
+    worst = int(np.argmax(us))
+    return {
+        "qps": int(keep.sum()),
+        "max_us": round(float(us[worst]), 1),
+        "changes_at_max": int(it[worst]),
+        "changes_median": float(np.median(it)),
+        "changes_p99": float(np.percentile(it, 99)),
+        "no_change": round(float(np.mean(it == 0)), 3),
+    }
+
+
 def test_qp_generated_ctypes(benchmark, qps, references):
     solvers = {s: MpcSolver() for s in np.unique(qps.stream)}
     cycle = itertools.cycle(zip(qps.params, qps.effectiveness, qps.stream, strict=True))
@@ -76,6 +90,7 @@ def test_qp_generated_ctypes(benchmark, qps, references):
         inside_c_by_family={
             f: _percentiles(c_us[qps.family == f]) for f in sorted(set(qps.family))
         },
+        tail_by_family={f: _tail(c_us, iters, qps.family == f) for f in sorted(set(qps.family))},
         iterations_median=float(np.median(iters)),
         iterations_p99=float(np.percentile(iters, 99)),
         iterations_max=int(iters.max()),
