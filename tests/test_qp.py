@@ -142,6 +142,26 @@ def test_failed_solve_reports_status_not_an_answer(solver: MpcSolver) -> None:
     assert solver.solve(np.zeros(12), np.zeros(12), workspace=SQUARE).ok
 
 
+def test_solve_packed_copies_its_input_and_refuses_a_wrong_length(solver: MpcSolver) -> None:
+    """solve_packed reads a copy of p (the caller's array is neither kept nor changed, and
+    the parameters last filled stay the solver's), and a p of another length is refused
+    instead of being read past its end."""
+    p = solver.pack(np.r_[1.0, -2.0, np.zeros(10)], np.zeros(12), workspace=SQUARE)
+    filled = solver.solve_filled()
+    other = solver.pack(np.r_[-1.0, 2.0, np.zeros(10)], np.zeros(12), workspace=SQUARE)
+    solver.pack(np.r_[1.0, -2.0, np.zeros(10)], np.zeros(12), workspace=SQUARE)
+    kept = other.copy()
+    assert solver.solve_packed(other).ok
+    np.testing.assert_array_equal(other, kept)
+    again = solver.solve_filled()  # still the parameters of p, not of other
+    np.testing.assert_allclose(again.inputs, filled.inputs, atol=1e-9)
+    np.testing.assert_array_equal(
+        solver.pack(np.r_[1.0, -2.0, np.zeros(10)], np.zeros(12), workspace=SQUARE), p
+    )
+    with pytest.raises(ValueError):
+        solver.solve_packed(p[:-1])
+
+
 @pytest.mark.parametrize(
     "kwargs,match",
     [

@@ -573,6 +573,17 @@ class MpcSolver:
         self._z = np.zeros(lib.dims["nz"])
         self._y = np.zeros(lib.dims["nbasis"])
         self._info = _QpInfo()
+        self._p_in = np.zeros_like(self._p)
+        # the solve's arguments made once, called through a pointer without argtypes: making
+        # them per call cost ~10 us, three times the solve itself (as for the LP)
+        self._solve_fn = lib.lib["uavmpc_qp_solve"]
+        self._solve_args = (
+            self._work,
+            _ptr(self._p_in),
+            _ptr(self._z),
+            _ptr(self._y),
+            ctypes.byref(self._info),
+        )
         self._eta = np.ones(NU)
         self._views = {
             name: self._p[e["offset"] : e["offset"] + int(np.prod(e["shape"]))].reshape(e["shape"])
@@ -734,11 +745,9 @@ class MpcSolver:
         return self.solve_packed(self._p, self._eta)
 
     def solve_packed(self, p: np.ndarray, effectiveness: np.ndarray | None = None) -> MpcSolution:
-        """Solve for a parameter vector from :meth:`pack` (no validation)."""
-        p = np.ascontiguousarray(p, dtype=float)
-        status = self.library.lib.uavmpc_qp_solve(
-            self._work, _ptr(p), _ptr(self._z), _ptr(self._y), ctypes.byref(self._info)
-        )
+        """Solve for a parameter vector from :meth:`pack` (no validation of its values)."""
+        self._p_in[...] = p  # a copy into the solver's own input row (wrong lengths raise)
+        status = self._solve_fn(*self._solve_args)
         return self.solution(status, self._z, self._y, self._info, effectiveness)
 
     def solution(
