@@ -269,6 +269,33 @@ PEER_LABELS = {
 }
 
 
+#: Solver ideas of issue 13, measured while developing (a C driver replaying the 6024 recorded
+#: QPs in order, medians of several alternated runs; not timings of this report's run).
+IDEAS_MEASURED = [
+    "### Ideas tried on the QP solver (issue 13), measured during development",
+    "",
+    "A C driver replaying all recorded QPs in order, old and new build alternated (not this "
+    "run's timings):",
+    "",
+    "| idea | effect | kept |",
+    "|---|---|---|",
+    "| dot products with four partial sums (the products by R^-1 and Kz were chains of "
+    "dependent adds) | median -12 % | yes |",
+    "| violation check on y0 + dy against lo/hi, working-set bounds shifted lazily, every row "
+    "checked without a live-row list | median -8 % | yes |",
+    "| hot start from the working set shifted by one stage (always, or after a solve that "
+    "changed it; with or without keeping last-stage rows) | active-set changes -23 to -28 % in "
+    "all, deploying p99 17 -> 15 us, barycenter p99 60 -> 34 us, but leaving 8 -> 14 changes "
+    "at the median, overall p99 not lower | no |",
+    "| reuse of the previous LDL' when working-set rows change | the hot start refactorises in "
+    "72 of 18,000 solves (0.1 us per solve): nothing to gain | not built |",
+    "| skip rows whose last slack exceeds the drift of y since (max-norm bound) | slower | no |",
+    "| fixed responses of slack-only working sets (no R^-1, no simulation in 93 % of the "
+    "checks) | median -3 %, +7.9 KB per workspace | no |",
+    "| branch-free input checks | not measurable | no |",
+]
+
+
 def _peer_rows(rs: list[dict]) -> list[tuple[str, float, float, dict, dict]]:
     """(label, Python-level median, p99, internal percentiles, extra) of the peer runs."""
     out = []
@@ -377,6 +404,10 @@ def peer_section(rs: list[dict]) -> list[str]:
         "the call from Python, timed by pytest-benchmark. *wrong*: reported solved but farther",
         "than 1e-6 from the tight reference (PIQP, eps 1e-9, sparse form); *max err* over the",
         "solved QPs. *gen / this*: the generated solver's internal median over this one's.",
+        "DAQP 0.11.0 is built from its source distribution with its own flags (-O3",
+        "-fassociative-math -fno-signed-zeros -fno-trapping-math), the generated C with",
+        "uavmpc's (-O3). Peers whose defaults fail were tuned once (settings in the notes);",
+        "ProxQP with its defaults takes about 0.5 s per QP here, so it runs on the first 60.",
         "",
         "| solver | internal median [us] | internal p99 [us] | Python median [us] | "
         "Python p99 [us] | QPs | failed | wrong | max err | gen / this | notes |",
@@ -423,6 +454,7 @@ def peer_section(rs: list[dict]) -> list[str]:
                 f"{t['changes_at_max']} | {t['changes_median']:.0f} / {t['changes_p99']:.0f} | "
                 f"{100 * t['no_change']:.1f} % |"
             )
+    lines += ["", *IDEAS_MEASURED]
     lines += [
         "",
         "### Targets of issue 13",
