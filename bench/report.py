@@ -387,6 +387,20 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     return out
 
 
+def _peer_versions() -> str:
+    from importlib.metadata import PackageNotFoundError
+
+    from peers import DAQP_VERSION
+
+    out = [f"DAQP {DAQP_VERSION} (C sources)"]
+    for name in ("osqp", "proxsuite", "piqp"):
+        try:
+            out.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            out.append(f"{name} not installed")
+    return ", ".join(out)
+
+
 def peer_section(rs: list[dict]) -> list[str]:
     """The peers table (issue 13) and its targets; empty if the run had no peers."""
     peers = _peer_rows(rs)
@@ -408,6 +422,7 @@ def peer_section(rs: list[dict]) -> list[str]:
         "-fassociative-math -fno-signed-zeros -fno-trapping-math), the generated C with",
         "uavmpc's (-O3). Peers whose defaults fail were tuned once (settings in the notes);",
         "ProxQP with its defaults takes about 0.5 s per QP here, so it runs on the first 60.",
+        f"Peer versions: {_peer_versions()}.",
         "",
         "| solver | internal median [us] | internal p99 [us] | Python median [us] | "
         "Python p99 [us] | QPs | failed | wrong | max err | gen / this | notes |",
