@@ -9,11 +9,10 @@ import itertools
 import numpy as np
 import piqp
 import pytest
-from instances import scenario_qps
+from instances import inputs_and_slacks, scenario_qps
 from reference import PiqpSession, solve_piqp
 
-from uavmpc import MpcSolver, load_library
-from uavmpc.model import NU, NX
+from uavmpc import MpcSolver
 from uavmpc.solvers import QpBatch
 
 #: PIQP runs on every PIQP_STRIDE-th instance (an interior-point method has no warm start
@@ -26,15 +25,6 @@ def qps():
     return scenario_qps()
 
 
-def _inputs_and_slacks(x: np.ndarray, form: str) -> np.ndarray:
-    """``[v_0..v_{Np-1}, s]`` from a solution of either form."""
-    if form == "condensed":
-        return x
-    N, nz = load_library().dims["horizon"], load_library().dims["nz"]
-    stage = (NX + NU) * N  # [v_0, x_1, ..., v_{N-1}, x_N] then the slacks
-    return np.concatenate([x[:stage].reshape(N, NX + NU)[:, :NU].ravel(), x[stage:]])[:nz]
-
-
 @pytest.fixture(scope="module")
 def references(qps):
     """High-accuracy solutions (PIQP on the sparse form, eps_abs 1e-9, eps_rel down to
@@ -42,7 +32,7 @@ def references(qps):
     instances, whose slack weights reach 1e8) of the instances PIQP is timed on."""
     solver = MpcSolver()
     data = [solver.qp_data_packed(p, "sparse") for p in qps.params[::PIQP_STRIDE]]
-    return [_inputs_and_slacks(solve_piqp(d)[1], "sparse") for d in data]
+    return [inputs_and_slacks(solve_piqp(d)[1], "sparse") for d in data]
 
 
 def _replay(qps):
@@ -58,6 +48,20 @@ def _percentiles(us: np.ndarray) -> dict:
     return {
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
+    }
+
+
+def _tail(c_us: np.ndarray, iters: np.ndarray, keep: np.ndarray) -> dict:
+    """What sets a family's tail: its worst solve and the active-set changes."""
+    us, it = c_us[keep], iters[keep]
+    worst = int(np.argmax(us))
+    return {
+        "qps": int(keep.sum()),
+        "max_us": round(float(us[worst]), 1),
+        "changes_at_max": int(it[worst]),
+        "changes_median": float(np.median(it)),
+        "changes_p99": float(np.percentile(it, 99)),
+        "no_change": round(float(np.mean(it == 0)), 3),
     }
 
 
@@ -86,6 +90,7 @@ def test_qp_generated_ctypes(benchmark, qps, references):
         inside_c_by_family={
             f: _percentiles(c_us[qps.family == f]) for f in sorted(set(qps.family))
         },
+        tail_by_family={f: _tail(c_us, iters, qps.family == f) for f in sorted(set(qps.family))},
         iterations_median=float(np.median(iters)),
         iterations_p99=float(np.percentile(iters, 99)),
         iterations_max=int(iters.max()),
@@ -144,7 +149,7 @@ def _piqp(benchmark, qps, references, form: str, dense: bool, with_update: bool)
     errs, solved = [], 0
     for d, x_ref in zip(data, references, strict=True):
         session.update(d)
-        x = _inputs_and_slacks(session.solve(), form)
+        x = inputs_and_slacks(session.solve(), form)
         solved += session.solver.result.info.status == piqp.PIQP_SOLVED
         errs.append(np.max(np.abs(x - x_ref)))
     benchmark.extra_info.update(instances=len(data), solved=solved, max_err=f"{max(errs):.1e}")
