@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from tables import Target, target_table
+
 #: (what, seconds allowed) for `uavmpc-codegen` end to end, by (Np, Ts, M)
 CODEGEN_LIMITS = {(10, 0.2, 16): 30.0, (20, 0.1, 16): 60.0, (40, 0.05, 16): 180.0}
 FIRST_USE_LIMIT_S = 10.0
@@ -48,12 +50,11 @@ def section(rs: list[dict], plot_name: str) -> list[str]:
             f"| {_kb(e['library_bytes'])} | {'met' if e['deploy_criteria_met'] else 'NOT met'} "
             f"| {e['deploy_qp_median_us']:.1f} / {e['deploy_qp_p99_us']:.1f} |"
         )
-    lines += ["", "| target | goal | measured | met |", "|---|---|---|---|"]
-    lines += [f"| {t} | {g} | {m} | {'yes' if ok else 'no'} |" for t, g, m, ok in targets(rs)]
+    lines += ["", *target_table(targets(rs))]
     return [*lines, "", f"![code generation]({plot_name})", ""]
 
 
-def targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
+def targets(rs: list[dict]) -> list[Target]:
     out = []
     first = _first_use(rs)
     if first is not None:

@@ -4,6 +4,8 @@ scenario on the Qball-X4 against real time."""
 
 from __future__ import annotations
 
+from tables import target_table
+
 #: The issue's targets: flight QP median <= 2x the paper's; incoming >= 100x real time.
 QP_RATIO_LIMIT, REAL_TIME_LIMIT = 2.0, 100.0
 
@@ -30,12 +32,22 @@ def section(rs: list[dict]) -> list[str]:
     ]
     lines += [
         "",
-        "| target | goal | measured | met |",
-        "|---|---|---|---|",
-        f"| flight QP median vs paper's | <= {QP_RATIO_LIMIT:g}x | {ratio:.2f}x "
-        f"| {'yes' if ratio <= QP_RATIO_LIMIT else 'no'} |",
-        f"| incoming on the Qball-X4, flight design | >= {REAL_TIME_LIMIT:g}x real time "
-        f"| {rtf:.0f}x | {'yes' if rtf >= REAL_TIME_LIMIT else 'no'} |",
+        *target_table(
+            [
+                (
+                    "flight QP median vs paper's",
+                    f"<= {QP_RATIO_LIMIT:g}x",
+                    f"{ratio:.2f}x",
+                    ratio <= QP_RATIO_LIMIT,
+                ),
+                (
+                    "incoming on the Qball-X4, flight design",
+                    f">= {REAL_TIME_LIMIT:g}x real time",
+                    f"{rtf:.0f}x",
+                    rtf >= REAL_TIME_LIMIT,
+                ),
+            ]
+        ),
         "",
     ]
     return lines

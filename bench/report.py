@@ -20,6 +20,7 @@ from pathlib import Path
 import codegen_report
 import flight_report
 import numpy as np
+from tables import target_table
 
 HERE = Path(__file__).resolve().parent
 RESULTS_JSON = HERE / "results.json"
@@ -220,9 +221,7 @@ def write_report(data: dict) -> str:
         "",
         "## Targets",
         "",
-        "| target | goal | measured | met |",
-        "|---|---|---|---|",
-        *[f"| {t} | {g} | {m} | {'yes' if ok else 'no'} |" for t, g, m, ok in targets(rs)],
+        *target_table(targets(rs)),
         "",
     ]
     titles = {
@@ -479,9 +478,7 @@ def peer_section(rs: list[dict]) -> list[str]:
         "",
         "### Targets of issue 13",
         "",
-        "| target | goal | measured | met |",
-        "|---|---|---|---|",
-        *[f"| {t} | {g} | {m} | {'yes' if ok else 'no'} |" for t, g, m, ok in issue13_targets(rs)],
+        *target_table(issue13_targets(rs)),
         "",
     ]
     return lines
