@@ -340,8 +340,7 @@ class AgentController:
         if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
             raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
         if self.estimator is not None:
-            hover = self.params.m * self.params.g / (4.0 * self.params.K)
-            self.estimator.rotor_fault(self.effectiveness, eta, hover)
+            self.estimator.rotor_fault(self.effectiveness, eta, self.params.hover_input())
         self.effectiveness = eta
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode = Mode.OUTGOING

@@ -136,9 +136,10 @@ class KalmanEstimator:
         """The estimate at the next sample for the effective input ``v = eta * u_tilde``."""
         self.x = self.F @ self.x + self.G @ np.asarray(v, dtype=float)
 
-    def rotor_fault(self, eta_old: np.ndarray, eta_new: np.ndarray, hover: float) -> None:
+    def rotor_fault(self, eta_old: np.ndarray, eta_new: np.ndarray, hover: np.ndarray) -> None:
         """A change of rotor effectiveness: the rotors' physical inputs stay continuous, so
-        their effective deviations ``eta (u_bar + r) - hover`` jump (``hover = m g / 4K``)."""
+        their effective deviations ``eta u - hover`` jump (``hover``: the healthy rotors'
+        ``u_bar = m g / 4K``, ``QuadrotorParams.hover_input()``)."""
         if self.x is None or not self.design.rotor_lag:
             return
         r = self.x[list(ROTOR_STATES)]
