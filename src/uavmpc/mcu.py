@@ -1,0 +1,414 @@
+"""The onboard C on flight microcontrollers: cross-compiled, run under QEMU, measured.
+
+The manifest's ``"onboard"`` sources (what a flight computer compiles) are built with
+``mcu/replay.c``, a program that replays recorded closed-loop QPs and LPs as an agent's
+flight computer solves them (one workspace, hot-started along the agent's stream), for
+
+- a Cortex-M4F in single precision (QEMU ``mps2-an386``; the STM32F405 of a Crazyflie 2.1),
+- a Cortex-M7 in double precision (QEMU ``mps2-an500``; the STM32H743 of a Pixhawk 6),
+- the host (gcc or clang, either precision), the reference the MCU runs must equal.
+
+The MCU programs talk to the host through semihosting; QEMU runs them with
+``-icount shift=ICOUNT_SHIFT``, under which its virtual clock advances 2^shift ns per
+executed instruction, so the board's 25 MHz timer counts instructions (see
+:func:`instructions`). The module lives in the package (not in ``bench/``) because the tests
+and the benchmark report both drive it, and a user can point it at another generated tree.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uavmpc._build import generated_dir
+
+#: QEMU's -icount shift: 2^3 = 8 ns of virtual time per instruction
+ICOUNT_SHIFT = 3
+#: the MPS2 boards' timer clock (PCLK), QEMU hw/arm/mps2.c
+BOARD_TIMER_HZ = 25e6
+#: what every build uses: ISO C99, every warning an error, no FMA contraction (so that the
+#: host and the MCU round every operation alike)
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off")
+MCU_FLAGS = ("-mthumb", "-ffunction-sections", "-fdata-sections")
+MCU_LDFLAGS = ("-nostartfiles", "--specs=nano.specs", "-Wl,--gc-sections")
+#: the MCU support around replay.c (startup, semihosting, timer, stack); the host's is
+#: io_stdio.c plus the manifest's host clock
+MCU_SUPPORT = ("io_semihost.c", "semihost.c", "timer.c", "stack.c", "startup.c")
+MAGIC, VERSION = 0x43504D55, 1
+
+
+class McuError(RuntimeError):
+    """A build or a run of the replay failed."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where the replay is built and run.
+
+    Attributes
+    ----------
+    name : str
+        Short name used in reports, e.g. ``"cortex-m4f"``.
+    cc : str
+        C compiler.
+    flags : tuple of str
+        Target flags (CPU, FPU, ABI), added to :data:`CFLAGS`.
+    single : bool
+        Built with ``-DUAVMPC_SINGLE_PRECISION``.
+    machine : str or None
+        QEMU machine; None for the host.
+    chip : str
+        The flight chip the estimate is for ("" for the host).
+    clock_hz : float
+        That chip's core clock [Hz] (0 for the host).
+    """
+
+    name: str
+    cc: str
+    flags: tuple[str, ...]
+    single: bool
+    machine: str | None = None
+    chip: str = ""
+    clock_hz: float = 0.0
+
+    @property
+    def is_mcu(self) -> bool:
+        return self.machine is not None
+
+    @property
+    def precision(self) -> str:
+        return "float" if self.single else "double"
+
+
+M4F = Target(
+    "cortex-m4f",
+    "arm-none-eabi-gcc",
+    ("-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"),
+    True,
+    "mps2-an386",
+    "STM32F405",
+    168e6,
+)
+M7 = Target(
+    "cortex-m7",
+    "arm-none-eabi-gcc",
+    ("-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard"),
+    False,
+    "mps2-an500",
+    "STM32H743",
+    480e6,
+)
+MCU_TARGETS = (M4F, M7)
+
+
+def host_target(cc: str = "gcc", single: bool = False) -> Target:
+    """The host build of the replay with compiler ``cc``, in float or double."""
+    return Target(f"host-{cc}", cc, (), single)
+
+
+def missing_tools() -> list[str]:
+    """The cross-compiler, its size tool and QEMU, those not on ``PATH``."""
+    tools = ("arm-none-eabi-gcc", "arm-none-eabi-size", "qemu-system-arm")
+    return [t for t in tools if shutil.which(t) is None]
+
+
+def mcu_dir() -> Path:
+    """Directory of the hand-written MCU sources (``mcu/``, packaged as ``uavmpc_mcu``)."""
+    import uavmpc_mcu  # a namespace package (no __init__), mapped onto mcu/
+
+    for entry in uavmpc_mcu.__path__:
+        if (Path(entry) / "replay.c").is_file():
+            return Path(entry).resolve()
+    raise McuError("the packaged mcu/ directory has no replay.c")
+
+
+def _manifest(src: Path) -> dict:
+    return json.loads((src / "manifest.json").read_text())
+
+
+def onboard_sources(src: Path | None = None) -> list[Path]:
+    """The manifest's ``"onboard"`` C files of a generated tree (default: the paper's)."""
+    src = generated_dir() if src is None else Path(src)
+    manifest = _manifest(src)
+    if "onboard" not in manifest:
+        raise McuError(f'{src / "manifest.json"} lists no "onboard" sources')
+    return [src / name for name in manifest["onboard"]]
+
+
+def host_sources(src: Path) -> list[Path]:
+    """The manifest's host-only sources the host replay needs (the CLOCK_MONOTONIC hook)."""
+    return [src / name for name in _manifest(src).get("host", [])]
+
+
+@dataclass(frozen=True)
+class Build:
+    """A built replay program.
+
+    Attributes
+    ----------
+    target : Target
+    program : Path
+        Host executable or MCU ELF.
+    onboard_objects : tuple of Path
+        The objects of the manifest's onboard sources (what flash holds of the solvers).
+    """
+
+    target: Target
+    program: Path
+    onboard_objects: tuple[Path, ...]
+
+
+def _run(cmd: list[str], what: str, **kwargs) -> subprocess.CompletedProcess:
+    run = subprocess.run(cmd, capture_output=True, text=True, **kwargs)
+    if run.returncode != 0:
+        raise McuError(f"{what} failed ({run.returncode}):\n{' '.join(cmd)}\n{run.stderr[-4000:]}")
+    return run
+
+
+def _compile_flags(target: Target, src: Path) -> list[str]:
+    flags = [*CFLAGS, *target.flags, f"-I{src}", f"-I{mcu_dir()}"]
+    if target.single:
+        flags.append("-DUAVMPC_SINGLE_PRECISION")
+    return flags + list(MCU_FLAGS if target.is_mcu else ())
+
+
+def _compile(target: Target, src: Path, source: Path, out_dir: Path) -> Path:
+    obj = out_dir / f"{source.parent.name}-{source.stem}.o"
+    cmd = [target.cc, *_compile_flags(target, src), "-c", str(source), "-o", str(obj)]
+    _run(cmd, f"compiling {source.name} for {target.name}")
+    return obj
+
+
+def _link_command(target: Target, objs: list[Path], program: Path) -> list[str]:
+    cmd = [target.cc, *target.flags, *map(str, objs), "-o", str(program)]
+    if target.is_mcu:
+        script = mcu_dir() / f"{target.machine}.ld"
+        cmd[1:1] = [*MCU_LDFLAGS, f"-L{mcu_dir()}", f"-T{script}"]
+    return [*cmd, "-lm"]
+
+
+def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
+    """Compile the onboard sources of ``src`` (default: the paper's generated tree) and the
+    replay for ``target`` into ``out_dir``.
+
+    Parameters
+    ----------
+    target : Target
+    out_dir : Path
+        Created if missing; receives the objects and the program.
+    src : Path, optional
+        A generated tree with a manifest listing ``"onboard"``.
+
+    Returns
+    -------
+    Build
+
+    Raises
+    ------
+    McuError
+        If a file does not compile (every warning is an error) or the program does not
+        link (for an MCU: also when it does not fit the flight chip's flash and RAM).
+    """
+    src = generated_dir() if src is None else Path(src)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    onboard = onboard_sources(src)
+    support = [mcu_dir() / n for n in (MCU_SUPPORT if target.is_mcu else ("io_stdio.c",))]
+    extra = [] if target.is_mcu else host_sources(src)
+    sources = [*onboard, mcu_dir() / "replay.c", *support, *extra]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        objs = list(pool.map(lambda s: _compile(target, src, s, out_dir), sources))
+    program = out_dir / ("replay.elf" if target.is_mcu else "replay")
+    _run(_link_command(target, objs, program), f"linking the replay for {target.name}")
+    return Build(target, program, tuple(objs[: len(onboard)]))
+
+
+# ---- the replay's files (their layout is documented in mcu/replay.c) --------------------
+@dataclass(frozen=True)
+class Instances:
+    """Recorded QPs and LPs to replay.
+
+    Attributes
+    ----------
+    qp_stream : (M,) int array
+        One number per agent: consecutive QPs of a stream share the hot start.
+    qp_params : (M, nparams) array
+    lp_nfaces : (L,) int array
+    lp_H : (L, max_faces, 2) array
+    lp_theta : (L, max_faces) array
+    """
+
+    qp_stream: np.ndarray
+    qp_params: np.ndarray
+    lp_nfaces: np.ndarray
+    lp_H: np.ndarray
+    lp_theta: np.ndarray
+
+
+def instances_from(recorded, streams: int | None = None, max_lp: int | None = None) -> Instances:
+    """The QPs of ``recorded`` (``Trajectory.recorded``) grouped by agent, each agent's in
+    time order, as its flight computer solves them; the first ``streams`` agents only
+    (default: all), and the first ``max_lp`` cells (default: all)."""
+    order = np.argsort(recorded.qp_agent, kind="stable")
+    agents = recorded.qp_agent[order]
+    if streams is not None:
+        order = order[agents < np.unique(agents)[:streams].max() + 1]
+    lp = slice(None, max_lp)
+    return Instances(
+        recorded.qp_agent[order].astype(np.int32),
+        recorded.qp_params[order],
+        recorded.lp_nfaces[lp].astype(np.int32),
+        recorded.lp_H[lp],
+        recorded.lp_theta[lp],
+    )
+
+
+def _dims(src: Path) -> dict:
+    return _manifest(src)["dims"]
+
+
+def _real(single: bool) -> np.dtype:
+    return np.dtype("<f4" if single else "<f8")
+
+
+def write_input(path: Path, inst: Instances, single: bool, src: Path) -> None:
+    """Write ``inst`` in the replay's input format, in the build's precision."""
+    d, real = _dims(src), _real(single)
+    m, np_ = d["max_faces"], d["nparams"]
+    qp = np.zeros(len(inst.qp_stream), [("stream", "<i4"), ("p", real, (np_,))])
+    qp["stream"], qp["p"] = inst.qp_stream, inst.qp_params
+    lp = np.zeros(len(inst.lp_nfaces), [("m", "<i4"), ("H", real, (2 * m,)), ("t", real, (m,))])
+    lp["m"], lp["H"], lp["t"] = inst.lp_nfaces, inst.lp_H.reshape(-1, 2 * m), inst.lp_theta
+    head = np.array([MAGIC, VERSION, len(qp), len(lp), np_, m, real.itemsize, 0], "<i4")
+    path.write_bytes(head.tobytes() + qp.tobytes() + lp.tobytes())
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What a replay wrote.
+
+    Attributes
+    ----------
+    qp : structured array
+        Per QP: ``status``, ``iterations``, ``n_active``, ``ticks``, ``z`` (zero on failure).
+    lp : structured array
+        Per LP: ``status``, ``iterations``, ``ticks``, ``center``, ``radius``.
+    work_size : int
+        ``uavmpc_qp_work_size()`` on the target [bytes].
+    max_qp_iterations, max_lp_iterations : int
+        The replay's own worst-case readings.
+    stack_used : int
+        The stack's high-water mark [bytes], -1 on the host (not measured).
+    console : str
+        What the program printed.
+    """
+
+    qp: np.ndarray
+    lp: np.ndarray
+    work_size: int
+    max_qp_iterations: int
+    max_lp_iterations: int
+    stack_used: int
+    console: str
+
+
+def read_output(path: Path, single: bool, src: Path, console: str = "") -> ReplayResult:
+    """Parse the replay's output file (its layout: ``mcu/replay.c``)."""
+    raw, real, nz = path.read_bytes(), _real(single), _dims(src)["nz"]
+    head = np.frombuffer(raw[:32], "<i4")
+    if head[0] != MAGIC or head[1] != VERSION or head[4] != nz or head[5] != real.itemsize:
+        raise McuError(f"{path}: not a replay output for nz = {nz}, {real.itemsize}-byte reals")
+    qp_t = np.dtype([("status", "<i4"), ("iterations", "<i4"), ("n_active", "<i4"),
+                     ("ticks", "<u4"), ("z", real, (nz,))])  # fmt: skip
+    lp_t = np.dtype([("status", "<i4"), ("iterations", "<i4"), ("ticks", "<u4"),
+                     ("pad", "<i4"), ("center", real, (2,)), ("radius", real)])  # fmt: skip
+    n_qp, n_lp = int(head[2]), int(head[3])
+    end_qp = 32 + n_qp * qp_t.itemsize
+    end_lp = end_qp + n_lp * lp_t.itemsize
+    if len(raw) != end_lp + 16:
+        raise McuError(f"{path}: {len(raw)} bytes, expected {end_lp + 16}")
+    trailer = np.frombuffer(raw[end_lp:], "<i4")
+    return ReplayResult(
+        np.frombuffer(raw[32:end_qp], qp_t),
+        np.frombuffer(raw[end_qp:end_lp], lp_t),
+        int(head[6]),
+        int(trailer[0]),
+        int(trailer[1]),
+        int(trailer[2]),
+        console,
+    )
+
+
+# ---- running it ------------------------------------------------------------------------
+def qemu_command(target: Target, program: Path) -> list[str]:
+    """``qemu-system-arm`` on the target's board: no display, no serial, semihosting to the
+    host's files (relative to the working directory), counted instructions."""
+    return [
+        "qemu-system-arm",
+        "-M",
+        target.machine,
+        "-nographic",
+        "-monitor",
+        "none",
+        "-serial",
+        "none",
+        "-semihosting-config",
+        "enable=on,target=native",
+        "-icount",
+        f"shift={ICOUNT_SHIFT}",
+        "-kernel",
+        str(program),
+    ]
+
+
+def run(prog: Build, inst: Instances, src: Path | None = None, timeout: float = 120.0):
+    """Replay ``inst`` with ``prog`` (under QEMU for an MCU) and return its
+    :class:`ReplayResult`.
+
+    Raises
+    ------
+    McuError
+        If the program fails, times out or writes a malformed output.
+    """
+    src = generated_dir() if src is None else Path(src)
+    single = prog.target.single
+    with tempfile.TemporaryDirectory(prefix="uavmpc-replay-") as tmp:
+        work = Path(tmp)
+        write_input(work / "replay.in", inst, single, src)
+        cmd = qemu_command(prog.target, prog.program) if prog.target.is_mcu else [
+            str(prog.program), "replay.in", "replay.out"]  # fmt: skip
+        try:
+            done = _run(cmd, f"the replay on {prog.target.name}", cwd=work, timeout=timeout)
+        except subprocess.TimeoutExpired as exc:
+            raise McuError(f"the replay on {prog.target.name} took over {timeout} s") from exc
+        return read_output(work / "replay.out", single, src, done.stdout + done.stderr)
+
+
+# ---- what it measures ------------------------------------------------------------------
+def instructions(ticks: np.ndarray) -> np.ndarray:
+    """Instructions executed in ``ticks`` of the board timer under ``-icount shift=S``:
+    QEMU's virtual clock advances 2^S ns per instruction and the timer counts at 25 MHz,
+    so a tick is 40 ns = 40 / 2^S instructions (5 at S = 3). QEMU counts guest instructions
+    as it executes them (no pipeline, no caches, no wait states): a 16-bit and a 32-bit
+    Thumb instruction, a VDIV and an ADD each count one."""
+    return np.asarray(ticks, dtype=np.float64) * (1e9 / BOARD_TIMER_HZ) / 2**ICOUNT_SHIFT
+
+
+def estimated_us(instr: np.ndarray, target: Target) -> np.ndarray:
+    """Time on the flight chip at its clock, assuming one instruction per cycle (CPI 1)."""
+    return np.asarray(instr, dtype=np.float64) / target.clock_hz * 1e6
+
+
+def flash_bytes(paths: list[Path] | tuple[Path, ...]) -> int:
+    """text + rodata + data of object files or an ELF (``arm-none-eabi-size``, Berkeley
+    format: its "text" holds .text and .rodata)."""
+    out = _run(["arm-none-eabi-size", *map(str, paths)], "arm-none-eabi-size").stdout
+    rows = [line.split() for line in out.splitlines()[1:] if line.strip()]
+    return sum(int(r[0]) + int(r[1]) for r in rows)
