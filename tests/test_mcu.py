@@ -1,0 +1,159 @@
+"""The onboard C on flight MCUs (issue 11, items 3-5): the manifest's onboard sources and
+``mcu/replay.c`` built with -Werror for a Cortex-M4F (float) and a Cortex-M7 (double) and for
+the host (gcc and clang, both precisions), then every QP and LP of a recorded ``deploy``
+replayed under QEMU and on the host.
+
+Tolerances:
+
+- QEMU against the host build of the same precision: **bitwise equal** (statuses, iterations,
+  working sets, z, centers, radii). Both sides are built with ``-ffp-contract=off`` (no fused
+  multiply-adds, which the M4F/M7 FPUs have and x86-64 without -mfma does not), both do
+  IEEE-754 binary32/binary64 arithmetic rounded to nearest (x86-64 SSE2; the Arm FPU leaves
+  reset with flush-to-zero and default-NaN off), and the onboard sources call only sqrt,
+  fabs, fmin and fmax from libm, which IEEE-754 specifies exactly (sqrt correctly rounded),
+  so newlib and glibc cannot differ.
+- gcc against clang on the host: bitwise equal, for the same reasons.
+- float against double: equal statuses, and first inputs within ``FLOAT_INPUT_ATOL`` (see
+  there).
+
+Skips (with the reason) when ``arm-none-eabi-gcc``/``qemu-system-arm`` or clang are missing.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavmpc import MpcSolver, load_library
+from uavmpc.mcu import (
+    M4F,
+    M7,
+    MCU_TARGETS,
+    Instances,
+    ReplayResult,
+    build,
+    host_target,
+    instances_from,
+    missing_tools,
+    run,
+)
+from uavmpc.scenarios import builtin
+from uavmpc.simulation import simulate
+
+NU = 4
+#: |u_float - u_double| allowed on the first inputs (deviations from hover, bounded by
+#: 0.015): see test_float_build_inputs_match_double
+FLOAT_INPUT_ATOL = 1e-5
+HOSTS = {
+    (cc, single): host_target(cc, single) for cc in ("gcc", "clang") for single in (False, True)
+}
+MISSING = missing_tools()
+needs_mcu = pytest.mark.skipif(
+    bool(MISSING), reason=f"missing {', '.join(MISSING)} (apt-get install gcc-arm-none-eabi "
+    "libnewlib-arm-none-eabi qemu-system-arm)"
+)  # fmt: skip
+needs_clang = pytest.mark.skipif(shutil.which("clang") is None, reason="clang is not installed")
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    return simulate(builtin("deploy"), record=True).recorded
+
+
+@pytest.fixture(scope="module")
+def instances(recorded) -> Instances:
+    """Every QP (7 agents x 201 steps) and every cell of a recorded deploy."""
+    return instances_from(recorded)
+
+
+@pytest.fixture(scope="module")
+def out_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("mcu")
+
+
+_results: dict[str, ReplayResult] = {}
+
+
+def _replay(target, instances: Instances, out_root: Path) -> ReplayResult:
+    """Build (with -Werror) and run once per target in this module."""
+    key = f"{target.name}-{target.precision}"
+    if key not in _results:
+        _results[key] = run(build(target, out_root / key), instances)
+    return _results[key]
+
+
+def _host(cc: str, single: bool, instances: Instances, out_root: Path) -> ReplayResult:
+    return _replay(HOSTS[(cc, single)], instances, out_root)
+
+
+def _assert_same(a: ReplayResult, b: ReplayResult) -> None:
+    for field in ("status", "iterations", "n_active"):
+        np.testing.assert_array_equal(a.qp[field], b.qp[field], err_msg=f"QP {field}")
+    np.testing.assert_array_equal(a.qp["z"], b.qp["z"], err_msg="QP z")
+    for field in ("status", "iterations", "center", "radius"):
+        np.testing.assert_array_equal(a.lp[field], b.lp[field], err_msg=f"LP {field}")
+
+
+@pytest.mark.parametrize("single", [False, True], ids=["double", "float"])
+@pytest.mark.parametrize("cc", ["gcc", pytest.param("clang", marks=needs_clang)])
+def test_host_build_runs_every_instance(cc, single, instances, out_root) -> None:
+    res = _host(cc, single, instances, out_root)
+    assert len(res.qp) == len(instances.qp_stream) >= 100
+    assert len(res.lp) == len(instances.lp_nfaces) >= 100
+    assert (res.qp["status"] == 0).all() and (res.lp["status"] == 0).all()
+    # the replay's own worst-case readings (issue 11 item 5) agree with its records
+    assert res.max_qp_iterations == res.qp["iterations"].max()
+    assert res.max_lp_iterations == res.lp["iterations"].max()
+    assert f"{len(res.qp)} QPs (max iterations {res.max_qp_iterations})" in res.console
+
+
+@needs_clang
+@pytest.mark.parametrize("single", [False, True], ids=["double", "float"])
+def test_gcc_and_clang_builds_agree_bitwise(single, instances, out_root) -> None:
+    _assert_same(
+        _host("gcc", single, instances, out_root), _host("clang", single, instances, out_root)
+    )
+
+
+def test_host_replay_equals_the_simulators_solver(recorded, instances, out_root) -> None:
+    """The replay (one workspace, reset per agent) solves what the simulator's per-agent
+    solvers solved: the library's solve of the same stream gives the same inputs."""
+    res = _host("gcc", False, instances, out_root)
+    lib = load_library()
+    solvers = {a: MpcSolver(lib) for a in np.unique(instances.qp_stream)}
+    order = np.argsort(recorded.qp_agent, kind="stable")
+    u = np.array(
+        [
+            solvers[a].solve_packed(p, eta).u * eta
+            for a, p, eta in zip(
+                instances.qp_stream,
+                instances.qp_params,
+                recorded.qp_effectiveness[order],
+                strict=True,
+            )
+        ]
+    )
+    np.testing.assert_allclose(res.qp["z"][:, :NU], u, rtol=0, atol=1e-12)
+
+
+@needs_mcu
+@pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
+def test_qemu_equals_the_host_build_bitwise(target, instances, out_root) -> None:
+    mcu = _replay(target, instances, out_root)
+    _assert_same(mcu, _host("gcc", target.single, instances, out_root))
+    assert mcu.max_qp_iterations == mcu.qp["iterations"].max()
+    assert 0 < mcu.stack_used < 16 * 1024  # the linker scripts' STACK_SIZE
+    assert mcu.work_size > 0 and (mcu.qp["ticks"] > 0).all()
+
+
+@needs_mcu
+def test_float_build_inputs_match_double(instances, out_root) -> None:
+    """The M4F's float solve against the M7's double one, on the same closed-loop QPs:
+    the same statuses, and first inputs within FLOAT_INPUT_ATOL."""
+    f, d = _replay(M4F, instances, out_root), _replay(M7, instances, out_root)
+    np.testing.assert_array_equal(f.qp["status"], d.qp["status"])
+    np.testing.assert_array_equal(f.lp["status"], d.lp["status"])
+    np.testing.assert_allclose(f.qp["z"][:, :NU], d.qp["z"][:, :NU], rtol=0, atol=FLOAT_INPUT_ATOL)
