@@ -35,8 +35,11 @@ from uavmpc.mcu import (
     Instances,
     ReplayResult,
     build,
+    build_calibration,
+    calibrate,
     host_target,
     instances_from,
+    instructions,
     missing_tools,
     run,
 )
@@ -157,3 +160,13 @@ def test_float_build_inputs_match_double(instances, out_root) -> None:
     np.testing.assert_array_equal(f.qp["status"], d.qp["status"])
     np.testing.assert_array_equal(f.lp["status"], d.lp["status"])
     np.testing.assert_allclose(f.qp["z"][:, :NU], d.qp["z"][:, :NU], rtol=0, atol=FLOAT_INPUT_ATOL)
+
+
+@needs_mcu
+@pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
+def test_timer_ticks_count_instructions(target, out_root) -> None:
+    """What instructions() assumes: a loop of 2 instructions per iteration counts 2 per
+    iteration, plus the few of the timer reads."""
+    elf = build_calibration(target, out_root / f"calibrate-{target.name}")
+    iterations, ticks = calibrate(target, elf)
+    assert 2 * iterations <= instructions(ticks) <= 2 * iterations + 20

@@ -42,6 +42,8 @@ MCU_LDFLAGS = ("-nostartfiles", "--specs=nano.specs", "-Wl,--gc-sections")
 #: the MCU support around replay.c (startup, semihosting, timer, stack); the host's is
 #: io_stdio.c plus the manifest's host clock
 MCU_SUPPORT = ("io_semihost.c", "semihost.c", "timer.c", "stack.c", "startup.c")
+#: the calibration program (mcu/calibrate.c) and the support it needs
+CALIBRATION_SOURCES = ("calibrate.c", "semihost.c", "timer.c", "stack.c", "startup.c")
 MAGIC, VERSION = 0x43504D55, 1
 
 
@@ -228,6 +230,28 @@ def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
     program = out_dir / ("replay.elf" if target.is_mcu else "replay")
     _run(_link_command(target, objs, program), f"linking the replay for {target.name}")
     return Build(target, program, tuple(objs[: len(onboard)]))
+
+
+def build_calibration(target: Target, out_dir: Path, src: Path | None = None) -> Path:
+    """Build ``mcu/calibrate.c`` (a loop of known length, timed) for an MCU target, with the
+    platform header of ``src`` (default: the paper's generated tree); returns the ELF. See
+    :func:`calibrate`."""
+    src = generated_dir() if src is None else Path(src)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    objs = [_compile(target, src, mcu_dir() / n, out_dir) for n in CALIBRATION_SOURCES]
+    program = out_dir / "calibrate.elf"
+    _run(_link_command(target, objs, program), f"linking the calibration for {target.name}")
+    return program
+
+
+def calibrate(target: Target, program: Path, timeout: float = 30.0) -> tuple[int, int]:
+    """``(iterations, ticks)`` that the calibration ELF measured under QEMU: its loop runs
+    2 instructions per iteration, so :func:`instructions` of the ticks must be about
+    2 iterations."""
+    done = _run(qemu_command(target, program), "the calibration", timeout=timeout)
+    words = (done.stdout + done.stderr).split()
+    at = words.index("calibrate:")
+    return int(words[at + 1]), int(words[at + 3])
 
 
 # ---- the replay's files (their layout is documented in mcu/replay.c) --------------------
