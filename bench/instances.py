@@ -90,3 +90,14 @@ def inputs_and_slacks(x: np.ndarray, form: str) -> np.ndarray:
     N, nz = load_library().dims["horizon"], load_library().dims["nz"]
     stage = (NX + NU) * N  # [v_0, x_1, ..., v_{N-1}, x_N] then the slacks
     return np.concatenate([x[:stage].reshape(N, NX + NU)[:, :NU].ravel(), x[stage:]])[:nz]
+
+
+@cache
+def scenario_replay():
+    """Every QP and LP of the three scenarios for ``uavmpc.mcu``'s replay: each agent's QPs
+    together, in time order (one stream per scenario and agent), then every cell."""
+    from uavmpc.mcu import Instances
+
+    qps, (H, theta, nfaces) = scenario_qps(), scenario_cells()
+    order = np.argsort(qps.stream, kind="stable")
+    return Instances(qps.stream[order].astype(np.int32), qps.params[order], nfaces, H, theta)

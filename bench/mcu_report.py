@@ -1,0 +1,132 @@
+"""The flight-MCU section of ``bench/RESULTS.md`` (``test_bench_mcu.py``): flash, RAM per
+agent, instructions per QP and LP under QEMU with the time they estimate on the flight
+chips, the host's float build against its double build, and issue 11's MCU targets."""
+
+from __future__ import annotations
+
+from tables import Target, target_table
+
+ASSUMPTIONS = [
+    "*Instructions*: QEMU (TCG, `-icount shift=3`) advances its virtual clock 8 ns per",
+    "executed guest instruction, so the board's 25 MHz CMSDK timer, read around each call,",
+    "counts 5 instructions per tick (`tests/test_mcu.py` checks it on a loop of known length).",
+    "Every instruction counts one, whatever it costs on silicon; the two timer reads add",
+    "about 5 instructions.",
+    "*Estimated time* = instructions / clock: one cycle per instruction, not a measurement.",
+    "Not modelled: the M4's 2-cycle loads and 14-cycle VDIV/VSQRT and branch refills (which",
+    "put it above one cycle per instruction), the M7's dual issue (which can put it below)",
+    "and its multi-cycle double divides and square roots, flash wait states (5 on the F405",
+    "at 168 MHz, mostly hidden for straight code by its ART accelerator; the H7 runs from",
+    "its L1 caches or ITCM) and cache misses (the workspace fits the H7's 128 KB DTCM and",
+    "the F405's 128 KB zero-wait SRAM).",
+    "*Flash*: text + rodata + data (`arm-none-eabi-size`) of the objects of the manifest's",
+    "onboard sources (`-O2`, every function of their API, before `--gc-sections`), and of the",
+    "whole linked replay image (unused functions dropped; with startup, semihosting,",
+    "newlib's memcpy/memset and libm). *RAM per agent*: `uavmpc_qp_work_size()` on the",
+    "target; the LP keeps its work on the stack. *Stack*: the painted stack's high-water",
+    "mark over the whole replay (QP + LP and the replay's own input buffers).",
+]
+
+
+def _kb(n: int) -> str:
+    return f"{n / 1024:.1f}"
+
+
+def _rows(rs: list[dict]) -> list[dict]:
+    return [r["extra"] for r in rs if r["group"] == "mcu" and "target" in r["extra"]]
+
+
+def _host(rs: list[dict]) -> dict | None:
+    return next((r["extra"] for r in rs if r["group"] == "mcu-host"), None)
+
+
+def _size_table(mcu: list[dict]) -> list[str]:
+    lines = [
+        "| target (QEMU) | flight chip | precision | flash, onboard [KB] | flash, image [KB] "
+        "| RAM per agent: QP workspace [KB] | stack peak [KB] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for e in mcu:
+        lines.append(
+            f"| {e['target']} ({e['machine']}) | {e['chip']} @ {e['clock_mhz']:.0f} MHz "
+            f"| {e['precision']} | {_kb(e['flash_onboard_bytes'])} "
+            f"| {_kb(e['flash_image_bytes'])} | {_kb(e['qp_work_bytes'])} "
+            f"| {_kb(e['stack_bytes'])} |"
+        )
+    return lines
+
+
+def _time_table(mcu: list[dict]) -> list[str]:
+    lines = [
+        "| target | QPs / LPs | instructions per QP: median / p99 / max | per LP: median / max "
+        "| est. QP [us]: median / p99 / max | est. LP [us]: median / max | max iterations "
+        "QP / LP | failed QP / LP | bitwise equal to host |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in mcu:
+        q, lp, qt, lt = e["qp_instructions"], e["lp_instructions"], e["qp_est_us"], e["lp_est_us"]
+        lines.append(
+            f"| {e['target']} | {e['qps']} / {e['lps']} "
+            f"| {q['median']:,.0f} / {q['p99']:,.0f} / {q['max']:,.0f} "
+            f"| {lp['median']:,.0f} / {lp['max']:,.0f} "
+            f"| {qt['median']:.1f} / {qt['p99']:.1f} / {qt['max']:.1f} "
+            f"| {lt['median']:.2f} / {lt['max']:.2f} "
+            f"| {e['max_qp_iterations']} / {e['max_lp_iterations']} "
+            f"| {e['qp_failed']} / {e['lp_failed']} | {'yes' if e['equal_to_host'] else 'NO'} |"
+        )
+    return lines
+
+
+def _host_lines(h: dict) -> list[str]:
+    return [
+        f"On the host (gcc -O2, the replay's CLOCK_MONOTONIC around each call, {h['rounds']} "
+        f"alternated rounds of the {h['qps']} QPs and {h['lps']} LPs): QP median "
+        f"{h['qp_float_us']['median']:.2f} us in float against {h['qp_double_us']['median']:.2f}"
+        f" us in double (float / double = {h['qp_float_over_double']:.2f}x; p99 "
+        f"{h['qp_float_us']['p99']:.1f} / {h['qp_double_us']['p99']:.1f} us), LP median "
+        f"{h['lp_float_us']['median']:.3f} / {h['lp_double_us']['median']:.3f} us "
+        f"({h['lp_float_over_double']:.2f}x). x86-64 does float and double at the same speed;",
+        "what float changes there is the memory traffic (half the workspace).",
+    ]
+
+
+def targets(mcu: list[dict]) -> list[Target]:
+    names = ", ".join(e["target"] for e in mcu)
+    return [
+        (
+            "onboard sources build with -Werror for both MCU targets",
+            "cortex-m4f and cortex-m7",
+            f"built: {names}",
+            {e["target"] for e in mcu} == {"cortex-m4f", "cortex-m7"},
+        ),
+        (
+            "QEMU runs match the host build of the same precision",
+            "bitwise",
+            ", ".join(f"{e['target']}: {'equal' if e['equal_to_host'] else 'differ'}" for e in mcu),
+            all(e["equal_to_host"] for e in mcu),
+        ),
+    ]
+
+
+def section(rs: list[dict]) -> list[str]:
+    mcu, host = _rows(rs), _host(rs)
+    if not mcu and host is None:
+        return []
+    lines = [
+        "## The onboard C on flight MCUs, under QEMU (issue 11)",
+        "",
+        "Every recorded QP and LP of the three scenarios replayed by `mcu/replay.c` (one",
+        "workspace, hot-started along each agent's stream, reset for the next agent), built",
+        "with `-std=c99 -Wall -Wextra -Werror -O2 -ffp-contract=off` (`uavmpc.mcu`,",
+        "`bench/test_bench_mcu.py`); the linker scripts cut the QEMU boards' RAM to the flight",
+        "chips' (STM32F405: 1 MB flash, 128 KB SRAM; STM32H743: 2 MB, 512 KB AXI SRAM), so",
+        "each image fits its chip.",
+        "",
+    ]
+    if mcu:
+        lines += [*_size_table(mcu), "", *_time_table(mcu), "", *ASSUMPTIONS, ""]
+    if host is not None:
+        lines += [*_host_lines(host), ""]
+    if mcu:
+        lines += ["### Targets of issue 11 (MCU)", "", *target_table(targets(mcu)), ""]
+    return lines
