@@ -2,13 +2,15 @@
 #ifndef UAVMPC_QP_DATA_H
 #define UAVMPC_QP_DATA_H
 
-extern const double uavmpc_qp_Rinv[];
-extern const double uavmpc_qp_B[];
+#include "uavmpc_platform.h"
+
+extern const uavmpc_real uavmpc_qp_Rinv[];
+extern const uavmpc_real uavmpc_qp_B[];
 extern const int uavmpc_qp_B_start[];
-extern const double uavmpc_qp_Kz[];
+extern const uavmpc_real uavmpc_qp_Kz[];
 extern const int uavmpc_qp_Kz_params[];
-extern const double uavmpc_qp_kz0[];
+extern const uavmpc_real uavmpc_qp_kz0[];
 extern const int uavmpc_qp_row_basis[];
-extern const double uavmpc_qp_row_gram[];
+extern const uavmpc_real uavmpc_qp_row_gram[];
 
 #endif

@@ -15,7 +15,13 @@ def sources(tmp_path: Path) -> Path:
     """A copy of the QP-free part of generated/ (the LP) that compiles in a second."""
     src = tmp_path / "src"
     src.mkdir()
-    for name in ("chebyshev_lp.c", "chebyshev_lp.h", "uavmpc_config.h", "manifest.json"):
+    for name in (
+        "chebyshev_lp.c",
+        "chebyshev_lp.h",
+        "uavmpc_config.h",
+        "uavmpc_platform.h",
+        "manifest.json",
+    ):
         shutil.copy(_build.generated_dir() / name, src / name)
     return src
 

@@ -21,7 +21,7 @@ from scipy.optimize import linprog
 
 import uavmpc
 
-TEMPLATES = Path(__file__).resolve().parents[1] / "codegen" / "templates"
+CSRC = Path(__file__).resolve().parents[1] / "codegen" / "csrc"
 MAX_FACES = 16
 OPTIMAL, INFEASIBLE, UNBOUNDED, INVALID = range(4)
 N_CASES = 500  # per family
@@ -54,8 +54,8 @@ def build_library(directory: Path, max_faces: int = MAX_FACES, flags: tuple = ()
         "-std=c99",
         *flags,
         f"-I{directory}",
-        f"-I{TEMPLATES}",
-        str(TEMPLATES / "chebyshev_lp.c"),
+        f"-I{CSRC}",
+        str(CSRC / "chebyshev_lp.c"),
         "-o",
         str(library),
         "-lm",

@@ -17,6 +17,7 @@
 #include <stddef.h>
 
 #include "uavmpc_config.h"
+#include "uavmpc_platform.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -28,55 +29,60 @@ extern "C" {
 #define UAVMPC_QP_MAX_ITER 2   /* iteration limit reached */
 #define UAVMPC_QP_INVALID 3    /* NaN in the parameters, or a row with lo > hi */
 #define UAVMPC_QP_NUMERICAL 4  /* numerical breakdown: the final point fails its own check */
+#define UAVMPC_QP_TIME_LIMIT 5 /* settings.time_budget_s ran out */
 
 typedef struct {
     int status;
-    int iterations;     /* active-set changes */
-    int n_active;       /* size of the final working set */
-    double solve_time_s; /* wall time inside uavmpc_qp_solve, CLOCK_MONOTONIC */
+    int iterations;      /* active-set changes */
+    int n_active;        /* size of the final working set */
+    double solve_time_s; /* time inside uavmpc_qp_solve, by uavmpc_clock_s() */
 } uavmpc_qp_info;
 
+/* The worst-case guard is max_iter and time_budget_s: past either the solve stops with
+ * UAVMPC_QP_MAX_ITER or UAVMPC_QP_TIME_LIMIT and writes nothing; the caller falls back
+ * (the agent: the previous plan shifted by one step, else hover). */
 typedef struct {
-    int max_iter;
-    double primal_tol;  /* allowed row violation, in the rows' units */
-    double feasibility_check_tol; /* allowed violation of a working-set row at the end */
-    double dual_tol;    /* allowed wrong-sign multiplier */
-    double zero_tol;    /* relative pivot below which a row counts as dependent */
-    int hot_start;      /* 1: start from the previous working set, 0: cold */
+    int max_iter;           /* active-set changes allowed per solve */
+    double time_budget_s;   /* <= 0: none; checked once per iteration through uavmpc_clock_s */
+    uavmpc_real primal_tol; /* allowed row violation, in the rows' units */
+    uavmpc_real feasibility_check_tol; /* allowed violation of a working-set row at the end */
+    uavmpc_real dual_tol;              /* allowed wrong-sign multiplier */
+    uavmpc_real zero_tol;              /* relative pivot below which a row counts as dependent */
+    int hot_start;                     /* 1: start from the previous working set, 0: cold */
 } uavmpc_qp_settings;
 
 typedef struct {
     uavmpc_qp_settings settings;
     /* per-solve data */
-    double zstar[UAVMPC_NZ];
-    double y0[UAVMPC_NBASIS];  /* basis values at z* */
-    double dy[UAVMPC_NBASIS];  /* basis increments for the current u */
-    double y[UAVMPC_NBASIS];   /* basis values y0 + dy of the current point */
-    double coef[UAVMPC_NROWS * UAVMPC_TERMS];
-    double lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
-    double dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
+    uavmpc_real zstar[UAVMPC_NZ];
+    uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
+    uavmpc_real dy[UAVMPC_NBASIS]; /* basis increments for the current u */
+    uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */
+    uavmpc_real coef[UAVMPC_NROWS * UAVMPC_TERMS];
+    uavmpc_real lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
+    uavmpc_real dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
     signed char shifted[UAVMPC_NROWS];
-    double nrm[UAVMPC_NROWS];  /* |M_i|, computed lazily (< 0: not yet) */
-    double u[UAVMPC_NZ], w[UAVMPC_NZ];
+    uavmpc_real nrm[UAVMPC_NROWS]; /* |M_i|, computed lazily (< 0: not yet) */
+    uavmpc_real u[UAVMPC_NZ], w[UAVMPC_NZ];
     /* working set */
     int nw;
     int ws_row[UAVMPC_NZ];
-    signed char ws_side[UAVMPC_NZ]; /* +1 upper bound active, -1 lower */
-    double ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
+    signed char ws_side[UAVMPC_NZ];                /* +1 upper bound active, -1 lower */
+    uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
-    double Mw[UAVMPC_NZ * UAVMPC_NZ];
-    double L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
-    double D[UAVMPC_NZ + 1];
-    double lam[UAVMPC_NZ], lam_star[UAVMPC_NZ], tmp[UAVMPC_NZ], mnew[UAVMPC_NZ];
+    uavmpc_real Mw[UAVMPC_NZ * UAVMPC_NZ];
+    uavmpc_real L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
+    uavmpc_real D[UAVMPC_NZ + 1];
+    uavmpc_real lam[UAVMPC_NZ], lam_star[UAVMPC_NZ], tmp[UAVMPC_NZ], mnew[UAVMPC_NZ];
     /* hot start: the last optimal working set */
     int prev_nw;
     int prev_row[UAVMPC_NZ];
     signed char prev_side[UAVMPC_NZ];
     /* CasADi function work */
-    const double *cas_arg[UAVMPC_CASADI_SZ_ARG];
-    double *cas_res[UAVMPC_CASADI_SZ_RES];
+    const uavmpc_real *cas_arg[UAVMPC_CASADI_SZ_ARG];
+    uavmpc_real *cas_res[UAVMPC_CASADI_SZ_RES];
     UAVMPC_CASADI_INT cas_iw[UAVMPC_CASADI_SZ_IW];
-    double cas_w[UAVMPC_CASADI_SZ_W];
+    uavmpc_real cas_w[UAVMPC_CASADI_SZ_W];
 } uavmpc_qp_work;
 
 size_t uavmpc_qp_work_size(void);
@@ -88,13 +94,14 @@ void uavmpc_qp_reset(uavmpc_qp_work *work);
  * z (UAVMPC_NZ: inputs v_0..v_{Np-1} then slacks) and, if y is not NULL, the basis values
  * (UAVMPC_NBASIS: x_1..x_Np, v_0..v_{Np-1}, slacks). On any other status z and y are
  * left untouched. info may be NULL. Returns the status. */
-int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
+int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, uavmpc_real *y,
                     uavmpc_qp_info *info);
 
 /* The inequality rows (23d-f) for p: coefficients (UAVMPC_NROWS x UAVMPC_TERMS, row-major,
  * on the basis values uavmpc_qp_row_basis names) and bounds, from which the standard forms
  * for other solvers are assembled (uavmpc.forms). Returns nonzero if the kernel failed. */
-int uavmpc_qp_rows(uavmpc_qp_work *work, const double *p, double *coef, double *lo, double *hi);
+int uavmpc_qp_rows(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *coef, uavmpc_real *lo,
+                   uavmpc_real *hi);
 
 /* SHA-256 of the model and design this code was generated for. */
 const char *uavmpc_design_digest(void);

@@ -53,70 +53,69 @@
  */
 #include "chebyshev_lp.h"
 
-#include <float.h>
-#include <math.h>
-
 #if UAVMPC_MAX_FACES < 1
 #error "UAVMPC_MAX_FACES must be at least 1"
 #endif
 
-#define TOL_FEAS 1e-12
-#define TOL_ANG 1e-12
-#define TOL_PAR 1e-9
-#define TOL_WEIGHT 1e-12
+/* float: about 1e4 x the machine epsilon, as in double */
+#define TOL_FEAS UAVMPC_TOL(1e-12, 1e-5)
+#define TOL_ANG UAVMPC_TOL(1e-12, 1e-5)
+#define TOL_PAR UAVMPC_TOL(1e-9, 1e-4)
+#define TOL_WEIGHT UAVMPC_TOL(1e-12, 1e-5)
 #define MAX_PIVOTS (4 * UAVMPC_MAX_FACES + 16)
 #define NOT_DONE (-1) /* internal: no status decided yet */
 
 typedef struct {
     int m;
-    double u[UAVMPC_MAX_FACES][2]; /* unit normals */
-    double t[UAVMPC_MAX_FACES];    /* offsets, in the shifted frame once solving */
-    double shift[2];               /* origin of the shifted frame */
-    double noise;                  /* rounding of the shifted offsets */
+    uavmpc_real u[UAVMPC_MAX_FACES][2]; /* unit normals */
+    uavmpc_real t[UAVMPC_MAX_FACES];    /* offsets, in the shifted frame once solving */
+    uavmpc_real shift[2];               /* origin of the shifted frame */
+    uavmpc_real noise;                  /* rounding of the shifted offsets */
 } faces;
 
 typedef struct {
     int row[3];
-    double g[3][3]; /* barycentric coordinate i of v: g[i][0] v0 + g[i][1] v1 + g[i][2] */
-    double c[2], r; /* primal point of the basis */
+    uavmpc_real g[3][3]; /* barycentric coordinate i of v: g[i][0] v0 + g[i][1] v1 + g[i][2] */
+    uavmpc_real c[2], r; /* primal point of the basis */
 } basis;
 
-static double cross(const double *a, const double *b) { return a[0] * b[1] - a[1] * b[0]; }
+static uavmpc_real cross(const uavmpc_real *a, const uavmpc_real *b) {
+    return a[0] * b[1] - a[1] * b[0];
+}
 
-static double dot(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1]; }
+static uavmpc_real dot(const uavmpc_real *a, const uavmpc_real *b) {
+    return a[0] * b[0] + a[1] * b[1];
+}
 
-static double slack(const faces *F, const basis *B, int j)
-{
+static uavmpc_real slack(const faces *F, const basis *B, int j) {
     return F->t[j] - B->r - dot(F->u[j], B->c);
 }
 
-static double tolerance(const faces *F, const basis *B)
-{
+static uavmpc_real tolerance(const faces *F, const basis *B) {
     return TOL_FEAS * (fabs(B->c[0]) + fabs(B->c[1]) + fabs(B->r)) + F->noise;
 }
 
 /* Validates and normalises the rows; returns NOT_DONE or a final status. A NaN anywhere
  * makes the input invalid, even after a row that already makes the polygon empty. */
-static int load_faces(const double *H, const double *theta, int m, faces *F)
-{
+static int load_faces(const uavmpc_real *H, const uavmpc_real *theta, int m, faces *F) {
     int j, status = NOT_DONE;
     F->m = 0;
     for (j = 0; j < m; ++j) {
-        double h0 = H[2 * j], h1 = H[2 * j + 1], th = theta[j], s, k, t;
-        if (!isfinite(h0) || !isfinite(h1) || isnan(th) || (isinf(th) && th < 0.0))
+        uavmpc_real h0 = H[2 * j], h1 = H[2 * j + 1], th = theta[j], s, k, t;
+        if (!isfinite(h0) || !isfinite(h1) || isnan(th) || (isinf(th) && th < 0))
             return UAVMPC_LP_INVALID;
         if (isinf(th) || status != NOT_DONE) continue;
         s = fmax(fabs(h0), fabs(h1));
-        if (!(s > 0.0)) {
-            if (th < 0.0) status = UAVMPC_LP_INFEASIBLE;
+        if (!(s > 0)) {
+            if (th < 0) status = UAVMPC_LP_INFEASIBLE;
             continue;
         }
         h0 /= s; /* scaled first, so that |h| neither under- nor overflows */
         h1 /= s;
-        k = 1.0 / sqrt(h0 * h0 + h1 * h1);
+        k = 1 / sqrt(h0 * h0 + h1 * h1);
         t = th / s * k;
         if (isinf(t)) { /* overflow: +inf is a redundant row, -inf an empty polygon */
-            if (t < 0.0) status = UAVMPC_LP_INFEASIBLE;
+            if (t < 0) status = UAVMPC_LP_INFEASIBLE;
         } else {
             F->u[F->m][0] = h0 * k;
             F->u[F->m][1] = h1 * k;
@@ -128,35 +127,32 @@ static int load_faces(const double *H, const double *theta, int m, faces *F)
 }
 
 /* All normals lie within TOL_ANG of the line of u_0: a strip, a half-plane or nothing. */
-static int strip_status(const faces *F)
-{
-    double tp = HUGE_VAL, tn = HUGE_VAL;
+static int strip_status(const faces *F) {
+    uavmpc_real tp = UAVMPC_HUGE, tn = UAVMPC_HUGE;
     int j;
     for (j = 0; j < F->m; ++j) {
-        if (dot(F->u[0], F->u[j]) > 0.0)
+        if (dot(F->u[0], F->u[j]) > 0)
             tp = fmin(tp, F->t[j]);
         else
             tn = fmin(tn, F->t[j]);
     }
-    return tp + tn < -TOL_FEAS * (fabs(tp) + fabs(tn)) ? UAVMPC_LP_INFEASIBLE
-                                                       : UAVMPC_LP_UNBOUNDED;
+    return tp + tn < -TOL_FEAS * (fabs(tp) + fabs(tn)) ? UAVMPC_LP_INFEASIBLE : UAVMPC_LP_UNBOUNDED;
 }
 
 /* Phase 1: a triangle of normals holding the origin (see the top comment). */
-static int initial_basis(const faces *F, int row[3])
-{
-    const double *a = F->u[0];
-    double dot_l = 2.0, dot_r = 2.0, far_cross = TOL_ANG;
+static int initial_basis(const faces *F, int row[3]) {
+    const uavmpc_real *a = F->u[0];
+    uavmpc_real dot_l = 2, dot_r = 2, far_cross = TOL_ANG;
     int j, left = -1, right = -1, anti = -1, far = -1;
     for (j = 1; j < F->m; ++j) {
-        double cr = cross(a, F->u[j]), dt = dot(a, F->u[j]);
+        uavmpc_real cr = cross(a, F->u[j]), dt = dot(a, F->u[j]);
         if (fabs(cr) > far_cross) {
             far_cross = fabs(cr);
             far = j;
         }
         if (fabs(cr) <= TOL_ANG) {
-            if (dt < 0.0) anti = j;
-        } else if (cr > 0.0) {
+            if (dt < 0) anti = j;
+        } else if (cr > 0) {
             if (dt < dot_l) dot_l = dt, left = j;
         } else if (dt < dot_r) {
             dot_r = dt, right = j;
@@ -175,16 +171,15 @@ static int initial_basis(const faces *F, int row[3])
 }
 
 /* Barycentric coordinate functions of the basis triangle, and its primal point. */
-static void factor(const faces *F, basis *B)
-{
-    const double *p[3] = {F->u[B->row[0]], F->u[B->row[1]], F->u[B->row[2]]};
-    double cr[3], inv;
+static void factor(const faces *F, basis *B) {
+    const uavmpc_real *p[3] = {F->u[B->row[0]], F->u[B->row[1]], F->u[B->row[2]]};
+    uavmpc_real cr[3], inv;
     int i;
     for (i = 0; i < 3; ++i) cr[i] = cross(p[(i + 1) % 3], p[(i + 2) % 3]);
-    inv = 1.0 / (cr[0] + cr[1] + cr[2]); /* twice the signed area of the triangle */
+    inv = 1 / (cr[0] + cr[1] + cr[2]); /* twice the signed area of the triangle */
     B->c[0] = B->c[1] = B->r = 0.0;
     for (i = 0; i < 3; ++i) {
-        const double *a = p[(i + 1) % 3], *b = p[(i + 2) % 3], t = F->t[B->row[i]];
+        const uavmpc_real *a = p[(i + 1) % 3], *b = p[(i + 2) % 3], t = F->t[B->row[i]];
         B->g[i][0] = (a[1] - b[1]) * inv;
         B->g[i][1] = (b[0] - a[0]) * inv;
         B->g[i][2] = cr[i] * inv;
@@ -195,22 +190,20 @@ static void factor(const faces *F, basis *B)
 }
 
 /* Moves the origin to the basis point, so that tolerances follow the polygon's size. */
-static void shift_frame(faces *F, basis *B)
-{
+static void shift_frame(faces *F, basis *B) {
     int j;
     for (j = 0; j < F->m; ++j) F->t[j] -= dot(F->u[j], B->c);
     F->shift[0] = B->c[0];
     F->shift[1] = B->c[1];
-    F->noise = 32.0 * DBL_EPSILON * (fabs(B->c[0]) + fabs(B->c[1]));
+    F->noise = 32 * UAVMPC_EPS * (fabs(B->c[0]) + fabs(B->c[1]));
     B->c[0] = B->c[1] = 0.0;
 }
 
-static int most_violated(const faces *F, const basis *B)
-{
-    double worst = -tolerance(F, B);
+static int most_violated(const faces *F, const basis *B) {
+    uavmpc_real worst = -tolerance(F, B);
     int j, k = -1;
     for (j = 0; j < F->m; ++j) {
-        double s;
+        uavmpc_real s;
         if (j == B->row[0] || j == B->row[1] || j == B->row[2]) continue;
         s = slack(F, B, j);
         if (s < worst) worst = s, k = j;
@@ -219,13 +212,12 @@ static int most_violated(const faces *F, const basis *B)
 }
 
 /* Ratio test for entering normal v: the basis row whose weight first reaches zero. */
-static int leaving(const basis *B, const double *v)
-{
-    double z[3], y[3], step = HUGE_VAL;
+static int leaving(const basis *B, const uavmpc_real *v) {
+    uavmpc_real z[3], y[3], step = UAVMPC_HUGE;
     int i, out = -1;
     for (i = 0; i < 3; ++i) {
         z[i] = B->g[i][0] * v[0] + B->g[i][1] * v[1] + B->g[i][2];
-        y[i] = fmax(B->g[i][2], 0.0);
+        y[i] = fmax(B->g[i][2], (uavmpc_real)0);
         if (z[i] > TOL_WEIGHT) step = fmin(step, (y[i] + TOL_WEIGHT) / z[i]);
     }
     for (i = 0; i < 3; ++i)
@@ -233,8 +225,7 @@ static int leaving(const basis *B, const double *v)
     return out; /* the z sum to 1, so some z > 1/3 */
 }
 
-static int simplex(faces *F, basis *B, int *pivots)
-{
+static int simplex(faces *F, basis *B, int *pivots) {
     int k;
     factor(F, B);
     shift_frame(F, B);
@@ -248,40 +239,38 @@ static int simplex(faces *F, basis *B, int *pivots)
 }
 
 /* Moves c to the midpoint of the segment of centers; returns 0 if that is unbounded. */
-static int centre_segment(const faces *F, basis *B)
-{
-    const double *a, *b;
-    double d[2], nd, lo = -HUGE_VAL, hi = HUGE_VAL;
+static int centre_segment(const faces *F, basis *B) {
+    const uavmpc_real *a, *b;
+    uavmpc_real d[2], nd, lo = -UAVMPC_HUGE, hi = UAVMPC_HUGE;
     int i = 0, j;
     for (j = 1; j < 3; ++j)
         if (B->g[j][2] < B->g[i][2]) i = j;
     a = F->u[B->row[(i + 1) % 3]];
     b = F->u[B->row[(i + 2) % 3]];
-    if (dot(a, b) >= 0.0 || fabs(cross(a, b)) > TOL_PAR) return 1; /* unique center */
+    if (dot(a, b) >= 0 || fabs(cross(a, b)) > TOL_PAR) return 1; /* unique center */
     d[0] = b[1] - a[1];
     d[1] = a[0] - b[0];
-    nd = 1.0 / sqrt(dot(d, d));
+    nd = 1 / sqrt(dot(d, d));
     d[0] *= nd;
     d[1] *= nd;
     for (j = 0; j < F->m; ++j) {
-        double gd = dot(F->u[j], d), s;
+        uavmpc_real gd = dot(F->u[j], d), s;
         if (fabs(gd) <= TOL_PAR) continue;
-        s = fmax(slack(F, B, j), 0.0) / gd;
-        if (gd > 0.0)
+        s = fmax(slack(F, B, j), (uavmpc_real)0) / gd;
+        if (gd > 0)
             hi = fmin(hi, s);
         else
             lo = fmax(lo, s);
     }
     if (isinf(lo) || isinf(hi)) return 0;
-    B->c[0] += 0.5 * (lo + hi) * d[0];
-    B->c[1] += 0.5 * (lo + hi) * d[1];
+    B->c[0] += UAVMPC_R(0.5) * (lo + hi) * d[0];
+    B->c[1] += UAVMPC_R(0.5) * (lo + hi) * d[1];
     return 1;
 }
 
-static int finish(const faces *F, basis *B, double center[2], double *radius)
-{
+static int finish(const faces *F, basis *B, uavmpc_real center[2], uavmpc_real *radius) {
     if (B->r < -tolerance(F, B)) return UAVMPC_LP_INFEASIBLE;
-    B->r = fmax(B->r, 0.0);
+    B->r = fmax(B->r, (uavmpc_real)0);
     if (!centre_segment(F, B)) return UAVMPC_LP_UNBOUNDED;
     center[0] = F->shift[0] + B->c[0];
     center[1] = F->shift[1] + B->c[1];
@@ -289,9 +278,8 @@ static int finish(const faces *F, basis *B, double center[2], double *radius)
     return UAVMPC_LP_OPTIMAL;
 }
 
-int uavmpc_chebyshev_center(const double *H, const double *theta, int m, double center[2],
-                            double *radius, int *iterations)
-{
+int uavmpc_chebyshev_center(const uavmpc_real *H, const uavmpc_real *theta, int m,
+                            uavmpc_real center[2], uavmpc_real *radius, int *iterations) {
     faces F;
     basis B;
     int pivots = 0, status = UAVMPC_LP_INVALID;

@@ -10,6 +10,7 @@
 #define UAVMPC_CHEBYSHEV_LP_H
 
 #include "uavmpc_config.h"
+#include "uavmpc_platform.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -18,16 +19,17 @@ extern "C" {
 /* status codes */
 #define UAVMPC_LP_OPTIMAL 0
 #define UAVMPC_LP_INFEASIBLE 1 /* empty polygon */
-#define UAVMPC_LP_UNBOUNDED 2  /* polygon unbounded, so no canonical center (radius may be infinite) */
-#define UAVMPC_LP_INVALID 3    /* m < 0 or m > UAVMPC_MAX_FACES, NaN/inf in H, NaN/-inf theta */
+#define UAVMPC_LP_UNBOUNDED                                                                        \
+    2                       /* polygon unbounded, so no canonical center (radius may be infinite) */
+#define UAVMPC_LP_INVALID 3 /* m < 0 or m > UAVMPC_MAX_FACES, NaN/inf in H, NaN/-inf theta */
 
 /* H: m x 2, row-major; theta: m. Rows with theta = +inf are ignored, and so are rows with
  * h = 0 and theta >= 0 (h = 0 and theta < 0 makes the polygon empty). Rows need not be
  * normalised. On UAVMPC_LP_OPTIMAL writes the center and radius (when the center is not
  * unique, the midpoint of the segment of centers); otherwise sets them to NaN.
  * iterations (may be NULL) receives the number of simplex pivots. Returns the status. */
-int uavmpc_chebyshev_center(const double *H, const double *theta, int m, double center[2],
-                            double *radius, int *iterations);
+int uavmpc_chebyshev_center(const uavmpc_real *H, const uavmpc_real *theta, int m,
+                            uavmpc_real center[2], uavmpc_real *radius, int *iterations);
 
 #ifdef __cplusplus
 }

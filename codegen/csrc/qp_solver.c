@@ -9,12 +9,9 @@
  * in z-space: w = R^-1 u, then the basis values by simulating the dynamics (generated
  * straight-line code over the nonzeros of F and G), far fewer flops than forming M.
  */
-#define _POSIX_C_SOURCE 199309L
 #include "qp_solver.h"
 
-#include <math.h>
 #include <string.h>
-#include <time.h>
 
 #include "uavmpc_kernels.h"
 #include "uavmpc_qp_data.h"
@@ -37,23 +34,19 @@ void uavmpc_qp_reset(uavmpc_qp_work *work) {
 void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
     work->settings.max_iter = 1000; /* aggressive soft instances need up to ~250 */
-    work->settings.primal_tol = 1e-9;
-    work->settings.feasibility_check_tol = 1e-6;
-    work->settings.dual_tol = 1e-12;
-    work->settings.zero_tol = 1e-11;
+    work->settings.time_budget_s = 0.0;
+    /* float: rows are O(1) (positions in m, angles in rad, inputs ~1e-2) */
+    work->settings.primal_tol = UAVMPC_TOL(1e-9, 1e-5);
+    work->settings.feasibility_check_tol = UAVMPC_TOL(1e-6, 1e-3);
+    work->settings.dual_tol = UAVMPC_TOL(1e-12, 1e-7);
+    work->settings.zero_tol = UAVMPC_TOL(1e-11, 1e-6);
     work->settings.hot_start = 1;
-}
-
-static double now_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 /* a . b with four independent partial sums: a single running sum is a chain of dependent
  * adds (4 cycles each), which made the products by R^-1 and Kz latency-bound. */
-static double dot(const double *a, const double *b, int n) {
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+static uavmpc_real dot(const uavmpc_real *a, const uavmpc_real *b, int n) {
+    uavmpc_real s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     int j = 0;
     for (; j + 4 <= n; j += 4) {
         s0 += a[j] * b[j];
@@ -67,7 +60,8 @@ static double dot(const double *a, const double *b, int n) {
 
 /* ---- per-solve data ------------------------------------------------------------------- */
 
-int uavmpc_qp_rows(uavmpc_qp_work *work, const double *p, double *coef, double *lo, double *hi) {
+int uavmpc_qp_rows(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *coef, uavmpc_real *lo,
+                   uavmpc_real *hi) {
     work->cas_arg[0] = p;
     work->cas_res[0] = coef;
     work->cas_res[1] = lo;
@@ -75,16 +69,17 @@ int uavmpc_qp_rows(uavmpc_qp_work *work, const double *p, double *coef, double *
     return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
 }
 
-static int call_row_data(uavmpc_qp_work *work, const double *p) {
+static int call_row_data(uavmpc_qp_work *work, const uavmpc_real *p) {
     return uavmpc_qp_rows(work, p, work->coef, work->lo, work->hi);
 }
 
 /* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s, tilt mid-interval] for z = [v, s] and
  * initial state x0 (NULL: zero, which gives the increments of a change of z): the
  * prediction (23c). */
-static void basis_values(uavmpc_qp_work *work, const double *z, const double *x0, double *y) {
-    static const double zero[UAVMPC_NX] = {0};
-    const double *x = x0 != NULL ? x0 : zero;
+static void basis_values(uavmpc_qp_work *work, const uavmpc_real *z, const uavmpc_real *x0,
+                         uavmpc_real *y) {
+    static const uavmpc_real zero[UAVMPC_NX] = {0};
+    const uavmpc_real *x = x0 != NULL ? x0 : zero;
     for (int l = 0; l < UAVMPC_HORIZON; ++l) {
         work->cas_arg[0] = x;
         work->cas_arg[1] = z + l * UAVMPC_NU;
@@ -96,25 +91,25 @@ static void basis_values(uavmpc_qp_work *work, const double *z, const double *x0
         }
         x = y + l * UAVMPC_NX;
     }
-    memcpy(y + UAVMPC_HORIZON * UAVMPC_NX, z, NZ * sizeof(double));
+    memcpy(y + UAVMPC_HORIZON * UAVMPC_NX, z, NZ * sizeof(uavmpc_real));
 }
 
-static double row_value(const uavmpc_qp_work *work, int i, const double *y) {
-    const double *c = work->coef + i * NT;
+static uavmpc_real row_value(const uavmpc_qp_work *work, int i, const uavmpc_real *y) {
+    const uavmpc_real *c = work->coef + i * NT;
     const int *b = uavmpc_qp_row_basis + i * NT;
-    double v = 0.0;
+    uavmpc_real v = 0.0;
     for (int t = 0; t < NT; ++t) v += c[t] * y[b[t]];
     return v;
 }
 
-static int setup(uavmpc_qp_work *work, const double *p) {
+static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     for (int k = 0; k < UAVMPC_NP; ++k)
         if (isnan(p[k])) return UAVMPC_QP_INVALID;
     if (call_row_data(work, p) != 0) return UAVMPC_QP_INVALID;
     for (int i = 0; i < NR; ++i)
         if (!(work->lo[i] <= work->hi[i])) return UAVMPC_QP_INVALID;
     /* z* = Kz p[Kz_params] + kz0 */
-    double pk[UAVMPC_NKP];
+    uavmpc_real pk[UAVMPC_NKP];
     for (int q = 0; q < UAVMPC_NKP; ++q) pk[q] = p[uavmpc_qp_Kz_params[q]];
     for (int j = 0; j < NZ; ++j)
         work->zstar[j] = uavmpc_qp_kz0[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, UAVMPC_NKP);
@@ -127,25 +122,25 @@ static int setup(uavmpc_qp_work *work, const double *p) {
 
 /* ---- rows of M = A R^-1 ---------------------------------------------------------------- */
 
-static void form_row(const uavmpc_qp_work *work, int i, double *m) {
-    memset(m, 0, NZ * sizeof(double));
+static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
+    memset(m, 0, NZ * sizeof(uavmpc_real));
     for (int t = 0; t < NT; ++t) {
-        double c = work->coef[i * NT + t];
-        if (c == 0.0) continue;
+        uavmpc_real c = work->coef[i * NT + t];
+        if (c == 0) continue;
         int b = uavmpc_qp_row_basis[i * NT + t];
-        const double *row = uavmpc_qp_B + b * NZ;
+        const uavmpc_real *row = uavmpc_qp_B + b * NZ;
         for (int j = uavmpc_qp_B_start[b]; j < NZ; ++j) m[j] += c * row[j];
     }
 }
 
-static double row_norm(uavmpc_qp_work *work, int i) {
-    if (work->nrm[i] < 0.0) {
-        const double *c = work->coef + i * NT;
-        const double *g = uavmpc_qp_row_gram + i * NT * NT;
-        double s = 0.0;
+static uavmpc_real row_norm(uavmpc_qp_work *work, int i) {
+    if (work->nrm[i] < 0) {
+        const uavmpc_real *c = work->coef + i * NT;
+        const uavmpc_real *g = uavmpc_qp_row_gram + i * NT * NT;
+        uavmpc_real s = 0.0;
         for (int a = 0; a < NT; ++a)
             for (int b = 0; b < NT; ++b) s += c[a] * c[b] * g[a * NT + b];
-        work->nrm[i] = sqrt(s > 0.0 ? s : 0.0);
+        work->nrm[i] = sqrt(s > 0 ? s : 0);
     }
     return work->nrm[i];
 }
@@ -153,13 +148,13 @@ static double row_norm(uavmpc_qp_work *work, int i) {
 /* ---- LDL' of M_W M_W' ------------------------------------------------------------------ */
 
 /* Pivot of appending work->mnew to W; fills row nw of L (not yet counted in nw). */
-static double ldl_append(uavmpc_qp_work *work) {
+static uavmpc_real ldl_append(uavmpc_qp_work *work) {
     int n = work->nw;
-    double *l = work->L + n * NZ;
-    double d = dot(work->mnew, work->mnew, NZ);
+    uavmpc_real *l = work->L + n * NZ;
+    uavmpc_real d = dot(work->mnew, work->mnew, NZ);
     for (int k = 0; k < n; ++k) {
-        double r = dot(work->Mw + k * NZ, work->mnew, NZ);
-        const double *Lk = work->L + k * NZ;
+        uavmpc_real r = dot(work->Mw + k * NZ, work->mnew, NZ);
+        const uavmpc_real *Lk = work->L + k * NZ;
         for (int c = 0; c < k; ++c) r -= Lk[c] * l[c] * work->D[c];
         l[k] = r / work->D[k];
         d -= l[k] * l[k] * work->D[k];
@@ -167,27 +162,27 @@ static double ldl_append(uavmpc_qp_work *work) {
     return d;
 }
 
-static void ws_push(uavmpc_qp_work *work, int row, int side, double pivot, double lam) {
+static void ws_push(uavmpc_qp_work *work, int row, int side, uavmpc_real pivot, uavmpc_real lam) {
     int n = work->nw;
-    memcpy(work->Mw + n * NZ, work->mnew, NZ * sizeof(double));
+    memcpy(work->Mw + n * NZ, work->mnew, NZ * sizeof(uavmpc_real));
     work->D[n] = pivot;
     work->ws_row[n] = row;
     work->ws_side[n] = (signed char)side;
     work->lam[n] = lam;
     work->in_ws[row] = (signed char)side;
-    memcpy(work->ws_coef + n * NT, work->coef + row * NT, NT * sizeof(double));
+    memcpy(work->ws_coef + n * NT, work->coef + row * NT, NT * sizeof(uavmpc_real));
     work->nw = n + 1;
 }
 
 /* Remove entry j of W: rank-one update of the trailing factor, then shift. */
 static void ws_remove(uavmpc_qp_work *work, int j) {
     int n = work->nw;
-    double *L = work->L, *D = work->D, *z = work->tmp;
-    double alpha = D[j];
+    uavmpc_real *L = work->L, *D = work->D, *z = work->tmp;
+    uavmpc_real alpha = D[j];
     for (int r = j + 1; r < n; ++r) z[r] = L[r * NZ + j];
     for (int k = j + 1; k < n; ++k) {
-        double p = z[k], dbar = D[k] + alpha * p * p;
-        double beta = p * alpha / dbar;
+        uavmpc_real p = z[k], dbar = D[k] + alpha * p * p;
+        uavmpc_real beta = p * alpha / dbar;
         alpha = D[k] * alpha / dbar;
         D[k] = dbar;
         for (int r = k + 1; r < n; ++r) {
@@ -197,35 +192,35 @@ static void ws_remove(uavmpc_qp_work *work, int j) {
     }
     work->in_ws[work->ws_row[j]] = 0;
     for (int r = j; r < n - 1; ++r) {
-        double *dst = L + r * NZ;
-        const double *src = L + (r + 1) * NZ;
+        uavmpc_real *dst = L + r * NZ;
+        const uavmpc_real *src = L + (r + 1) * NZ;
         for (int c = 0; c < j; ++c) dst[c] = src[c];
         for (int c = j; c < r; ++c) dst[c] = src[c + 1];
         D[r] = D[r + 1];
-        memcpy(work->Mw + r * NZ, work->Mw + (r + 1) * NZ, NZ * sizeof(double));
+        memcpy(work->Mw + r * NZ, work->Mw + (r + 1) * NZ, NZ * sizeof(uavmpc_real));
         work->ws_row[r] = work->ws_row[r + 1];
         work->ws_side[r] = work->ws_side[r + 1];
         work->lam[r] = work->lam[r + 1];
-        memcpy(work->ws_coef + r * NT, work->ws_coef + (r + 1) * NT, NT * sizeof(double));
+        memcpy(work->ws_coef + r * NT, work->ws_coef + (r + 1) * NT, NT * sizeof(uavmpc_real));
     }
     work->nw = n - 1;
 }
 
 /* x = L'^-1 x in place, for the current working set */
-static void ldl_back(const uavmpc_qp_work *work, double *x) {
+static void ldl_back(const uavmpc_qp_work *work, uavmpc_real *x) {
     for (int k = work->nw - 1; k >= 0; --k) {
-        double s = x[k];
+        uavmpc_real s = x[k];
         for (int r = k + 1; r < work->nw; ++r) s -= work->L[r * NZ + k] * x[r];
         x[k] = s;
     }
 }
 
 /* x = (L D L')^-1 rhs, for the current working set */
-static void ldl_solve(const uavmpc_qp_work *work, const double *rhs, double *x) {
+static void ldl_solve(const uavmpc_qp_work *work, const uavmpc_real *rhs, uavmpc_real *x) {
     int n = work->nw;
     for (int k = 0; k < n; ++k) {
-        const double *Lk = work->L + k * NZ;
-        double s = rhs[k];
+        const uavmpc_real *Lk = work->L + k * NZ;
+        uavmpc_real s = rhs[k];
         for (int c = 0; c < k; ++c) s -= Lk[c] * x[c];
         x[k] = s;
     }
@@ -242,9 +237,9 @@ static int is_equality(const uavmpc_qp_work *work, int row) {
 /* The bound of a working-set row in the least-distance variables, lo/hi minus the row at
  * z*; computed when the row first enters W in a solve (most rows never do, and the
  * violation check works on the full basis values y0 + dy against lo/hi instead). */
-static double active_bound(uavmpc_qp_work *work, int row, int side) {
+static uavmpc_real active_bound(uavmpc_qp_work *work, int row, int side) {
     if (!work->shifted[row]) {
-        double g = row_value(work, row, work->y0);
+        uavmpc_real g = row_value(work, row, work->y0);
         work->dlo[row] = work->lo[row] - g;
         work->dhi[row] = work->hi[row] - g;
         work->shifted[row] = 1;
@@ -259,10 +254,10 @@ static int bound_is_finite(const uavmpc_qp_work *work, int row, int side) {
 /* ---- primal check ---------------------------------------------------------------------- */
 
 static void primal_point(uavmpc_qp_work *work) {
-    memset(work->u, 0, NZ * sizeof(double));
+    memset(work->u, 0, NZ * sizeof(uavmpc_real));
     for (int k = 0; k < work->nw; ++k) {
-        const double *m = work->Mw + k * NZ;
-        double lk = work->lam[k];
+        const uavmpc_real *m = work->Mw + k * NZ;
+        uavmpc_real lk = work->lam[k];
         for (int j = 0; j < NZ; ++j) work->u[j] -= lk * m[j];
     }
     /* w = R^-1 u (upper triangular) */
@@ -274,16 +269,16 @@ static void primal_point(uavmpc_qp_work *work) {
 /* Most violated row not in W; returns its index (side in *side) or -1 if none. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
     int best = -1;
-    double best_dist = 0.0, tol = work->settings.primal_tol;
+    uavmpc_real best_dist = 0.0, tol = work->settings.primal_tol;
     for (int i = 0; i < NR; ++i) { /* disabled rows have infinite bounds: never violated */
         if (work->in_ws[i]) continue;
-        double v = row_value(work, i, work->y);
-        double viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
-        double viol = viol_hi > viol_lo ? viol_hi : viol_lo;
+        uavmpc_real v = row_value(work, i, work->y);
+        uavmpc_real viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
+        uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
         if (viol <= tol) continue;
-        double nrm = row_norm(work, i);
-        if (nrm <= 0.0) continue;
-        double dist = viol / nrm;
+        uavmpc_real nrm = row_norm(work, i);
+        if (nrm <= 0) continue;
+        uavmpc_real dist = viol / nrm;
         if (dist > best_dist) {
             best_dist = dist;
             best = i;
@@ -296,10 +291,10 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
 /* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
  * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
 static int working_set_holds(const uavmpc_qp_work *work) {
-    double tol = work->settings.feasibility_check_tol;
+    uavmpc_real tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k) {
         int i = work->ws_row[k];
-        double v = row_value(work, i, work->y);
+        uavmpc_real v = row_value(work, i, work->y);
         if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
     }
     return 1;
@@ -310,37 +305,38 @@ static int working_set_holds(const uavmpc_qp_work *work) {
  * unbounded dual step and make the iterations cycle. Checked once |lam| is huge. */
 static int dual_ray(uavmpc_qp_work *work) {
     int n = work->nw;
-    double lmax = 0.0, bmax = 0.0, mmax = 0.0, blam = 0.0, rmax = 0.0;
+    uavmpc_real lmax = 0.0, bmax = 0.0, mmax = 0.0, blam = 0.0, rmax = 0.0;
     for (int k = 0; k < n; ++k) lmax = fmax(lmax, fabs(work->lam[k]));
-    if (lmax < 1e10) return 0;
+    if (lmax < UAVMPC_R(1e10)) return 0;
     for (int k = 0; k < n; ++k) {
-        double b = active_bound(work, work->ws_row[k], work->ws_side[k]);
+        uavmpc_real b = active_bound(work, work->ws_row[k], work->ws_side[k]);
         bmax = fmax(bmax, fabs(b));
         blam += b * work->lam[k];
     }
     for (int j = 0; j < NZ; ++j) {
-        double r = 0.0;
+        uavmpc_real r = 0.0;
         for (int k = 0; k < n; ++k) {
             r += work->lam[k] * work->Mw[k * NZ + j];
             mmax = fmax(mmax, fabs(work->Mw[k * NZ + j]));
         }
         rmax = fmax(rmax, fabs(r));
     }
-    return rmax <= 1e-8 * lmax * mmax && blam < -1e-8 * lmax * bmax;
+    return rmax <= UAVMPC_TOL(1e-8, 1e-4) * lmax * mmax &&
+           blam < -UAVMPC_TOL(1e-8, 1e-4) * lmax * bmax;
 }
 
 /* ---- the dual iterations --------------------------------------------------------------- */
 
 /* Step t in [0, 1) from lam towards lam* at which the first wrong-signed multiplier of
  * lam* reaches zero; returns its entry, or -1 if lam* has the right signs. */
-static int ratio_test(const uavmpc_qp_work *work, double *t_out) {
+static int ratio_test(const uavmpc_qp_work *work, uavmpc_real *t_out) {
     int block = -1;
-    double t_min = 1.0;
+    uavmpc_real t_min = 1.0;
     for (int k = 0; k < work->nw; ++k) {
-        double s = work->ws_side[k], target = s * work->lam_star[k];
+        uavmpc_real s = work->ws_side[k], target = s * work->lam_star[k];
         if (target >= -work->settings.dual_tol || is_equality(work, work->ws_row[k])) continue;
-        double now = s * work->lam[k];
-        double t = now / (now - target);
+        uavmpc_real now = s * work->lam[k];
+        uavmpc_real t = now / (now - target);
         if (t < t_min) {
             t_min = t;
             block = k;
@@ -352,10 +348,10 @@ static int ratio_test(const uavmpc_qp_work *work, double *t_out) {
 
 /* Add row (new, side) whose M-row is in mnew. Returns status. */
 static int add_row(uavmpc_qp_work *work, int row, int side) {
-    double nrm2 = dot(work->mnew, work->mnew, NZ);
-    double lam_new = 0.0;
+    uavmpc_real nrm2 = dot(work->mnew, work->mnew, NZ);
+    uavmpc_real lam_new = 0.0;
     for (;;) {
-        double pivot = ldl_append(work);
+        uavmpc_real pivot = ldl_append(work);
         if (work->nw < NZ && pivot > work->settings.zero_tol * nrm2) {
             ws_push(work, row, side, pivot, lam_new);
             return UAVMPC_QP_OPTIMAL;
@@ -363,23 +359,23 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
         /* dependent: mnew = M_W' q with q = (M_W M_W')^-1 M_W mnew = L'^-1 l, l the row
          * ldl_append just computed; move lam_new by side * t and lam_W by -side * t q */
         int n = work->nw;
-        double *dir = work->tmp;
-        memcpy(dir, work->L + n * NZ, n * sizeof(double));
+        uavmpc_real *dir = work->tmp;
+        memcpy(dir, work->L + n * NZ, n * sizeof(uavmpc_real));
         ldl_back(work, dir);
         for (int k = 0; k < n; ++k) dir[k] *= -side;
         int block = -1;
-        double t_min = INFINITY;
+        uavmpc_real t_min = INFINITY;
         for (int k = 0; k < n; ++k) {
-            double sd = work->ws_side[k] * dir[k];
+            uavmpc_real sd = work->ws_side[k] * dir[k];
             if (sd >= -work->settings.dual_tol || is_equality(work, work->ws_row[k])) continue;
-            double tk = -(work->ws_side[k] * work->lam[k]) / sd;
+            uavmpc_real tk = -(work->ws_side[k] * work->lam[k]) / sd;
             if (tk < t_min) {
                 t_min = tk;
                 block = k;
             }
         }
         if (block < 0) return UAVMPC_QP_INFEASIBLE;
-        double t = t_min < 0.0 ? 0.0 : t_min;
+        uavmpc_real t = t_min < 0 ? 0 : t_min;
         for (int k = 0; k < n; ++k) work->lam[k] += t * dir[k];
         lam_new += side * t;
         work->lam[block] = 0.0;
@@ -393,7 +389,7 @@ static int same_rows(const uavmpc_qp_work *work) {
     for (int k = 0; k < work->nw; ++k) {
         int row = work->ws_row[k];
         if (!bound_is_finite(work, row, work->ws_side[k])) return 0;
-        if (memcmp(work->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(double)) != 0)
+        if (memcmp(work->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(uavmpc_real)) != 0)
             return 0;
     }
     return 1;
@@ -412,30 +408,32 @@ static void hot_start(uavmpc_qp_work *work) {
         int row = work->prev_row[k], side = work->prev_side[k];
         if (!bound_is_finite(work, row, side) || work->in_ws[row]) continue;
         form_row(work, row, work->mnew);
-        double nrm2 = dot(work->mnew, work->mnew, NZ);
-        if (nrm2 <= 0.0) continue;
-        double pivot = ldl_append(work);
+        uavmpc_real nrm2 = dot(work->mnew, work->mnew, NZ);
+        if (nrm2 <= 0) continue;
+        uavmpc_real pivot = ldl_append(work);
         if (work->nw < NZ && pivot > work->settings.zero_tol * nrm2)
             ws_push(work, row, side, pivot, 0.0);
     }
 }
 
-static int iterate(uavmpc_qp_work *work, int *iterations) {
-    double *b = work->tmp;
+/* deadline: uavmpc_clock_s() past which the solve gives up (<= 0: none) */
+static int iterate(uavmpc_qp_work *work, int *iterations, double deadline) {
+    uavmpc_real *b = work->tmp;
     for (int it = 0; it < work->settings.max_iter; ++it) {
         int n = work->nw;
         *iterations = it;
+        if (deadline > 0 && uavmpc_clock_s() > deadline) return UAVMPC_QP_TIME_LIMIT;
         if (dual_ray(work)) return UAVMPC_QP_INFEASIBLE;
         for (int k = 0; k < n; ++k) b[k] = -active_bound(work, work->ws_row[k], work->ws_side[k]);
         ldl_solve(work, b, work->lam_star);
-        double t;
+        uavmpc_real t;
         int block = ratio_test(work, &t);
         if (block >= 0) {
             for (int k = 0; k < n; ++k) work->lam[k] += t * (work->lam_star[k] - work->lam[k]);
             ws_remove(work, block);
             continue;
         }
-        memcpy(work->lam, work->lam_star, n * sizeof(double));
+        memcpy(work->lam, work->lam_star, n * sizeof(uavmpc_real));
         primal_point(work);
         int side = 0, row = most_violated(work, &side);
         if (row < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
@@ -450,7 +448,7 @@ static int iterate(uavmpc_qp_work *work, int *iterations) {
 /* A slack is z* + w with |z*| = weight / slack_quadratic (up to 1e4): one that rounding
  * leaves within primal_tol of zero is zero (its L1 weight, up to 1e8, would otherwise
  * show 1e-12 of rounding as 1e-4 of cost). */
-static void snap_slacks(const uavmpc_qp_work *work, double *z, double *y) {
+static void snap_slacks(const uavmpc_qp_work *work, uavmpc_real *z, uavmpc_real *y) {
     const int first = UAVMPC_NU * UAVMPC_HORIZON, in_y = (UAVMPC_NX + UAVMPC_NU) * UAVMPC_HORIZON;
     for (int g = 0; g < NZ - first; ++g) {
         if (fabs(z[first + g]) <= work->settings.primal_tol) {
@@ -460,9 +458,9 @@ static void snap_slacks(const uavmpc_qp_work *work, double *z, double *y) {
     }
 }
 
-int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
+int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, uavmpc_real *y,
                     uavmpc_qp_info *info) {
-    double t0 = now_s();
+    double t0 = uavmpc_clock_s(), budget = work->settings.time_budget_s;
     int iterations = 0;
     int status = setup(work, p);
     if (status == UAVMPC_QP_OPTIMAL) {
@@ -470,11 +468,11 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
             hot_start(work);
         else
             work->nw = 0;
-        status = iterate(work, &iterations);
+        status = iterate(work, &iterations, budget > 0 ? t0 + budget : 0.0);
     }
     if (status == UAVMPC_QP_OPTIMAL) {
         for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
-        if (y != NULL) memcpy(y, work->y, NB * sizeof(double));
+        if (y != NULL) memcpy(y, work->y, NB * sizeof(uavmpc_real));
         snap_slacks(work, z, y);
         work->prev_nw = work->nw;
         memcpy(work->prev_row, work->ws_row, work->nw * sizeof(int));
@@ -486,7 +484,7 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const double *p, double *z, double *y,
         info->status = status;
         info->iterations = iterations;
         info->n_active = work->nw;
-        info->solve_time_s = now_s() - t0;
+        info->solve_time_s = uavmpc_clock_s() - t0;
     }
     return status;
 }

@@ -1,0 +1,101 @@
+/* Copied from codegen/csrc/voronoi_cell.c by uavmpc-codegen: edit it there. */
+/* uavmpc: one agent's Voronoi cell (19) from the sites it knows; see voronoi_cell.h. */
+#include "voronoi_cell.h"
+
+#include <string.h>
+
+#define CAP UAVMPC_CLIP_CAPACITY
+#define MAXF UAVMPC_MAX_FACES
+
+/* Sutherland-Hodgman cut of the convex CCW polygon (P, own, n) by h . w <= t, into
+ * (Q, qown); the new edge gets new_owner. Returns the new count, or -1 past CAP. */
+static int clip(const uavmpc_real *P, const int *own, int n, const uavmpc_real h[2], uavmpc_real t,
+                int new_owner, uavmpc_real tol, uavmpc_real *Q, int *qown) {
+    uavmpc_real s[CAP];
+    int outside = 0;
+    for (int k = 0; k < n; ++k) {
+        s[k] = h[0] * P[2 * k] + h[1] * P[2 * k + 1] - t;
+        if (fabs(s[k]) <= tol) s[k] = 0; /* on the line: its zero-length edge is dropped */
+        outside |= s[k] > 0;
+    }
+    if (!outside) {
+        memcpy(Q, P, 2 * n * sizeof(uavmpc_real));
+        memcpy(qown, own, n * sizeof(int));
+        return n;
+    }
+    int m = 0;
+    for (int k = 0; k < n; ++k) {
+        int nk = (k + 1) % n, in_k = s[k] <= 0, in_n = s[nk] <= 0;
+        if (m + 2 > CAP) return -1;
+        if (in_k) {
+            Q[2 * m] = P[2 * k], Q[2 * m + 1] = P[2 * k + 1], qown[m++] = own[k];
+        }
+        if (in_k != in_n) { /* leaving starts the new edge, entering continues edge k */
+            uavmpc_real a = s[k] / (s[k] - s[nk]);
+            Q[2 * m] = P[2 * k] + a * (P[2 * nk] - P[2 * k]);
+            Q[2 * m + 1] = P[2 * k + 1] + a * (P[2 * nk + 1] - P[2 * k + 1]);
+            qown[m++] = in_k ? new_owner : own[k];
+        }
+    }
+    return m;
+}
+
+static const uavmpc_real *site(const uavmpc_real *sites, const int *pick, int c) {
+    return sites + 2 * (pick != NULL ? pick[c] : c);
+}
+
+static void bisector(const uavmpc_real *xi, const uavmpc_real *xj, uavmpc_real h[2],
+                     uavmpc_real *t) {
+    uavmpc_real dx = xj[0] - xi[0], dy = xj[1] - xi[1], len = sqrt(dx * dx + dy * dy);
+    h[0] = dx / len, h[1] = dy / len;
+    *t = h[0] * UAVMPC_R(0.5) * (xi[0] + xj[0]) + h[1] * UAVMPC_R(0.5) * (xi[1] + xj[1]);
+}
+
+/* Keep the edges longer than tol of cell i and write its rows; returns its face count. */
+static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const int *pick,
+                      const int *ids, const uavmpc_real *P, const int *own, int n,
+                      const uavmpc_real *W_H, const uavmpc_real *W_theta, uavmpc_real tol,
+                      uavmpc_real *H, uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
+    int f = 0;
+    for (int k = 0; k < n; ++k) {
+        int nk = (k + 1) % n;
+        if (hypot(P[2 * nk] - P[2 * k], P[2 * nk + 1] - P[2 * k + 1]) <= tol) continue;
+        if (f < MAXF) {
+            int o = own[k]; /* >= 0: candidate o, else edge -1 - o of W */
+            if (o >= 0) {
+                bisector(self, site(sites, pick, o), H + 2 * f, theta + f);
+            } else {
+                H[2 * f] = W_H[2 * (-1 - o)], H[2 * f + 1] = W_H[2 * (-1 - o) + 1];
+                theta[f] = W_theta[-1 - o];
+            }
+            vertices[2 * f] = P[2 * k], vertices[2 * f + 1] = P[2 * k + 1];
+            owner[f] = o < 0 ? o : ids != NULL ? ids[o] : pick != NULL ? pick[o] : o;
+        }
+        ++f;
+    }
+    for (int k = f; k < MAXF; ++k) { /* padding rows: disabled */
+        H[2 * k] = H[2 * k + 1] = vertices[2 * k] = vertices[2 * k + 1] = 0;
+        theta[k] = UAVMPC_HUGE, owner[k] = 0;
+    }
+    return f;
+}
+
+int uavmpc_voronoi_cell(const uavmpc_real self[2], int n, const uavmpc_real *sites, const int *pick,
+                        const int *ids, const uavmpc_real *W_v, const uavmpc_real *W_H,
+                        const uavmpc_real *W_theta, int m_W, uavmpc_real tol, uavmpc_real *H,
+                        uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
+    uavmpc_real buf[2][2 * CAP];
+    int own[2][CAP], cur = 0, count = m_W;
+    if (m_W < 3 || m_W > UAVMPC_MAX_WORKSPACE_EDGES) return -1;
+    memcpy(buf[0], W_v, 2 * (size_t)m_W * sizeof(uavmpc_real));
+    for (int e = 0; e < m_W; ++e) own[0][e] = -1 - e;
+    for (int c = 0; c < n && count > 0; ++c) {
+        uavmpc_real h[2], t;
+        bisector(self, site(sites, pick, c), h, &t);
+        count = clip(buf[cur], own[cur], count, h, t, c, tol, buf[1 - cur], own[1 - cur]);
+        cur = 1 - cur;
+        if (count < 0) return CAP + 1;
+    }
+    return write_cell(self, sites, pick, ids, buf[cur], own[cur], count, W_H, W_theta, tol, H,
+                      theta, vertices, owner);
+}
