@@ -145,9 +145,12 @@ def onboard_sources(src: Path | None = None) -> list[Path]:
     return [src / name for name in manifest["onboard"]]
 
 
-def host_sources(src: Path) -> list[Path]:
-    """The manifest's host-only sources the host replay needs (the CLOCK_MONOTONIC hook)."""
-    return [src / name for name in _manifest(src).get("host", [])]
+def host_clock(src: Path) -> Path:
+    """The manifest's host-only ``clock_host.c``: the CLOCK_MONOTONIC ``uavmpc_clock_s()``
+    the host replay links (an MCU build links ``mcu/timer.c`` instead)."""
+    if "clock_host.c" not in _manifest(src).get("host", []):
+        raise McuError(f"{src / 'manifest.json'} lists no host clock_host.c")
+    return src / "clock_host.c"
 
 
 @dataclass(frozen=True)
@@ -223,7 +226,7 @@ def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
     out_dir.mkdir(parents=True, exist_ok=True)
     onboard = onboard_sources(src)
     support = [mcu_dir() / n for n in (MCU_SUPPORT if target.is_mcu else ("io_stdio.c",))]
-    extra = [] if target.is_mcu else host_sources(src)
+    extra = [] if target.is_mcu else [host_clock(src)]
     sources = [*onboard, mcu_dir() / "replay.c", *support, *extra]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         objs = list(pool.map(lambda s: _compile(target, src, s, out_dir), sources))
