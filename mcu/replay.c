@@ -8,8 +8,9 @@
  * opens). All numbers are little-endian; "real" is uavmpc_real (float under
  * -DUAVMPC_SINGLE_PRECISION, else double).
  *
- * IN:  header int32[8] = MAGIC, VERSION, n_qp, n_lp, UAVMPC_NP, UAVMPC_MAX_FACES,
- *                        sizeof(uavmpc_real), 0
+ * IN:  header int32[10] = MAGIC, VERSION, n_qp, n_lp, UAVMPC_NP, UAVMPC_MAX_FACES,
+ *                         sizeof(uavmpc_real), 0, max_iter (<= 0: the solver's default),
+ *                         time_budget_us (<= 0: none), the worst-case guard's settings
  *      n_qp x { int32 stream; real p[UAVMPC_NP] }
  *      n_lp x { int32 nfaces; real H[UAVMPC_MAX_FACES * 2]; real theta[UAVMPC_MAX_FACES] }
  * OUT: header int32[8] = MAGIC, VERSION, n_qp, n_lp, UAVMPC_NZ, sizeof(uavmpc_real),
@@ -37,19 +38,28 @@ static uavmpc_qp_work work; /* one agent's workspace, static as on board */
 typedef struct {
     int in, out;
     int32_t max_qp_iter, max_lp_iter;
+    int32_t max_iter, time_budget_us; /* the guard's settings for every solve */
 } replay_state;
 
 static int check_header(replay_state *s, int32_t *n_qp, int32_t *n_lp) {
-    int32_t h[8];
+    int32_t h[10];
     if (replay_read(s->in, h, sizeof(h)) != 0) return -1;
     if (h[0] != MAGIC || h[1] != VERSION || h[4] != UAVMPC_NP || h[5] != UAVMPC_MAX_FACES ||
         h[6] != (int32_t)sizeof(uavmpc_real) || h[2] < 0 || h[3] < 0)
         return -1;
     *n_qp = h[2];
     *n_lp = h[3];
+    s->max_iter = h[8];
+    s->time_budget_us = h[9];
     const int32_t out[8] = {MAGIC, VERSION, h[2], h[3], UAVMPC_NZ, (int32_t)sizeof(uavmpc_real),
                             (int32_t)uavmpc_qp_work_size(), 0};
     return replay_write(s->out, out, sizeof(out));
+}
+
+static void start_stream(const replay_state *s) {
+    uavmpc_qp_init(&work);
+    if (s->max_iter > 0) work.settings.max_iter = s->max_iter;
+    if (s->time_budget_us > 0) work.settings.time_budget_s = 1e-6 * s->time_budget_us;
 }
 
 static int replay_qp(replay_state *s, int32_t *stream) {
@@ -58,7 +68,7 @@ static int replay_qp(replay_state *s, int32_t *stream) {
     uavmpc_qp_info info;
     if (replay_read(s->in, &id, sizeof(id)) != 0 || replay_read(s->in, p, sizeof(p)) != 0)
         return -1;
-    if (id != *stream) uavmpc_qp_init(&work); /* the next agent: its own cold start */
+    if (id != *stream) start_stream(s); /* the next agent: its own cold start */
     *stream = id;
     memset(z, 0, sizeof(z));
     uint32_t t0 = replay_ticks();
@@ -117,7 +127,7 @@ static int run(replay_state *s) {
 }
 
 int main(int argc, char **argv) {
-    replay_state s = {-1, -1, 0, 0};
+    replay_state s = {-1, -1, 0, 0, 0, 0};
     s.in = replay_open(argc >= 3 ? argv[1] : "replay.in", 0);
     s.out = replay_open(argc >= 3 ? argv[2] : "replay.out", 1);
     int ok = s.in >= 0 && s.out >= 0 && run(&s) == 0;

@@ -27,11 +27,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavmpc import MpcSolver, load_library
+from uavmpc import MpcSolver, QpStatus, load_library
 from uavmpc.mcu import (
+    BOARD_TIMER_HZ,
     M4F,
     M7,
     MCU_TARGETS,
+    Build,
+    Guard,
     Instances,
     ReplayResult,
     build,
@@ -47,6 +50,8 @@ from uavmpc.scenarios import builtin
 from uavmpc.simulation import simulate
 
 NU = 4
+#: UAVMPC_QP_TIME_LIMIT of qp_solver.h (QpStatus has no member for it yet)
+TIME_LIMIT = 5
 #: |u_float - u_double| allowed on the first inputs: 1 % of their bound (0.015, the
 #: deviation of a rotor input from hover), a change of thrust the closed loop does not
 #: notice. Float rounds a parameter to 6e-8 of itself (2e-6 m of a 30 m position); the QP's
@@ -82,14 +87,23 @@ def out_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("mcu")
 
 
+_builds: dict[str, Build] = {}
 _results: dict[str, ReplayResult] = {}
 
 
+def _build(target, out_root: Path) -> Build:
+    """Build (with -Werror) once per target in this module."""
+    key = f"{target.name}-{target.precision}"
+    if key not in _builds:
+        _builds[key] = build(target, out_root / key)
+    return _builds[key]
+
+
 def _replay(target, instances: Instances, out_root: Path) -> ReplayResult:
-    """Build (with -Werror) and run once per target in this module."""
+    """Run once per target in this module, without a guard beyond the solver's defaults."""
     key = f"{target.name}-{target.precision}"
     if key not in _results:
-        _results[key] = run(build(target, out_root / key), instances)
+        _results[key] = run(_build(target, out_root), instances)
     return _results[key]
 
 
@@ -193,3 +207,22 @@ def test_timer_ticks_count_instructions(target, out_root) -> None:
     elf = build_calibration(target, out_root / f"calibrate-{target.name}")
     iterations, ticks = calibrate(target, elf)
     assert 2 * iterations <= instructions(ticks) <= 2 * iterations + 20
+
+
+@needs_mcu
+def test_worst_case_guard_stops_solves_on_the_mcu(instances, out_root) -> None:
+    """Issue 11 item 5 on the M7: an iteration cap and a time budget per solve, read
+    through the board timer's uavmpc_clock_s() (virtual time under QEMU: 8 ns per
+    instruction). Solves that run out stop with their status and are not written."""
+    prog = _build(M7, out_root)
+    capped = run(prog, instances, guard=Guard(max_iter=3)).qp
+    stopped = capped["status"] == QpStatus.MAX_ITER
+    assert stopped.any() and (capped["status"][~stopped] == QpStatus.OPTIMAL).all()
+    assert (capped["iterations"][stopped] == 3).all() and (capped["z"][stopped] == 0).all()
+    budget_us = 400  # 50,000 instructions: about the median solve
+    timed = run(prog, instances, guard=Guard(time_budget_us=budget_us)).qp
+    late = timed["status"] == TIME_LIMIT
+    assert late.any() and (timed["status"][~late] == QpStatus.OPTIMAL).all()
+    # a solve stops only once past its budget, checked once per iteration
+    assert (timed["ticks"][late] >= budget_us * 1e-6 * BOARD_TIMER_HZ).all()
+    assert (timed["z"][late] == 0).all()

@@ -305,15 +305,36 @@ def _real(single: bool) -> np.dtype:
     return np.dtype("<f4" if single else "<f8")
 
 
-def write_input(path: Path, inst: Instances, single: bool, src: Path) -> None:
-    """Write ``inst`` in the replay's input format, in the build's precision."""
+@dataclass(frozen=True)
+class Guard:
+    """The QP solver's worst-case guard for every solve of a replay.
+
+    Attributes
+    ----------
+    max_iter : int
+        Iteration cap (<= 0: the solver's default).
+    time_budget_us : int
+        Time budget per solve [us] of ``uavmpc_clock_s()`` (<= 0: none). On an MCU under
+        QEMU that clock is the board timer in virtual time: 2^ICOUNT_SHIFT ns per
+        instruction.
+    """
+
+    max_iter: int = 0
+    time_budget_us: int = 0
+
+
+def write_input(
+    path: Path, inst: Instances, single: bool, src: Path, guard: Guard = Guard()
+) -> None:
+    """Write ``inst`` and ``guard`` in the replay's input format, in the build's precision."""
     d, real = _dims(src), _real(single)
     m, np_ = d["max_faces"], d["nparams"]
     qp = np.zeros(len(inst.qp_stream), [("stream", "<i4"), ("p", real, (np_,))])
     qp["stream"], qp["p"] = inst.qp_stream, inst.qp_params
     lp = np.zeros(len(inst.lp_nfaces), [("m", "<i4"), ("H", real, (2 * m,)), ("t", real, (m,))])
     lp["m"], lp["H"], lp["t"] = inst.lp_nfaces, inst.lp_H.reshape(-1, 2 * m), inst.lp_theta
-    head = np.array([MAGIC, VERSION, len(qp), len(lp), np_, m, real.itemsize, 0], "<i4")
+    head = [MAGIC, VERSION, len(qp), len(lp), np_, m, real.itemsize, 0]
+    head = np.array([*head, guard.max_iter, guard.time_budget_us], "<i4")
     path.write_bytes(head.tobytes() + qp.tobytes() + lp.tobytes())
 
 
@@ -395,9 +416,15 @@ def qemu_command(target: Target, program: Path) -> list[str]:
     ]
 
 
-def run(prog: Build, inst: Instances, src: Path | None = None, timeout: float = 120.0):
-    """Replay ``inst`` with ``prog`` (under QEMU for an MCU) and return its
-    :class:`ReplayResult`.
+def run(
+    prog: Build,
+    inst: Instances,
+    src: Path | None = None,
+    timeout: float = 120.0,
+    guard: Guard = Guard(),
+) -> ReplayResult:
+    """Replay ``inst`` with ``prog`` (under QEMU for an MCU), every QP solved with ``guard``,
+    and return its :class:`ReplayResult`.
 
     Raises
     ------
@@ -408,7 +435,7 @@ def run(prog: Build, inst: Instances, src: Path | None = None, timeout: float = 
     single = prog.target.single
     with tempfile.TemporaryDirectory(prefix="uavmpc-replay-") as tmp:
         work = Path(tmp)
-        write_input(work / "replay.in", inst, single, src)
+        write_input(work / "replay.in", inst, single, src, guard)
         cmd = qemu_command(prog.target, prog.program) if prog.target.is_mcu else [
             str(prog.program), "replay.in", "replay.out"]  # fmt: skip
         try:
