@@ -213,16 +213,21 @@ def test_timer_ticks_count_instructions(target, out_root) -> None:
 def test_worst_case_guard_stops_solves_on_the_mcu(instances, out_root) -> None:
     """Issue 11 item 5 on the M7: an iteration cap and a time budget per solve, read
     through the board timer's uavmpc_clock_s() (virtual time under QEMU: 8 ns per
-    instruction). Solves that run out stop with their status and are not written."""
+    instruction). Solves that run out stop with their status and write nothing; the rest
+    solve. (Unguarded, these QPs take at most 17 iterations and 449,000 instructions; a cap
+    or budget below a cold start's cost, e.g. 3 iterations or 800 us here, stops every solve,
+    since a stopped solve drops the hot start.)"""
     prog = _build(M7, out_root)
-    capped = run(prog, instances, guard=Guard(max_iter=3)).qp
+    capped = run(prog, instances, guard=Guard(max_iter=12)).qp
     stopped = capped["status"] == QpStatus.MAX_ITER
-    assert stopped.any() and (capped["status"][~stopped] == QpStatus.OPTIMAL).all()
-    assert (capped["iterations"][stopped] == 3).all() and (capped["z"][stopped] == 0).all()
-    budget_us = 400  # 50,000 instructions: about the median solve
+    assert stopped.any() and (capped["status"][~stopped] == QpStatus.OPTIMAL).any()
+    assert (capped["status"][~stopped] == QpStatus.OPTIMAL).all()
+    assert (capped["iterations"][stopped] == 12).all() and (capped["z"][stopped] == 0).all()
+    budget_us = 1500  # 187,500 instructions
     timed = run(prog, instances, guard=Guard(time_budget_us=budget_us)).qp
     late = timed["status"] == TIME_LIMIT
-    assert late.any() and (timed["status"][~late] == QpStatus.OPTIMAL).all()
-    # a solve stops only once past its budget, checked once per iteration
+    assert late.any() and (timed["status"][~late] == QpStatus.OPTIMAL).any()
+    assert (timed["status"][~late] == QpStatus.OPTIMAL).all()
+    # a solve stops only once past its budget (checked once per iteration)
     assert (timed["ticks"][late] >= budget_us * 1e-6 * BOARD_TIMER_HZ).all()
     assert (timed["z"][late] == 0).all()
