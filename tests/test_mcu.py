@@ -7,7 +7,9 @@ Tolerances:
 
 - QEMU against the host build of the same precision: **bitwise equal** (statuses, iterations,
   working sets, z, centers, radii). Both sides are built with ``-ffp-contract=off`` (no fused
-  multiply-adds, which the M4F/M7 FPUs have and x86-64 without -mfma does not), both do
+  multiply-adds, which the M4F/M7 FPUs have and x86-64 without -mfma does not; with
+  ``-ffp-contract=fast`` the M4F's statuses and iterations differ from the host's and its z
+  by up to 4e-3 on these QPs, measured), both do
   IEEE-754 binary32/binary64 arithmetic rounded to nearest (x86-64 SSE2; the Arm FPU leaves
   reset with flush-to-zero and default-NaN off), and the onboard sources call only sqrt,
   fabs, fmin and fmax from libm, which IEEE-754 specifies exactly (sqrt correctly rounded),

@@ -284,9 +284,9 @@ def instances_from(recorded, streams: int | None = None, max_lp: int | None = No
     time order, as its flight computer solves them; the first ``streams`` agents only
     (default: all), and the first ``max_lp`` cells (default: all)."""
     order = np.argsort(recorded.qp_agent, kind="stable")
-    agents = recorded.qp_agent[order]
     if streams is not None:
-        order = order[agents < np.unique(agents)[:streams].max() + 1]
+        agents = recorded.qp_agent[order]
+        order = order[np.isin(agents, np.unique(agents)[:streams])]
     lp = slice(None, max_lp)
     return Instances(
         recorded.qp_agent[order].astype(np.int32),
@@ -423,8 +423,22 @@ def run(
     timeout: float = 120.0,
     guard: Guard = Guard(),
 ) -> ReplayResult:
-    """Replay ``inst`` with ``prog`` (under QEMU for an MCU), every QP solved with ``guard``,
-    and return its :class:`ReplayResult`.
+    """Replay ``inst`` with ``prog`` (under QEMU for an MCU), every QP solved with ``guard``.
+
+    Parameters
+    ----------
+    prog : Build
+    inst : Instances
+    src : Path, optional
+        The generated tree ``prog`` was built from (its sizes; default: the paper's).
+    timeout : float
+        Seconds before the run counts as hung.
+    guard : Guard
+        Iteration cap and time budget of every solve (default: the solver's own).
+
+    Returns
+    -------
+    ReplayResult
 
     Raises
     ------
