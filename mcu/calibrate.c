@@ -13,7 +13,7 @@
 static char *put_u32(char *c, uint32_t v) {
     char digits[10];
     int n = 0;
-    do digits[n++] = (char)('0' + v % 10); while ((v /= 10) != 0);
+    for (; n == 0 || v != 0; v /= 10) digits[n++] = (char)('0' + v % 10);
     while (n > 0) *c++ = digits[--n];
     return c;
 }

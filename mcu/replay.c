@@ -51,8 +51,8 @@ static int check_header(replay_state *s, int32_t *n_qp, int32_t *n_lp) {
     *n_lp = h[3];
     s->max_iter = h[8];
     s->time_budget_us = h[9];
-    const int32_t out[8] = {MAGIC, VERSION, h[2], h[3], UAVMPC_NZ, (int32_t)sizeof(uavmpc_real),
-                            (int32_t)uavmpc_qp_work_size(), 0};
+    const int32_t real = (int32_t)sizeof(uavmpc_real), size = (int32_t)uavmpc_qp_work_size();
+    const int32_t out[8] = {MAGIC, VERSION, h[2], h[3], UAVMPC_NZ, real, size, 0};
     return replay_write(s->out, out, sizeof(out));
 }
 
@@ -106,7 +106,7 @@ static void print_summary(int32_t n_qp, int32_t max_qp, int32_t n_lp, int32_t ma
         char digits[12];
         int n = 0;
         uint32_t v = (uint32_t)nums[k];
-        do digits[n++] = (char)('0' + v % 10); while ((v /= 10) != 0);
+        for (; n == 0 || v != 0; v /= 10) digits[n++] = (char)('0' + v % 10);
         while (n > 0) *c++ = digits[--n];
     }
     memcpy(c, ")\n", 3);

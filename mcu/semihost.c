@@ -46,7 +46,7 @@ void semihost_print(const char *s) { call(SYS_WRITE0, s); }
 void semihost_exit(int code) {
     /* AArch32 SYS_EXIT takes the reason itself in r1, not a block */
     call(SYS_EXIT, (const void *)(uintptr_t)(code == 0 ? ADP_STOPPED_APPLICATION_EXIT
-                                            : ADP_STOPPED_RUN_TIME_ERROR));
+                                                       : ADP_STOPPED_RUN_TIME_ERROR));
     for (;;) {
     }
 }

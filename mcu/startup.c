@@ -25,8 +25,22 @@ typedef void (*vector)(void);
 
 /* The architecture's 16 system vectors; the program uses no interrupts. */
 __attribute__((section(".vectors"), used)) static const vector vectors[16] = {
-    (vector)(uintptr_t)_estack, Reset_Handler, fault, fault, fault, fault, fault, NULL, NULL,
-    NULL, NULL, fault, fault, NULL, fault, fault,
+    (vector)(uintptr_t)_estack, /* initial stack pointer */
+    Reset_Handler,              /* reset */
+    fault,                      /* NMI */
+    fault,                      /* HardFault */
+    fault,                      /* MemManage */
+    fault,                      /* BusFault */
+    fault,                      /* UsageFault */
+    NULL,                       /* reserved */
+    NULL,                       /* reserved */
+    NULL,                       /* reserved */
+    NULL,                       /* reserved */
+    fault,                      /* SVCall */
+    fault,                      /* DebugMonitor */
+    NULL,                       /* reserved */
+    fault,                      /* PendSV */
+    fault,                      /* SysTick */
 };
 
 void Reset_Handler(void) {
