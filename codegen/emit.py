@@ -33,6 +33,12 @@ CSRC_HEADERS = (
     "swarm.h",
     "plant.h",
 )
+#: the onboard agent (onboard) and its swarm batch (host): the paper's design only so far
+AGENT = {
+    "onboard": ("agent.c",),
+    "host": ("agent_batch.c",),
+    "headers": ("agent.h", "agent_batch.h"),
+}
 CASADI_INT = "int"
 #: CasADi gives every function the same signature, used or not (clean under -Wextra)
 CASADI_SIGNATURE = (
@@ -153,7 +159,15 @@ class Generated:
             offset += int(np.prod(shape))
         lines = [HEADER, "#ifndef UAVMPC_CONFIG_H", "#define UAVMPC_CONFIG_H", ""]
         lines += [f"#define {k} {v}" for k, v in defs.items()]
+        pr = d.params  # what the onboard agent needs of the model and the design
+        bounds = ", ".join(_c_number(b) for b in d.state_bounds)
         lines += [
+            f"#define UAVMPC_Z_BAR {_c_number(pr.z_bar)}",
+            f"#define UAVMPC_MASS {_c_number(pr.m)}",
+            f"#define UAVMPC_GRAVITY {_c_number(pr.g)}",
+            f"#define UAVMPC_THRUST_K {_c_number(pr.K)}",
+            f"#define UAVMPC_INPUT_BOUND {_c_number(d.input_bound)}",
+            f"#define UAVMPC_STATE_BOUNDS {{{bounds}}}",
             f"#define UAVMPC_CASADI_INT {CASADI_INT}",
             f'#define UAVMPC_DESIGN_DIGEST "{d.digest()}"',
             "",
@@ -241,8 +255,8 @@ class Generated:
             },
             "params": layout,
             # what a flight computer compiles (any precision), the host's extras, the plant
-            "onboard": sorted(ONBOARD + ("uavmpc_kernels.c", "uavmpc_qp_data.c")),
-            "host": list(HOST),
+            "onboard": sorted(self.c_files("onboard") + ("uavmpc_kernels.c", "uavmpc_qp_data.c")),
+            "host": list(self.c_files("host")),
             "simulator": sorted(SIMULATOR + ("uavmpc_plant.c",)),
             "slack_groups": list(SLACK_GROUPS),
             "bounded_states": list(BOUNDED_STATES),
@@ -256,6 +270,13 @@ class Generated:
                 for g in pb.groups
             ],
         }
+
+    def c_files(self, kind: str) -> tuple[str, ...]:
+        """The hand-written C files of ``kind`` ("onboard", "host", "headers") for this design:
+        the onboard agent so far runs the paper's design (the flight design's estimator is
+        Python)."""
+        files = {"onboard": ONBOARD, "host": HOST, "headers": CSRC_HEADERS}[kind]
+        return files + (AGENT[kind] if self.design.nx == NX else ())
 
     def _forms(self) -> dict[str, object]:
         """Tables of the two standard forms (``MpcSolver.qp_data``): data, not code, so that
@@ -281,7 +302,8 @@ class Generated:
                 "manifest.json": _json(self.manifest()),
                 "uavmpc_forms.json": _json(self.forms_tables),
             }
-            for name in ONBOARD + HOST + SIMULATOR + CSRC_HEADERS:
+            copied = self.c_files("onboard") + self.c_files("host") + self.c_files("headers")
+            for name in copied + SIMULATOR:
                 files[name] = copied_header(name) + (CSRC / name).read_text()
             paths = []
             for name, text in files.items():

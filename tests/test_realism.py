@@ -386,7 +386,7 @@ def test_shared_tessellation_survives_two_agents_beyond_one_corner() -> None:
     sc = Scenario(
         "corner", W, tuple(AgentSpec(p) for p in ((0.0, 0.0), (5.0, 5.0), (-5.0, 3.0))), 5.0
     )
-    run = _Run(sc, load_library(), False)
+    run = _Run(sc, load_library(), False, onboard=False)
     run.apply_events(0)
     run.x[0, :2], run.x[1, :2] = (11.0, 10.5), (10.5, 11.0)  # both beyond the corner (10, 10)
     run.update_modes(0)

@@ -654,7 +654,7 @@ def _check_inside(positions: ArrayLike, workspace: Workspace) -> FloatArray:
     return x
 
 
-def _check_agents(positions: ArrayLike, workspace: Workspace) -> tuple[FloatArray, cKDTree]:
+def check_agents(positions: ArrayLike, workspace: Workspace) -> tuple[FloatArray, cKDTree]:
     """Positions (N, 2) inside W and pairwise distinct, and their k-d tree."""
     x = _check_inside(positions, workspace)
     tree = cKDTree(x)
@@ -693,7 +693,7 @@ def voronoi_cells(positions: ArrayLike, workspace: Workspace) -> list[VoronoiCel
             "voronoi_cells: workspace must be a Workspace (from_vertices, from_halfspaces or "
             f"square; WorkspaceSchedule.at(t) for a moving W), got {type(workspace).__name__}"
         )
-    x, tree = _check_agents(positions, workspace)
+    x, tree = check_agents(positions, workspace)
     L = workspace.diameter
     E, tol = len(workspace.theta), EDGE_TOL * L
     P = np.repeat(workspace.vertices[None], len(x), axis=0)
@@ -760,7 +760,7 @@ class Tessellation:
         """Pad ``cells`` (e.g. from :func:`voronoi_cells`) to ``max_faces`` rows each."""
         n = len(cells)
         nfaces = np.array([len(c.theta) for c in cells], dtype=np.intc)
-        _check_faces(nfaces, max_faces)
+        check_faces(nfaces, max_faces)
         H, V = np.zeros((n, max_faces, 2)), np.zeros((n, max_faces, 2))
         theta, owner = np.full((n, max_faces), np.inf), np.zeros((n, max_faces), dtype=np.intc)
         for i, c in enumerate(cells):
@@ -769,7 +769,8 @@ class Tessellation:
         return cls(H, theta, V, owner, nfaces)
 
 
-def _check_faces(nfaces: NDArray, max_faces: int) -> None:
+def check_faces(nfaces: NDArray, max_faces: int) -> None:
+    """Raises ValueError for a cell beyond the generated ``max_faces``, naming the option."""
     big = np.flatnonzero(nfaces > max_faces)
     if big.size:
         i = int(big[0])
@@ -806,20 +807,36 @@ def tessellate(positions: ArrayLike, workspace: Workspace, library=None) -> Tess
     lib = library or load_library()
     m = lib.dims["max_faces"]
     x = np.ascontiguousarray(_check_inside(positions, workspace))
+    candidates = delaunay_neighbours(x, workspace)
+    if candidates is None:
+        return Tessellation.from_cells(voronoi_cells(x, workspace), m)
+    cells = clip_cells(x, workspace, *candidates, lib)
+    check_faces(cells.nfaces, m)
+    return cells
+
+
+def delaunay_neighbours(x: FloatArray, workspace: Workspace) -> tuple[IntArray, IntArray] | None:
+    """Each site's Delaunay neighbours, CSR ``(indptr, nbr)`` as ``intc`` arrays (every face
+    of its Voronoi cell is a bisector with one of them), or None where Qhull cannot give
+    every site its neighbours (N <= 2, collinear sites, sites it leaves out as coplanar).
+
+    Raises
+    ------
+    ValueError
+        Two sites coincide (the message names them).
+    """
     try:
         tri = Delaunay(x) if len(x) > 2 else None
     except QhullError:
         tri = None
     if tri is None or tri.coplanar.size:
-        return Tessellation.from_cells(voronoi_cells(x, workspace), m)
+        return None
     indptr, nbr = (np.ascontiguousarray(a, dtype=np.intc) for a in tri.vertex_neighbor_vertices)
     agent = np.repeat(np.arange(len(x)), np.diff(indptr))
     # the closest two agents are Delaunay neighbours
     if np.min(np.linalg.norm(x[nbr] - x[agent], axis=1)) <= COINCIDENT_TOL * workspace.diameter:
-        _check_agents(x, workspace)  # raises, naming the pair
-    cells = clip_cells(x, workspace, indptr, nbr, lib)
-    _check_faces(cells.nfaces, m)
-    return cells
+        check_agents(x, workspace)  # raises, naming the pair
+    return indptr, nbr
 
 
 def clip_cells(

@@ -89,12 +89,12 @@ from uavmpc.geometry import (
     IntArray,
     Tessellation,
     Workspace,
-    _check_faces,
     _clip,
     _cyclic,
     _long_edges,
     _points,
     _signed_area,
+    check_faces,
     contract_cell,
     tessellate,
 )
@@ -305,6 +305,6 @@ def safety_regions(
             f = nfaces[i] = len(slot)
             H[i, :f], theta[i, :f] = rows_H[slot], rows_t[slot]
             V[i, :f], owner[i, :f] = vertices, faces[slot]
-    _check_faces(nfaces, m)
+    check_faces(nfaces, m)
     safe = Tessellation(H[:, :m], theta[:, :m], V[:, :m], owner[:, :m], nfaces)
     return SafetyRegions(corridors, sides, tuple(working), tuple(clear), safe, blocked)

@@ -49,6 +49,7 @@ import numpy as np
 from uavmpc.controllers import (
     MODE_NAMES,
     SLACK_NAMES,
+    SLACK_TOL,
     AgentController,
     Command,
     Fallback,
@@ -59,9 +60,10 @@ from uavmpc.controllers import (
     slack_activations,
     uses_cell,
 )
-from uavmpc.geometry import Tessellation, Workspace, tessellate
+from uavmpc.geometry import Tessellation, Workspace, check_faces, tessellate
 from uavmpc.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED, summarize
 from uavmpc.model import NU, NX, QuadrotorParams, hover_state
+from uavmpc.onboard import LP_FALLBACK, TOO_MANY_FACES, OnboardAgent, OnboardSwarm
 from uavmpc.plant import Plant
 from uavmpc.realism import (
     Network,
@@ -78,6 +80,7 @@ from uavmpc.solvers import (
     LpStatus,
     MpcSolver,
     QpBatch,
+    QpStatus,
     SolverLibrary,
     chebyshev_centers,
     load_library,
@@ -286,7 +289,13 @@ class Trajectory:
 class _Run:
     """The state of one simulation while it runs (see the module docstring for a step)."""
 
-    def __init__(self, scenario: Scenario, library: SolverLibrary, record: bool) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        library: SolverLibrary,
+        record: bool,
+        onboard: bool | None = None,
+    ) -> None:
         self.scenario = sc = scenario
         self.library = library
         self.params = p = library.design.params
@@ -327,6 +336,11 @@ class _Run:
             {f.name: [] for f in dataclasses.fields(RecordedInstances)} if record else None
         )
         self.init_realism()
+        if onboard is None:
+            onboard = onboard_scope(sc, library) is None
+        elif onboard and (reason := onboard_scope(sc, library)) is not None:
+            raise ValueError(f"the onboard C agent cannot run this scenario: {reason}")
+        self.onboard = OnboardSwarm(library, N, self.settings) if onboard else None
 
     def _step_of(self, when: float) -> int:
         return int(np.ceil(when / self.params.Ts - 1e-9))
@@ -366,8 +380,12 @@ class _Run:
         self.x[i, 6:8] = spec.velocity
         self.inside[i] = bool(self.W.contains(self.x[i, :2], tol=0.0))
         mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
-        solver = MpcSolver(batch=self.qp, slot=i)
-        self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+        if self.onboard is not None:
+            self.onboard.init(i, mode)
+            self.controllers[i] = OnboardAgent(i, mode, self.params)
+        else:
+            solver = MpcSolver(batch=self.qp, slot=i)
+            self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
         self.controllers[i].altitude = self.scenario.altitude_at(float(self.t[k]))
         where = "inside" if self.inside[i] else "outside"
         self.log(k, i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
@@ -391,6 +409,8 @@ class _Run:
             if now != self.inside[i]:
                 self.log(k, i, "enter_w" if now else "exit_w", "")
             self.inside[i] = now
+        if self.onboard is not None:  # each C agent switches its own modes
+            return
         avoiding = bool(self.leaving_agents())
         for i in present:
             c = self.controllers[i]
@@ -676,6 +696,57 @@ class _Run:
         rec["x"][k, present] = self.x[present]
         self.phase["qp"] += time.perf_counter() - t0
 
+    def onboard_control(self, k: int) -> None:
+        """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
+        t0 = time.perf_counter()
+        present = self.present
+        agents = [self.controllers[i] for i in present]
+        _, outs = self.onboard.sample(float(self.t[k]), self.xm[present], agents, self.W)
+        nfaces, too_many = outs["nfaces"], outs["flags"] & TOO_MANY_FACES
+        if np.any(too_many):
+            check_faces(np.where(too_many, nfaces, 0), self.library.dims["max_faces"])
+        for j, (i, a) in enumerate(zip(present, agents, strict=True)):
+            mode = Mode(int(outs["mode"][j]))
+            if mode != a.mode:
+                self.log(k, i, "mode", f"{a.mode.name} -> {mode.name}")
+            a.mode = mode
+        cells = np.flatnonzero(outs["has_cell"])
+        lp_times = outs["lp_time_s"][cells]
+        self.lp_times.extend(lp_times.tolist())
+        self.phase["lp"] += float(lp_times.sum())
+        for j in np.flatnonzero(outs["flags"] & LP_FALLBACK):
+            self.lp_failures += 1
+            detail = f"{LpStatus(outs['lp_status'][j]).name}; using the mean of the cell's vertices"
+            self.log(k, present[j], "lp_failure", detail)
+        if self.recording is not None:
+            self.remember(
+                lp_H=outs["cell_H"][cells],
+                lp_theta=outs["cell_theta"][cells],
+                lp_nfaces=nfaces[cells],
+                qp_params=[self.onboard.qp_params(i) for i in present],
+                qp_agent=present,
+                qp_step=[k] * len(present),
+                qp_mode=outs["mode"],
+                qp_effectiveness=[a.effectiveness for a in agents],
+            )
+        self.qp_times.extend(outs["qp_info"]["time"].tolist())
+        self.slack_counts[present] += outs["slacks"] > SLACK_TOL
+        for j in np.flatnonzero(outs["fallback"] >= 0):
+            i, fallback = present[j], Fallback(int(outs["fallback"][j]))
+            self.qp_failures[i] += 1
+            self.fallbacks[i, fallback] += 1
+            status = QpStatus(int(outs["qp_status"][j])).name
+            self.log(k, i, "qp_failure", f"QP {status}; applied {fallback.name.lower()}")
+        rec = self.rec
+        rec["u_bar"][k, present] = np.array([a.hover_input for a in agents])
+        rec["u"][k, present] = outs["u"]
+        rec["target"][k, present] = outs["target"]
+        rec["mode"][k, present] = outs["mode"]
+        in_cell = np.isin(outs["mode"], (Mode.DEPLOY, Mode.AVOID))
+        rec["cell_center"][k, np.asarray(present)[in_cell]] = outs["center"][in_cell]
+        rec["x"][k, present] = self.x[present]
+        self.phase["qp"] += time.perf_counter() - t0 - float(lp_times.sum())
+
     def remember(self, **arrays) -> None:
         for name, a in arrays.items():
             self.recording[name].append(np.array(a))
@@ -791,7 +862,10 @@ class _Run:
             self.sense(k)
             self.phase["events_modes"] += time.perf_counter() - t0
             try:
-                self.control(k, self.neighbourhoods(k) | self.joining_neighbourhoods(k))
+                if self.onboard is not None:
+                    self.onboard_control(k)
+                else:
+                    self.control(k, self.neighbourhoods(k) | self.joining_neighbourhoods(k))
             except ValueError as err:  # e.g. agents at one point, a cell beyond max_faces
                 raise SimulationError(f"at t = {self.t[k]:g} s: {err}") from err
             streak = streak + 1 if settle is not None and self.settled(k) else 0
@@ -834,6 +908,7 @@ def simulate(
     library: SolverLibrary | None = None,
     record: bool = False,
     settle: float | None = None,
+    onboard: bool | None = None,
 ) -> Trajectory:
     """Run ``scenario`` (Section V).
 
@@ -850,6 +925,10 @@ def simulate(
         Stop early once the swarm has been settled for ``settle`` seconds: every event past,
         every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center
         (for campaigns; a late re-organisation after that is not seen).
+    onboard : bool, optional
+        Whether the agents are the generated C agent (``uavmpc.onboard``) or the Python one
+        (``uavmpc.controllers``); default: the C agent wherever it has the scenario's
+        settings in scope (:func:`onboard_scope`). Both fly the same trajectories.
 
     Returns
     -------
@@ -857,7 +936,19 @@ def simulate(
     """
     if settle is not None and not settle >= 0:
         raise ValueError(f"settle must be a number of seconds >= 0, got {settle!r}")
-    return _Run(scenario, _library(scenario, library), record).run(progress, settle)
+    return _Run(scenario, _library(scenario, library), record, onboard).run(progress, settle)
+
+
+def onboard_scope(scenario: Scenario, library: SolverLibrary) -> str | None:
+    """Why the onboard C agent cannot run ``scenario``, or None if it can."""
+    s = scenario.controller_settings
+    if "agent.c" not in library.manifest.get("onboard", []):
+        return f"the {library.design.name!r} design's generated tree has no onboard agent"
+    if s.avoidance != "barycenter" or s.joining != "direct":
+        return f"avoidance {s.avoidance!r} and joining {s.joining!r} are the Python agent's"
+    if scenario.realism.network:
+        return "each agent's own view of a delayed, lossy network is the Python agent's"
+    return None
 
 
 def _library(scenario: Scenario, library: SolverLibrary | None) -> SolverLibrary:

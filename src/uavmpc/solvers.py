@@ -43,6 +43,7 @@ class QpStatus(IntEnum):
     MAX_ITER = 2
     INVALID = 3
     NUMERICAL = 4
+    TIME_LIMIT = 5
 
 
 class LpStatus(IntEnum):

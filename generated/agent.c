@@ -1,0 +1,319 @@
+/* Copied from codegen/csrc/agent.c by uavmpc-codegen: edit it there. */
+/* uavmpc: one agent's sampling step; see agent.h. The Python agent (uavmpc.controllers,
+ * uavmpc.simulation) does the same arithmetic in the same order, so that both fly the same
+ * trajectories. */
+#include "agent.h"
+
+#include <string.h>
+
+#define NU UAVMPC_NU
+#define NX UAVMPC_NX
+#define MAXF UAVMPC_MAX_FACES
+#define MAXW UAVMPC_MAX_WORKSPACE_EDGES
+#define NSLACK (UAVMPC_NZ - NU * UAVMPC_HORIZON)
+/* geometry tolerances of uavmpc.geometry: EDGE_TOL and ON_LINE_TOL x diam(W) */
+#define EDGE_TOL UAVMPC_TOL(1e-10, 1e-5)
+#define ON_LINE_TOL UAVMPC_TOL(1e-9, 1e-5)
+
+static const uavmpc_real state_bounds[6] = UAVMPC_STATE_BOUNDS;
+
+size_t uavmpc_agent_work_size(void) { return sizeof(uavmpc_agent_work); }
+
+int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config) {
+    const uavmpc_agent_config *c = config;
+    int mode_ok = c->initial_mode == UAVMPC_MODE_DEPLOY || c->initial_mode == UAVMPC_MODE_INCOMING;
+    if (!mode_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
+        !(c->exit_radius > 0) || c->max_iter < 1)
+        return -1;
+    memset(work, 0, sizeof(*work));
+    work->config = *c;
+    work->mode = c->initial_mode;
+    for (int j = 0; j < NU; ++j) work->effectiveness[j] = 1;
+    work->plan_next = -1;
+    uavmpc_qp_init(&work->qp);
+    work->qp.settings.max_iter = c->max_iter;
+    work->qp.settings.time_budget_s = c->time_budget_s;
+    return 0;
+}
+
+/* ---- W --------------------------------------------------------------------------------- */
+
+static int contains(const uavmpc_agent_input *in, const uavmpc_real p[2]) {
+    for (int e = 0; e < in->m_W; ++e)
+        if (in->W_H[2 * e] * p[0] + in->W_H[2 * e + 1] * p[1] > in->W_theta[e]) return 0;
+    return 1;
+}
+
+/* The closest point of W (Workspace.closest_point): p itself inside W, else the nearest
+ * point of the nearest edge. */
+static void closest_point(const uavmpc_agent_input *in, const uavmpc_real p[2], uavmpc_real q[2]) {
+    uavmpc_real best = UAVMPC_HUGE;
+    q[0] = p[0], q[1] = p[1];
+    if (contains(in, p)) return;
+    for (int e = 0; e < in->m_W; ++e) {
+        const uavmpc_real *a = in->W_v + 2 * e, *b = in->W_v + 2 * ((e + 1) % in->m_W);
+        uavmpc_real ex = b[0] - a[0], ey = b[1] - a[1];
+        uavmpc_real s = ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / (ex * ex + ey * ey);
+        s = s < 0 ? 0 : s > 1 ? 1 : s;
+        uavmpc_real px = a[0] + s * ex, py = a[1] + s * ey;
+        uavmpc_real d = sqrt((p[0] - px) * (p[0] - px) + (p[1] - py) * (p[1] - py));
+        if (d < best) best = d, q[0] = px, q[1] = py;
+    }
+}
+
+static uavmpc_real diameter(const uavmpc_agent_input *in) {
+    uavmpc_real d = 0;
+    for (int a = 0; a < in->m_W; ++a) {
+        for (int b = 0; b < in->m_W; ++b) {
+            uavmpc_real dx = in->W_v[2 * a] - in->W_v[2 * b];
+            uavmpc_real dy = in->W_v[2 * a + 1] - in->W_v[2 * b + 1];
+            uavmpc_real r = sqrt(dx * dx + dy * dy);
+            if (r > d) d = r;
+        }
+    }
+    return d;
+}
+
+/* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
+
+void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                            uavmpc_agent_message *msg) {
+    if (in->fault) { /* perfect diagnosis: become OUTGOING (IV-B) */
+        memcpy(work->effectiveness, in->effectiveness, sizeof(work->effectiveness));
+        memcpy(work->exit_target, in->exit_target, sizeof(work->exit_target));
+        work->mode = UAVMPC_MODE_OUTGOING;
+        work->fault_time = in->t;
+        work->plan_next = -1;
+    }
+    const uavmpc_real *x = in->x;
+    work->inside = contains(in, x);
+    if (work->mode == UAVMPC_MODE_INCOMING && work->inside) {
+        work->mode = UAVMPC_MODE_DEPLOY;
+    } else if (work->mode == UAVMPC_MODE_OUTGOING && !work->inside) {
+        uavmpc_real dx = x[0] - work->exit_target[0], dy = x[1] - work->exit_target[1];
+        if (sqrt(dx * dx + dy * dy) <= work->config.exit_radius) work->mode = UAVMPC_MODE_LEFT;
+    }
+    int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    int leaving = work->mode == UAVMPC_MODE_OUTGOING && work->inside;
+    msg->id = work->config.id;
+    msg->flags =
+        (cell_mode || leaving ? UAVMPC_MSG_MEMBER : 0) | (leaving ? UAVMPC_MSG_LEAVING : 0);
+    msg->stamp = in->t;
+    msg->position[0] = x[0], msg->position[1] = x[1];
+    msg->velocity[0] = x[6], msg->velocity[1] = x[7];
+    msg->exit_target[0] = work->exit_target[0], msg->exit_target[1] = work->exit_target[1];
+    msg->fault_time = work->fault_time;
+}
+
+/* ---- phase 2: cell, center, objective -------------------------------------------------- */
+
+static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k) {
+    return in->inbox + (in->pick != NULL ? in->pick[k] : k);
+}
+
+/* The id of the agent at site s of the clipping (an owner of the cell's faces). */
+static int site_id(const uavmpc_agent_work *work, const uavmpc_agent_input *in, int s) {
+    return received(in, work->site_msg[s])->id;
+}
+
+/* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
+static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
+    const uavmpc_agent_message *best = NULL;
+    for (int k = 0; k < in->n; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_LEAVING)) continue;
+        if (best == NULL || m->fault_time < best->fault_time ||
+            (m->fault_time == best->fault_time && m->id < best->id))
+            best = m;
+    }
+    return best;
+}
+
+/* The cell (19) of the agent at self among the members it received, and its center (21);
+ * the sites are the members' positions projected onto W, as the agent's own. */
+static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                            const uavmpc_real self[2], uavmpc_agent_output *out) {
+    int n = 0;
+    uavmpc_real tol = EDGE_TOL * diameter(in);
+    for (int k = 0; k < in->n; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
+        if (n == UAVMPC_AGENT_MAX_RECEIVED) {
+            out->flags |= UAVMPC_AGENT_TOO_MANY_RECEIVED;
+            break;
+        }
+        closest_point(in, m->position, work->sites + 2 * n);
+        if (work->sites[2 * n] == self[0] && work->sites[2 * n + 1] == self[1]) {
+            out->flags |= UAVMPC_AGENT_COINCIDENT; /* no bisector: skipped */
+            continue;
+        }
+        work->site_msg[n++] = k;
+    }
+    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, NULL, in->W_v, in->W_H, in->W_theta,
+                                in->m_W, tol, out->cell_H, out->cell_theta, out->cell_vertices,
+                                out->cell_owner);
+    if (f < 3 || f > MAXF) {
+        out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
+        out->nfaces = f;
+        return;
+    }
+    out->nfaces = f;
+    out->has_cell = 1;
+    double t0 = uavmpc_clock_s();
+    out->lp_status =
+        uavmpc_chebyshev_center(out->cell_H, out->cell_theta, f, out->center, &out->radius, NULL);
+    out->lp_time_s = uavmpc_clock_s() - t0;
+    if (out->lp_status != UAVMPC_LP_OPTIMAL) { /* the mean of the cell's vertices */
+        out->flags |= UAVMPC_AGENT_LP_FALLBACK;
+        out->center[0] = out->center[1] = 0;
+        for (int j = 0; j < f; ++j) {
+            out->center[0] += out->cell_vertices[2 * j];
+            out->center[1] += out->cell_vertices[2 * j + 1];
+        }
+        out->center[0] /= f, out->center[1] /= f;
+    }
+}
+
+/* Section IV-B: the weighted barycenter of the neighbour points of Definition 1 (the
+ * contiguous agents but the leaving one, by increasing id, then the cell's vertices on the
+ * border of W); a point on the same side of the line H as the agent and farther from it
+ * weighs kappa w, the others w (geometry.barycenter_target). */
+static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                              const uavmpc_agent_output *out, const uavmpc_real self[2],
+                              const uavmpc_agent_message *lv, const uavmpc_real lv_pos[2],
+                              uavmpc_real target[2]) {
+    uavmpc_real dx = lv->exit_target[0] - lv_pos[0], dy = lv->exit_target[1] - lv_pos[1];
+    uavmpc_real len = sqrt(dx * dx + dy * dy), nx = -dy / len, ny = dx / len;
+    uavmpc_real tol = ON_LINE_TOL, w = work->config.w, kw = work->config.kappa * w;
+    int f = out->nfaces, order[MAXF], n = 0; /* order: sites, by the agents' ids */
+    for (int j = 0; j < f; ++j) {
+        int site = out->cell_owner[j], k = n;
+        if (site < 0 || site_id(work, in, site) == lv->id) continue;
+        while (k > 0 && site_id(work, in, order[k - 1]) > site_id(work, in, site))
+            order[k] = order[k - 1], --k;
+        order[k] = site, ++n;
+    }
+    uavmpc_real s_i = (self[0] - lv_pos[0]) * nx + (self[1] - lv_pos[1]) * ny;
+    if (fabs(s_i) <= tol) s_i = 0;
+    uavmpc_real sw = 0, sx = 0, sy = 0;
+    for (int k = 0; k < n + f; ++k) {
+        const uavmpc_real *p;
+        if (k < n) {
+            p = work->sites + 2 * order[k];
+        } else { /* vertex j is on W's border if edge j or edge j - 1 is */
+            int j = k - n;
+            if (out->cell_owner[j] >= 0 && out->cell_owner[(j + f - 1) % f] >= 0) continue;
+            p = out->cell_vertices + 2 * j;
+        }
+        uavmpc_real s = (p[0] - lv_pos[0]) * nx + (p[1] - lv_pos[1]) * ny;
+        if (fabs(s) <= tol) s = 0;
+        int farther = s_i != 0 && ((s > 0) == (s_i > 0)) && s != 0 && fabs(s) > fabs(s_i);
+        uavmpc_real wk = farther ? kw : w;
+        sw += wk, sx += wk * p[0], sy += wk * p[1];
+    }
+    target[0] = sx / sw, target[1] = sy / sw;
+}
+
+/* ---- phase 2: the QP (23) and its fallback ----------------------------------------------- */
+
+static void fill_polygon(uavmpc_real *H, uavmpc_real *theta, int rows, const uavmpc_real *src_H,
+                         const uavmpc_real *src_theta, int k) {
+    for (int j = 0; j < rows; ++j) {
+        int on = j < k;
+        H[2 * j] = on ? src_H[2 * j] : 0;
+        H[2 * j + 1] = on ? src_H[2 * j + 1] : 0;
+        theta[j] = on ? src_theta[j] : UAVMPC_HUGE; /* disabled rows */
+    }
+}
+
+/* The parameters of (23) (MpcSolver.fill): model coordinates, effective inputs. */
+static void fill_qp(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                    const uavmpc_agent_output *out, int terminal, int in_workspace) {
+    uavmpc_real *p = work->p;
+    const uavmpc_real *eta = work->effectiveness;
+    for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = in->x[j], p[UAVMPC_P_X_OBJ + j] = 0;
+    p[UAVMPC_P_X0 + 2] -= UAVMPC_Z_BAR;
+    p[UAVMPC_P_X_OBJ] = out->target[0], p[UAVMPC_P_X_OBJ + 1] = out->target[1];
+    if (in->altitude == in->altitude) p[UAVMPC_P_X_OBJ + 2] = in->altitude - UAVMPC_Z_BAR;
+    for (int j = 0; j < NU; ++j) {
+        uavmpc_real bound = UAVMPC_INPUT_BOUND / eta[j];
+        p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
+        p[UAVMPC_P_U_OBJ + j] = 0;
+        p[UAVMPC_P_U_MIN + j] = eta[j] * -bound;
+        p[UAVMPC_P_U_MAX + j] = eta[j] * bound;
+    }
+    for (int j = 0; j < 6; ++j)
+        p[UAVMPC_P_X_MIN + j] = -state_bounds[j], p[UAVMPC_P_X_MAX + j] = state_bounds[j];
+    fill_polygon(p + UAVMPC_P_WORKSPACE_H, p + UAVMPC_P_WORKSPACE_THETA, MAXW, in->W_H, in->W_theta,
+                 in_workspace ? in->m_W : 0);
+    fill_polygon(p + UAVMPC_P_CELL_H, p + UAVMPC_P_CELL_THETA, MAXF, out->cell_H, out->cell_theta,
+                 terminal ? MAXF : 0);
+    p[UAVMPC_P_CELL_CENTER] = terminal ? out->center[0] : 0;
+    p[UAVMPC_P_CELL_CENTER + 1] = terminal ? out->center[1] : 0;
+    p[UAVMPC_P_LAM] = work->config.lam;
+    for (int j = 0; j < NSLACK; ++j) p[UAVMPC_P_SLACK_MAX + j] = UAVMPC_HUGE;
+}
+
+static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out) {
+    const uavmpc_real *eta = work->effectiveness;
+    out->fallback = UAVMPC_FALLBACK_NONE;
+    if (status == UAVMPC_QP_OPTIMAL) {
+        for (int l = 0; l < UAVMPC_HORIZON; ++l)
+            for (int j = 0; j < NU; ++j) work->plan[l][j] = work->z[NU * l + j] / eta[j];
+        work->plan_next = 1;
+        memcpy(out->u_tilde, work->plan[0], sizeof(out->u_tilde));
+        for (int g = 0; g < NSLACK; ++g) out->slacks[g] = work->z[NU * UAVMPC_HORIZON + g];
+    } else {
+        if (work->plan_next >= 1 && work->plan_next < UAVMPC_HORIZON) {
+            out->fallback = UAVMPC_FALLBACK_SHIFTED_PLAN;
+            memcpy(out->u_tilde, work->plan[work->plan_next++], sizeof(out->u_tilde));
+        } else {
+            out->fallback = UAVMPC_FALLBACK_HOVER;
+            memset(out->u_tilde, 0, sizeof(out->u_tilde));
+        }
+        for (int g = 0; g < NSLACK; ++g) out->slacks[g] = (uavmpc_real)NAN;
+    }
+    memcpy(work->u_prev, out->u_tilde, sizeof(work->u_prev));
+    for (int j = 0; j < NU; ++j) { /* hover m g / (4 K eta), Section V-B */
+        uavmpc_real hover =
+            UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K * eta[j]);
+        out->u[j] = hover + out->u_tilde[j];
+    }
+}
+
+int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                      uavmpc_agent_output *out) {
+    const uavmpc_agent_message *lv = leaving_agent(in);
+    uavmpc_real self[2];
+    memset(out, 0, sizeof(*out));
+    if (work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID)
+        work->mode = lv != NULL ? UAVMPC_MODE_AVOID : UAVMPC_MODE_DEPLOY;
+    out->mode = work->mode;
+    int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    closest_point(in, in->x, self);
+    if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside))
+        cell_and_center(work, in, self, out);
+    int terminal = cell_mode && out->has_cell;
+    if (work->mode == UAVMPC_MODE_DEPLOY && out->has_cell) {
+        out->target[0] = out->center[0], out->target[1] = out->center[1];
+    } else if (work->mode == UAVMPC_MODE_AVOID && out->has_cell) {
+        uavmpc_real lv_pos[2];
+        closest_point(in, lv->position, lv_pos);
+        barycenter_target(work, in, out, self, lv, lv_pos, out->target);
+    } else if (cell_mode) { /* no cell this step: hold the position */
+        out->target[0] = self[0], out->target[1] = self[1];
+    } else if (work->mode == UAVMPC_MODE_INCOMING) {
+        closest_point(in, in->x, out->target);
+    } else {
+        out->target[0] = work->exit_target[0], out->target[1] = work->exit_target[1];
+    }
+    fill_qp(work, in, out, terminal, cell_mode);
+    int status = uavmpc_qp_solve(&work->qp, work->p, work->z, NULL, &out->qp_info);
+    out->qp_status = status;
+    apply(work, status, out);
+    for (int j = 0; j < out->nfaces && j < MAXF && out->has_cell; ++j)
+        if (out->cell_owner[j] >= 0) out->cell_owner[j] = site_id(work, in, out->cell_owner[j]);
+    return status;
+}
+
+const uavmpc_real *uavmpc_agent_qp_params(const uavmpc_agent_work *work) { return work->p; }

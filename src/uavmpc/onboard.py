@@ -1,0 +1,308 @@
+"""The onboard agent in generated C (``generated/agent.h``), driven by the simulator.
+
+What one UAV runs at a sample (Section IV: its modes, its cell from the broadcasts it
+received, the Chebyshev LP, its objective, the QP and the fallback) is C code that a flight
+computer compiles as it is. Here it runs for the whole simulated swarm in two foreign calls
+per sample, one per phase of a decentralised swarm: every agent broadcasts (after its own
+mode switches), then every agent steps on what it received. The simulator keeps what only a
+simulation has: the events, the network (who hears whom), the plant and the recording.
+
+The structures below mirror ``agent.h`` as numpy record types (checked against the C
+``sizeof`` at load), so that a whole swarm's inputs are written with array operations.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from uavmpc.controllers import Mode
+from uavmpc.geometry import Workspace, check_agents, delaunay_neighbours
+from uavmpc.model import NU, QuadrotorParams
+from uavmpc.realism import coincident
+
+#: ``UAVMPC_MSG_*``
+MSG_MEMBER, MSG_LEAVING = 1, 2
+#: ``UAVMPC_AGENT_*`` step flags
+LP_FALLBACK, TOO_MANY_FACES, TOO_MANY_RECEIVED, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8, 16
+
+
+def _record(fields: list[tuple]) -> np.dtype:
+    return np.dtype(fields, align=True)
+
+
+def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
+    """The record types of ``agent.h`` for the generated sizes (double precision)."""
+    f8, i4, ptr = np.float64, np.intc, np.uintp
+    qp_info = _record([("status", i4), ("iterations", i4), ("n_active", i4), ("time", f8)])
+    return {
+        "message": _record(
+            [
+                ("id", i4),
+                ("flags", i4),
+                ("stamp", f8),
+                ("position", f8, 2),
+                ("velocity", f8, 2),
+                ("exit_target", f8, 2),
+                ("fault_time", f8),
+            ]
+        ),
+        "config": _record(
+            [
+                ("id", i4),
+                ("initial_mode", i4),
+                ("lam", f8),
+                ("w", f8),
+                ("kappa", f8),
+                ("exit_radius", f8),
+                ("max_iter", i4),
+                ("time_budget_s", f8),
+            ]
+        ),
+        "input": _record(
+            [
+                ("t", f8),
+                ("x", ptr),
+                ("W_v", ptr),
+                ("W_H", ptr),
+                ("W_theta", ptr),
+                ("m_W", i4),
+                ("altitude", f8),
+                ("fault", i4),
+                ("effectiveness", f8, NU),
+                ("exit_target", f8, 2),
+                ("inbox", ptr),
+                ("pick", ptr),
+                ("n", i4),
+            ]
+        ),
+        "output": _record(
+            [
+                ("mode", i4),
+                ("flags", i4),
+                ("u", f8, NU),
+                ("u_tilde", f8, NU),
+                ("target", f8, 2),
+                ("has_cell", i4),
+                ("nfaces", i4),
+                ("cell_H", f8, (max_faces, 2)),
+                ("cell_theta", f8, max_faces),
+                ("cell_vertices", f8, (max_faces, 2)),
+                ("cell_owner", i4, max_faces),
+                ("center", f8, 2),
+                ("radius", f8),
+                ("lp_status", i4),
+                ("lp_time_s", f8),
+                ("qp_status", i4),
+                ("fallback", i4),
+                ("slacks", f8, n_slacks),
+                ("qp_info", qp_info),
+            ]
+        ),
+    }
+
+
+def _addr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class OnboardSwarm:
+    """The C agents of up to ``capacity`` UAVs, one workspace each (no heap in the C).
+
+    Parameters
+    ----------
+    library : SolverLibrary
+        A generated tree with the onboard agent (the paper's design).
+    capacity : int
+    settings : ControllerSettings
+    max_iter : int
+        The QP's iteration cap (active-set changes per solve).
+    time_budget_s : float
+        The QP's time budget per solve [s]; 0: none. Past either the agent falls back to the
+        rest of its last plan, then to hover.
+    """
+
+    def __init__(
+        self, library, capacity: int, settings, *, max_iter: int = 1000, time_budget_s: float = 0.0
+    ) -> None:
+        if "agent.c" not in library.manifest.get("onboard", []):
+            raise ValueError(
+                f"the generated tree {library.src} has no onboard agent (the flight design's "
+                "agent is the Python one so far)"
+            )
+        dims = library.dims
+        self.lib = lib = library.lib
+        self.types = t = layouts(dims["max_faces"], dims["nz"] - NU * dims["horizon"])
+        sizes = (ctypes.c_size_t * 5)()
+        lib.uavmpc_agent_struct_sizes(sizes)
+        mine = [t[k].itemsize for k in ("message", "config", "input", "output")]
+        if list(sizes)[:4] != mine:
+            raise RuntimeError(
+                f"agent.h layouts {list(sizes)[:4]} differ from the binding's {mine}"
+            )
+        self.work_size = int(sizes[4])
+        self.capacity = capacity
+        self.settings = settings
+        self.limits = (max_iter, time_budget_s)
+        self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
+        self._base = _addr(self._works) + (-_addr(self._works)) % 64
+        lib.uavmpc_agent_init.restype = ctypes.c_int
+        lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
+        lib.uavmpc_agent_broadcast_batch.argtypes = batch
+        lib.uavmpc_agent_step_batch.argtypes = batch
+        lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
+        lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(ctypes.c_double)
+        self._np = dims["nparams"]
+
+    def work(self, slot: int) -> int:
+        """Address of agent ``slot``'s workspace."""
+        return self._base + slot * self.work_size
+
+    def init(self, slot: int, mode: int) -> None:
+        """Initialise agent ``slot`` (its id) in ``mode`` (DEPLOY or INCOMING)."""
+        s = self.settings
+        config = np.zeros(1, self.types["config"])
+        config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
+        if self.lib.uavmpc_agent_init(ctypes.c_void_p(self.work(slot)), _addr(config)) != 0:
+            raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
+
+    def inputs(self, n: int) -> np.ndarray:
+        return np.zeros(n, self.types["input"])
+
+    def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Phase 1 for the agents ``slots``: their messages."""
+        msgs = np.zeros(len(slots), self.types["message"])
+        self.lib.uavmpc_agent_broadcast_batch(
+            len(slots), ctypes.c_void_p(self._base), _addr(slots), _addr(inputs), _addr(msgs)
+        )
+        return msgs
+
+    def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Phase 2 for the agents ``slots``: their outputs."""
+        outs = np.zeros(len(slots), self.types["output"])
+        self.lib.uavmpc_agent_step_batch(
+            len(slots), ctypes.c_void_p(self._base), _addr(slots), _addr(inputs), _addr(outs)
+        )
+        return outs
+
+    def qp_params(self, slot: int) -> np.ndarray:
+        """A copy of the parameters of agent ``slot``'s last QP."""
+        p = self.lib.uavmpc_agent_qp_params(ctypes.c_void_p(self.work(slot)))
+        return np.ctypeslib.as_array(p, (self._np,)).copy()
+
+    def sample(
+        self, t: float, x: np.ndarray, agents: list[OnboardAgent], workspace: Workspace
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
+        they broadcast and their outputs, with the broadcasts delivered by
+        :func:`ideal_delivery`."""
+        x = np.ascontiguousarray(x, dtype=float)
+        slots = np.array([a.slot for a in agents], dtype=np.intc)
+        Wv, WH, Wt = self._workspace_arrays(workspace)
+        inp = np.zeros(len(agents), self.types["input"])
+        inp["t"], inp["x"] = t, _addr(x) + np.arange(len(x), dtype=np.uintp) * x.strides[0]
+        inp["W_v"], inp["W_H"], inp["W_theta"] = _addr(Wv), _addr(WH), _addr(Wt)
+        inp["m_W"] = len(Wt)
+        inp["altitude"] = [np.nan if a.altitude is None else a.altitude for a in agents]
+        for j, a in enumerate(agents):
+            if a.fault_pending:
+                inp[j]["fault"], a.fault_pending = 1, False
+                inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
+        msgs = self.broadcast(slots, inp)
+        pick, start, count = ideal_delivery(msgs, workspace)
+        inp["inbox"], inp["n"] = _addr(msgs), count
+        inp["pick"] = _addr(pick) + start.astype(np.uintp) * np.uintp(pick.itemsize)
+        return msgs, self.step(slots, inp)
+
+    def _workspace_arrays(self, W: Workspace) -> tuple[np.ndarray, ...]:
+        if getattr(self, "_W", None) is not W:  # the same object while W does not change
+            self._W = W
+            self._W_arrays = tuple(
+                np.ascontiguousarray(a, dtype=float) for a in (W.vertices, W.H, W.theta)
+            )
+        return self._W_arrays
+
+
+class OnboardAgent:
+    """The simulator's handle on one C agent: what the harness must know of it (its mode
+    after the last sample, its rotors, its exit target) and the fault command it passes on.
+
+    Parameters
+    ----------
+    slot : int
+        The agent's id and its workspace in :class:`OnboardSwarm`.
+    mode : Mode
+        DEPLOY or INCOMING.
+    params : QuadrotorParams
+    """
+
+    def __init__(self, slot: int, mode: Mode, params: QuadrotorParams) -> None:
+        self.slot, self.mode, self.params = slot, mode, params
+        self.effectiveness = np.ones(NU)
+        self.exit_target: np.ndarray | None = None
+        self.fault_pending = False
+        self.workspace: Workspace | None = None
+        #: Flight altitude to hold [m]; None: ``z_bar``.
+        self.altitude: float | None = None
+
+    @property
+    def hover_input(self) -> np.ndarray:
+        """``u_bar`` in effect: ``m g / (4 K eta)`` (Section V-B)."""
+        return self.params.hover_input(self.effectiveness)
+
+    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
+        """A rotor fault, diagnosed: passed to the C agent at the next sample."""
+        eta = np.asarray(effectiveness, dtype=float)
+        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
+            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        self.effectiveness = eta
+        self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
+        self.mode, self.fault_pending = Mode.OUTGOING, True
+
+
+def _candidates(raw: np.ndarray, W: Workspace) -> tuple[np.ndarray, np.ndarray] | None:
+    """The members' Delaunay neighbours among their positions projected onto W, or None:
+    every member hears every other (Qhull could not help, or two members beyond one corner
+    of W project onto one point: each agent then clips without the sites at its own)."""
+    x = np.ascontiguousarray(W.closest_point(raw))
+    try:
+        candidates = delaunay_neighbours(x, W)
+        if candidates is None:
+            check_agents(x, W)  # distinct sites, or the run stops (as tessellate)
+    except ValueError:
+        if coincident(raw, W):
+            raise
+        return None
+    return candidates
+
+
+def ideal_delivery(msgs: np.ndarray, W: Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Who hears whom on a perfect network: each member of the tessellation receives its
+    Delaunay neighbours among the members (all of them where Qhull cannot say), in Qhull's
+    order, and every agent the broadcast of each faulty agent inside W (the alarm).
+
+    Returns ``(pick, start, count)``: agent j received ``msgs[pick[start[j]:][:count[j]]]``.
+    """
+    n = len(msgs)
+    members = np.flatnonzero(msgs["flags"] & MSG_MEMBER)
+    leaving = np.flatnonzero(msgs["flags"] & MSG_LEAVING).astype(np.intc)
+    lists = [leaving] * n
+    if members.size:
+        candidates = _candidates(msgs["position"][members], W)
+        for a, j in enumerate(members):
+            if candidates is None:
+                heard = members[members != j]
+            else:
+                indptr, nbr = candidates
+                heard = members[nbr[indptr[a] : indptr[a + 1]]]
+            extra = leaving[~np.isin(leaving, heard) & (leaving != j)]
+            lists[j] = np.concatenate([heard, extra]).astype(np.intc)
+    count = np.array([len(v) for v in lists], dtype=np.intc)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
+    pick = np.concatenate([*lists, np.zeros(1, np.intc)]).astype(np.intc)
+    return pick, start, count
+
+
+__all__ = ["OnboardAgent", "OnboardSwarm", "ideal_delivery", "layouts"]

@@ -1,0 +1,133 @@
+"""The onboard C agent (generated/agent.h) flies what the Python agent flies, and its
+worst-case guard falls back safely."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavmpc.controllers import ControllerSettings, Mode
+from uavmpc.geometry import Workspace
+from uavmpc.model import hover_state
+from uavmpc.onboard import COINCIDENT, OnboardAgent, OnboardSwarm, ideal_delivery
+from uavmpc.scenarios import builtin
+from uavmpc.simulation import onboard_scope, simulate
+from uavmpc.solvers import QpStatus, load_library
+
+SQUARE = Workspace.from_vertices([[0, 0], [10, 0], [10, 10], [0, 10]])
+
+
+def both(name: str):
+    sc = builtin(name)
+    return simulate(sc, onboard=False), simulate(sc, onboard=True)
+
+
+@pytest.mark.parametrize("name", ["deploy", "incoming", "hexagon", "shrinking"])
+def test_builtin_trajectories_are_the_python_agents_bit_for_bit(name: str) -> None:
+    py, c = both(name)
+    for field in ("x", "u", "u_bar", "target", "cell_center", "mode"):
+        np.testing.assert_array_equal(getattr(c, field), getattr(py, field), err_msg=field)
+    assert c.events == py.events
+    assert np.array_equal(c.qp_failures, py.qp_failures) and c.lp_failures == py.lp_failures
+
+
+def test_outgoing_matches_to_rounding_of_the_barycenter() -> None:
+    """numpy sums the barycenter's weighted points with BLAS, the C agent in order: the
+    targets differ in the last bits, the trajectories by ~1e-14 m."""
+    py, c = both("outgoing")
+    assert np.nanmax(np.abs(c.x - py.x)) <= 1e-10
+    assert np.array_equal(c.mode, py.mode) and c.events == py.events
+
+
+def test_scope_names_what_only_the_python_agent_runs() -> None:
+    lib = load_library()
+    assert onboard_scope(builtin("deploy"), lib) is None
+    assert "regions" in onboard_scope(builtin("multi-outgoing"), lib)
+    assert "network" in onboard_scope(builtin("noisy"), lib)
+    assert "no onboard agent" in onboard_scope(builtin("qball"), load_library(design="flight"))
+    with pytest.raises(ValueError, match="onboard C agent cannot run this scenario.*regions"):
+        simulate(builtin("multi-outgoing").with_overrides(duration=30.0), onboard=True)
+
+
+def one_agent(**limits) -> tuple[OnboardSwarm, OnboardAgent]:
+    swarm = OnboardSwarm(load_library(), 2, ControllerSettings(), **limits)
+    swarm.init(0, Mode.DEPLOY)
+    return swarm, OnboardAgent(0, Mode.DEPLOY, load_library().design.params)
+
+
+def sample(swarm: OnboardSwarm, agent: OnboardAgent, position) -> np.ndarray:
+    x = hover_state(np.asarray(position, dtype=float), agent.params)[None]
+    return swarm.sample(0.0, x, [agent], SQUARE)[1][0]
+
+
+def test_alone_in_w_the_agent_flies_to_the_center_of_w() -> None:
+    out = sample(*one_agent(), [2.0, 3.0])
+    assert out["qp_status"] == QpStatus.OPTIMAL and out["fallback"] == -1
+    assert out["nfaces"] == 4 and out["has_cell"]
+    np.testing.assert_allclose(out["center"], [5.0, 5.0], atol=1e-12)
+    np.testing.assert_allclose(out["radius"], 5.0, atol=1e-12)
+    np.testing.assert_array_equal(out["target"], out["center"])
+    assert np.all(np.abs(out["u_tilde"]) <= load_library().design.input_bound + 1e-12)
+    np.testing.assert_allclose(
+        out["u"] - out["u_tilde"], load_library().design.params.hover_input()
+    )
+
+
+@pytest.mark.parametrize(
+    ("limits", "status"),
+    [({"time_budget_s": 1e-9}, QpStatus.TIME_LIMIT), ({"max_iter": 1}, QpStatus.MAX_ITER)],
+)
+def test_worst_case_guard_falls_back_to_the_shifted_plan_then_hover(limits, status) -> None:
+    """A cold start far from the target needs several active-set changes: past the cap or
+    the budget the agent applies the rest of its last plan, then hovers."""
+    swarm, agent = one_agent(**limits)
+    first = sample(swarm, agent, [0.5, 0.5])
+    assert first["qp_status"] == status and first["fallback"] == 1  # no plan yet: hover
+    np.testing.assert_array_equal(first["u_tilde"], np.zeros(4))
+    assert np.all(np.isnan(first["slacks"]))
+
+
+def test_delivery_gives_members_their_delaunay_neighbours_and_everyone_the_alarm() -> None:
+    lib = load_library()
+    swarm = OnboardSwarm(lib, 4, ControllerSettings())
+    for i in range(4):
+        swarm.init(i, Mode.DEPLOY)
+    agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(4)]
+    agents[3].fail(np.array([0.5, 1, 1, 1]), np.array([20.0, 5.0]))
+    x = np.array(
+        [
+            hover_state(np.array(p, float), lib.design.params)
+            for p in ([2, 2], [8, 2], [5, 8], [5, 4])
+        ]
+    )
+    msgs, outs = swarm.sample(0.0, x, agents, SQUARE)
+    assert list(outs["mode"]) == [Mode.AVOID] * 3 + [Mode.OUTGOING]
+    pick, start, count = ideal_delivery(msgs, SQUARE)
+    heard = [set(pick[start[j] : start[j] + count[j]]) for j in range(4)]
+    assert all(3 in heard[j] for j in range(3)) and all(j not in heard[j] for j in range(4))
+    # the cells tile W: their areas add up to W's
+    areas = [Workspace.from_vertices(o["cell_vertices"][: o["nfaces"]]).area for o in outs]
+    assert sum(areas) == pytest.approx(100.0, rel=1e-12)
+
+
+def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third() -> None:
+    """As the Python agent (test_realism): formation agents pushed beyond one corner of W
+    project onto it; each clips without the other (flagged), the third agent's two
+    identical bisectors are one face."""
+    lib = load_library()
+    W = Workspace.square(20.0)
+    swarm = OnboardSwarm(lib, 3, ControllerSettings())
+    agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(3)]
+    for i in range(3):
+        swarm.init(i, Mode.DEPLOY)
+    x = np.array(
+        [
+            hover_state(np.array(p, float), lib.design.params)
+            for p in ([11.0, 10.5], [10.5, 11.0], [-5.0, 3.0])
+        ]
+    )
+    _, outs = swarm.sample(0.0, x, agents, W)
+    assert [bool(o["flags"] & COINCIDENT) for o in outs] == [True, True, False]
+    assert all(o["has_cell"] and o["qp_status"] == QpStatus.OPTIMAL for o in outs)
+    owners = outs[2]["cell_owner"][: outs[2]["nfaces"]]
+    assert sorted(owners[owners >= 0].tolist()) == [0]
