@@ -200,9 +200,9 @@ def _link_command(target: Target, objs: list[Path], program: Path) -> list[str]:
     return [*cmd, "-lm"]
 
 
-def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
-    """Compile the onboard sources of ``src`` (default: the paper's generated tree) and the
-    replay for ``target`` into ``out_dir``.
+def build(target: Target, out_dir: Path, src: Path | None = None, program: str = "replay") -> Build:
+    """Compile the onboard sources of ``src`` (default: the paper's generated tree) and a
+    replay program for ``target`` into ``out_dir``.
 
     Parameters
     ----------
@@ -211,6 +211,9 @@ def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
         Created if missing; receives the objects and the program.
     src : Path, optional
         A generated tree with a manifest listing ``"onboard"``.
+    program : str
+        ``"replay"`` (QPs and LPs, ``mcu/replay.c``) or ``"agent_replay"`` (the agent's
+        samples, ``mcu/agent_replay.c``).
 
     Returns
     -------
@@ -227,12 +230,12 @@ def build(target: Target, out_dir: Path, src: Path | None = None) -> Build:
     onboard = onboard_sources(src)
     support = [mcu_dir() / n for n in (MCU_SUPPORT if target.is_mcu else ("io_stdio.c",))]
     extra = [] if target.is_mcu else [host_clock(src)]
-    sources = [*onboard, mcu_dir() / "replay.c", *support, *extra]
+    sources = [*onboard, mcu_dir() / f"{program}.c", *support, *extra]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         objs = list(pool.map(lambda s: _compile(target, src, s, out_dir), sources))
-    program = out_dir / ("replay.elf" if target.is_mcu else "replay")
-    _run(_link_command(target, objs, program), f"linking the replay for {target.name}")
-    return Build(target, program, tuple(objs[: len(onboard)]))
+    out = out_dir / (f"{program}.elf" if target.is_mcu else program)
+    _run(_link_command(target, objs, out), f"linking {program} for {target.name}")
+    return Build(target, out, tuple(objs[: len(onboard)]))
 
 
 def build_calibration(target: Target, out_dir: Path, src: Path | None = None) -> Path:
@@ -450,13 +453,22 @@ def run(
     with tempfile.TemporaryDirectory(prefix="uavmpc-replay-") as tmp:
         work = Path(tmp)
         write_input(work / "replay.in", inst, single, src, guard)
-        cmd = qemu_command(prog.target, prog.program) if prog.target.is_mcu else [
-            str(prog.program), "replay.in", "replay.out"]  # fmt: skip
-        try:
-            done = _run(cmd, f"the replay on {prog.target.name}", cwd=work, timeout=timeout)
-        except subprocess.TimeoutExpired as exc:
-            raise McuError(f"the replay on {prog.target.name} took over {timeout} s") from exc
-        return read_output(work / "replay.out", single, src, done.stdout + done.stderr)
+        console = execute(prog, work, "replay", timeout)
+        return read_output(work / "replay.out", single, src, console)
+
+
+def execute(prog: Build, work: Path, name: str, timeout: float) -> str:
+    """Run ``prog`` in ``work`` on ``work/NAME.in`` (it writes ``work/NAME.out``), under QEMU
+    for an MCU; returns what it printed."""
+    if prog.target.is_mcu:
+        cmd = qemu_command(prog.target, prog.program)
+    else:
+        cmd = [str(prog.program), f"{name}.in", f"{name}.out"]
+    try:
+        done = _run(cmd, f"{prog.program.name} on {prog.target.name}", cwd=work, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        raise McuError(f"{prog.program.name} on {prog.target.name} took over {timeout} s") from exc
+    return done.stdout + done.stderr
 
 
 # ---- what it measures ------------------------------------------------------------------

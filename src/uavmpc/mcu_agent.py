@@ -1,0 +1,231 @@
+"""The onboard agent's samples recorded from a simulation and replayed by
+``mcu/agent_replay.c`` on a flight MCU under QEMU or on the host (``uavmpc.mcu``).
+
+A sample of one agent is what its flight computer gets (its measured state, W, a fault
+command, the messages it received) and what it answers (mode, rotor commands, cell centre,
+statuses). :func:`record_agent_samples` takes them from the simulator's calls into the C
+agent (``uavmpc.onboard.OnboardSwarm``), so the replay can be checked against the
+simulator's own answers as well as across builds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uavmpc._build import generated_dir
+from uavmpc.mcu import Build, McuError, _dims, _real, execute
+from uavmpc.model import NX
+from uavmpc.onboard import OnboardSwarm
+from uavmpc.simulation import simulate
+
+MAGIC, VERSION = 0x47414D55, 1
+#: what the simulator's answers and the replay's outputs both hold
+OUTPUT_FIELDS = ("mode", "flags", "qp_status", "fallback", "has_cell", "lp_status")
+
+
+@dataclass(frozen=True)
+class AgentSamples:
+    """Samples of the onboard agent, grouped by agent, each agent's in time order.
+
+    Attributes
+    ----------
+    config : dict
+        ``lam``, ``w``, ``kappa``, ``exit_radius``, ``max_iter``, ``time_budget_s``.
+    inputs : structured array
+        Per sample: ``agent``, ``mode0`` (its initial mode), ``fault``, ``m_W``, ``t``,
+        ``x``, ``W_v``, ``W_H``, ``W_theta``, ``altitude``, ``effectiveness``,
+        ``exit_target`` (W padded to the generated edges).
+    messages : list of structured arrays
+        Per sample, the messages it received (``uavmpc.onboard.layouts``' ``message``).
+    answers : structured array
+        Per sample, the simulator's ``uavmpc_agent_output``.
+    """
+
+    config: dict
+    inputs: np.ndarray
+    messages: list[np.ndarray]
+    answers: np.ndarray
+
+
+def _view(address: int, dtype: np.dtype, count: int) -> np.ndarray:
+    """A copy of ``count`` items of ``dtype`` at ``address`` (memory the simulator owns)."""
+    if count == 0:
+        return np.zeros(0, dtype)
+    raw = (ctypes.c_char * (count * dtype.itemsize)).from_address(int(address))
+    return np.frombuffer(raw, dtype).copy()
+
+
+def _input_type(nx: int, edges: int) -> np.dtype:
+    return np.dtype(
+        [("agent", "i4"), ("mode0", "i4"), ("fault", "i4"), ("m_W", "i4"), ("t", "f8"),
+         ("x", "f8", nx), ("W_v", "f8", 2 * edges), ("W_H", "f8", 2 * edges),
+         ("W_theta", "f8", edges), ("altitude", "f8"), ("effectiveness", "f8", 4),
+         ("exit_target", "f8", 2)]
+    )  # fmt: skip
+
+
+class _Recorder:
+    """Decodes the inputs of every ``OnboardSwarm.step`` call while the simulator runs (the
+    measured states are the paper's plant's NX = 12)."""
+
+    def __init__(self, nx: int, edges: int) -> None:
+        self.type, self.edges, self.nx = _input_type(nx, edges), edges, nx
+        self.modes: dict[int, int] = {}
+        self.rows: list[np.ndarray] = []
+        self.messages: list[np.ndarray] = []
+        self.answers: list[np.ndarray] = []
+        self.swarm: OnboardSwarm | None = None
+
+    def sample(self, swarm: OnboardSwarm, slots: np.ndarray, inp: np.ndarray, outs) -> None:
+        self.swarm = swarm
+        msg_t = swarm.types["message"]
+        sent = _view(inp["inbox"][0], msg_t, len(slots))
+        for j, slot in enumerate(slots):
+            self.rows.append(self._row(int(slot), inp[j]))
+            pick = _view(inp["pick"][j], np.dtype(np.intc), int(inp["n"][j]))
+            self.messages.append(sent[pick])
+        self.answers.append(outs.copy())
+
+    def _row(self, slot: int, inp: np.void) -> np.ndarray:
+        m = int(inp["m_W"])
+        row = np.zeros(1, self.type)
+        row["agent"], row["mode0"], row["m_W"] = slot, self.modes[slot], m
+        row["fault"], row["t"], row["altitude"] = inp["fault"], inp["t"], inp["altitude"]
+        row["x"] = _view(inp["x"], np.dtype("f8"), self.nx)
+        row["W_v"][0, : 2 * m] = _view(inp["W_v"], np.dtype("f8"), 2 * m)
+        row["W_H"][0, : 2 * m] = _view(inp["W_H"], np.dtype("f8"), 2 * m)
+        row["W_theta"][0, :m] = _view(inp["W_theta"], np.dtype("f8"), m)
+        row["effectiveness"], row["exit_target"] = inp["effectiveness"], inp["exit_target"]
+        return row
+
+
+@contextmanager
+def _recording(rec: _Recorder):
+    step, init = OnboardSwarm.step, OnboardSwarm.init
+
+    def recorded_step(self, slots, inputs):
+        outs = step(self, slots, inputs)
+        rec.sample(self, slots, inputs, outs)
+        return outs
+
+    def recorded_init(self, slot, mode):
+        rec.modes[int(slot)] = int(mode)
+        return init(self, slot, mode)
+
+    OnboardSwarm.step, OnboardSwarm.init = recorded_step, recorded_init
+    try:
+        yield rec
+    finally:
+        OnboardSwarm.step, OnboardSwarm.init = step, init
+
+
+def record_agent_samples(scenario) -> AgentSamples:
+    """Run ``scenario`` with the onboard C agent and keep every agent's samples.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        In the onboard agent's scope (``uavmpc.simulation.onboard_scope``).
+
+    Returns
+    -------
+    AgentSamples
+    """
+    rec = _Recorder(NX, _dims(generated_dir())["max_workspace_edges"])
+    with _recording(rec):
+        simulate(scenario, onboard=True)
+    inputs = np.concatenate(rec.rows)
+    order = np.argsort(inputs["agent"], kind="stable")
+    s, (max_iter, budget) = rec.swarm.settings, rec.swarm.limits
+    config = dict(
+        lam=s.lam, w=s.w, kappa=s.kappa, exit_radius=s.exit_radius,
+        max_iter=max_iter, time_budget_s=budget,
+    )  # fmt: skip
+    answers = np.concatenate(rec.answers)[order]
+    return AgentSamples(config, inputs[order], [rec.messages[i] for i in order], answers)
+
+
+# ---- the replay's files (layout: mcu/agent_replay.c) -------------------------------------
+def write_agent_input(path: Path, smp: AgentSamples, single: bool) -> None:
+    """Write ``smp`` in ``agent_replay``'s input format, in the build's precision."""
+    real, inp = _real(single), smp.inputs
+    nx, edges = inp["x"].shape[1], inp["W_theta"].shape[1]
+    c = smp.config
+    parts = [
+        np.array([MAGIC, VERSION, len(inp), nx, edges, real.itemsize, 0, 0], "<i4").tobytes(),
+        np.array(
+            [c["lam"], c["w"], c["kappa"], c["exit_radius"], c["time_budget_s"]], "<f8"
+        ).tobytes(),
+        np.array([c["max_iter"], 0], "<i4").tobytes(),
+    ]
+    for row, msgs in zip(inp, smp.messages, strict=True):
+        head = [row["agent"], row["mode0"], row["fault"], row["m_W"], len(msgs), 0]
+        tail = np.concatenate([[row["altitude"]], row["effectiveness"], row["exit_target"]])
+        arrays = [row["x"], row["W_v"], row["W_H"], row["W_theta"], tail]
+        parts += [np.array(head, "<i4").tobytes(), np.float64(row["t"]).tobytes()]
+        parts.append(np.concatenate(arrays).astype(real).tobytes())
+        parts += [_message_bytes(m, real) for m in msgs]
+    path.write_bytes(b"".join(parts))
+
+
+def _message_bytes(m: np.void, real: np.dtype) -> bytes:
+    v = np.concatenate([m["position"], m["velocity"], m["exit_target"]]).astype(real)
+    ids = np.array([m["id"], m["flags"]], "<i4").tobytes()
+    return ids + np.array([m["stamp"], m["fault_time"]], "<f8").tobytes() + v.tobytes()
+
+
+@dataclass(frozen=True)
+class AgentReplay:
+    """What ``agent_replay`` wrote.
+
+    Attributes
+    ----------
+    out : structured array
+        Per sample: ``mode``, ``flags``, ``qp_status``, ``fallback``, ``has_cell``,
+        ``lp_status``, ``iterations``, ``ticks``, ``u``, ``u_tilde``, ``target``,
+        ``center``, ``radius``.
+    work_size : int
+        ``uavmpc_agent_work_size()`` on the target [bytes].
+    max_qp_iterations : int
+    stack_used : int
+        The stack's high-water mark [bytes], -1 on the host.
+    """
+
+    out: np.ndarray
+    work_size: int
+    max_qp_iterations: int
+    stack_used: int
+
+
+def read_agent_output(path: Path, single: bool) -> AgentReplay:
+    """Parse ``agent_replay``'s output file."""
+    raw, real = path.read_bytes(), _real(single)
+    head = np.frombuffer(raw[:32], "<i4")
+    if head[0] != MAGIC or head[1] != VERSION or head[3] != real.itemsize:
+        raise McuError(f"{path}: not an agent_replay output with {real.itemsize}-byte reals")
+    ints = [(name, "<i4") for name in (*OUTPUT_FIELDS, "iterations")] + [("ticks", "<u4")]
+    reals = [("u", real, 4), ("u_tilde", real, 4), ("target", real, 2), ("center", real, 2)]
+    rec_t = np.dtype([*ints, *reals, ("radius", real), ("pad", real, 3)])
+    n = int(head[2])
+    end = 32 + n * rec_t.itemsize
+    if len(raw) != end + 16:
+        raise McuError(f"{path}: {len(raw)} bytes, expected {end + 16}")
+    trailer = np.frombuffer(raw[end:], "<i4")
+    return AgentReplay(np.frombuffer(raw[32:end], rec_t), int(head[4]), *map(int, trailer[:2]))
+
+
+def run_agent(prog: Build, smp: AgentSamples, timeout: float = 120.0) -> AgentReplay:
+    """Replay ``smp`` with an ``agent_replay`` build (``uavmpc.mcu.build(...,
+    program="agent_replay")``), under QEMU for an MCU."""
+    single = prog.target.single
+    with tempfile.TemporaryDirectory(prefix="uavmpc-agent-") as tmp:
+        work = Path(tmp)
+        write_agent_input(work / "agent.in", smp, single)
+        execute(prog, work, "agent", timeout)
+        return read_agent_output(work / "agent.out", single)

@@ -1,0 +1,90 @@
+"""The onboard agent's whole sample (agent.h: broadcast, then step: modes, cell, LP,
+objective, QP, fallback) on flight MCUs (issue 11 item 4): every sample of every agent of a
+recorded ``deploy`` (7 agents x 201 samples), replayed by ``mcu/agent_replay.c`` with one
+workspace per agent, on a Cortex-M4F (float) and a Cortex-M7 (double) under QEMU and on the
+host.
+
+Tolerances, for the reasons given in ``test_mcu.py``: the host replay equals the simulator's
+own answers bitwise, and QEMU equals the host build of its precision bitwise. Float against
+double: equal modes, and inputs within 1 % of their bound where both precisions solved this
+and the previous QP (the previous applied input enters the QP, so a fallback in one
+precision changes the next sample's problem).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_mcu import FLOAT_INPUT_ATOL, FLOAT_LP_ATOL, needs_mcu
+
+from uavmpc.mcu import M4F, M7, MCU_TARGETS, build, host_target
+from uavmpc.mcu_agent import (
+    OUTPUT_FIELDS,
+    AgentReplay,
+    AgentSamples,
+    record_agent_samples,
+    run_agent,
+)
+from uavmpc.scenarios import builtin
+
+VALUES = ("u", "u_tilde", "target", "center", "radius")
+_runs: dict[str, AgentReplay] = {}
+
+
+@pytest.fixture(scope="module")
+def samples() -> AgentSamples:
+    return record_agent_samples(builtin("deploy"))
+
+
+@pytest.fixture(scope="module")
+def out_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("mcu-agent")
+
+
+def _replay(target, samples: AgentSamples, out_root: Path) -> AgentReplay:
+    """Build (with -Werror) and run once per target in this module."""
+    key = f"{target.name}-{target.precision}"
+    if key not in _runs:
+        prog = build(target, out_root / key, program="agent_replay")
+        _runs[key] = run_agent(prog, samples)
+    return _runs[key]
+
+
+def test_host_agent_replay_equals_the_simulator(samples, out_root) -> None:
+    res = _replay(host_target("gcc"), samples, out_root)
+    assert len(res.out) == len(samples.inputs) >= 100
+    for field in OUTPUT_FIELDS:
+        np.testing.assert_array_equal(res.out[field], samples.answers[field], err_msg=field)
+    for field in VALUES:
+        np.testing.assert_array_equal(res.out[field], samples.answers[field], err_msg=field)
+    assert res.max_qp_iterations == res.out["iterations"].max()
+
+
+@needs_mcu
+@pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
+def test_agent_on_qemu_equals_the_host_build_bitwise(target, samples, out_root) -> None:
+    mcu = _replay(target, samples, out_root)
+    host = _replay(host_target("gcc", target.single), samples, out_root).out
+    for field in mcu.out.dtype.names:
+        if field != "ticks":
+            np.testing.assert_array_equal(mcu.out[field], host[field], err_msg=field)
+    assert 0 < mcu.stack_used < 16 * 1024 and mcu.work_size > 0
+
+
+@needs_mcu
+def test_float_agent_matches_double(samples, out_root) -> None:
+    f, d = _replay(M4F, samples, out_root).out, _replay(M7, samples, out_root).out
+    np.testing.assert_array_equal(f["mode"], d["mode"])
+    np.testing.assert_array_equal(f["has_cell"], d["has_cell"])
+    ok = (f["qp_status"] == 0) & (d["qp_status"] == 0)
+    agent = samples.inputs["agent"]
+    clean = ok & np.r_[False, ok[:-1] & (agent[1:] == agent[:-1])]
+    assert clean.sum() >= 0.95 * len(clean)
+    du = f["u_tilde"][clean] - d["u_tilde"][clean]
+    np.testing.assert_allclose(du, 0.0, rtol=0, atol=FLOAT_INPUT_ATOL)
+    cell = d["has_cell"] == 1
+    np.testing.assert_allclose(f["center"][cell], d["center"][cell], rtol=0, atol=FLOAT_LP_ATOL)
+    # where the float QP failed, the agent fell back (rest of its plan, then hover)
+    assert (f["fallback"][f["qp_status"] != 0] >= 0).all()
