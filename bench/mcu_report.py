@@ -22,9 +22,21 @@ ASSUMPTIONS = [
     "*Flash*: text + rodata + data (`arm-none-eabi-size`) of the objects of the manifest's",
     "onboard sources (`-O2`, every function of their API, before `--gc-sections`), and of the",
     "whole linked replay image (unused functions dropped; with startup, semihosting,",
-    "newlib's memcpy/memset and libm). *RAM per agent*: `uavmpc_qp_work_size()` on the",
-    "target; the LP keeps its work on the stack. *Stack*: the painted stack's high-water",
-    "mark over the whole replay (QP + LP and the replay's own input buffers).",
+    "newlib's memcpy/memset and libm). *RAM per agent*: `uavmpc_qp_work_size()` (solvers)",
+    "and `uavmpc_agent_work_size()` (agent, the QP's included) on the target; the LP keeps",
+    "its work on the stack. *Stack*: the painted stack's high-water mark over the whole",
+    "replay (the calls and the replay's own input buffers).",
+]
+
+
+AGENT_TEXT = [
+    "Every sample of every agent of the three scenarios, recorded from the simulator's calls",
+    "into the C agent and replayed by `mcu/agent_replay.c` (`uavmpc.mcu_agent`): one agent",
+    "workspace (`uavmpc_agent_work`, which holds the QP's), initialised per agent, then per",
+    "sample `uavmpc_agent_broadcast` and `uavmpc_agent_step` on the recorded measurement, W,",
+    "fault command and received messages; the instructions are those of both calls. The",
+    "inputs come from the double-precision closed loop, so the float rows are open-loop: a",
+    "failed float QP falls back (rest of the plan, then hover) and is counted, not flown.",
 ]
 
 
@@ -34,6 +46,29 @@ def _kb(n: int) -> str:
 
 def _rows(rs: list[dict]) -> list[dict]:
     return [r["extra"] for r in rs if r["group"] == "mcu" and "target" in r["extra"]]
+
+
+def _agents(rs: list[dict]) -> list[dict]:
+    return [r["extra"] for r in rs if r["group"] == "mcu-agent"]
+
+
+def _agent_table(agents: list[dict]) -> list[str]:
+    lines = [
+        "| target | flight chip | precision | samples | RAM per agent: agent workspace [KB] "
+        "| stack peak [KB] | instructions per sample: median / p99 / max | est. [us]: median / "
+        "p99 / max | max QP iterations | QP failed | fallbacks | bitwise equal to host |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in agents:
+        i, t = e["instructions"], e["est_us"]
+        lines.append(
+            f"| {e['target']} | {e['chip']} @ {e['clock_mhz']:.0f} MHz | {e['precision']} "
+            f"| {e['samples']} | {_kb(e['agent_work_bytes'])} | {_kb(e['stack_bytes'])} "
+            f"| {i['median']:,.0f} / {i['p99']:,.0f} / {i['max']:,.0f} "
+            f"| {t['median']:.1f} / {t['p99']:.1f} / {t['max']:.1f} | {e['max_qp_iterations']} "
+            f"| {e['qp_failed']} | {e['fallbacks']} | {'yes' if e['equal_to_host'] else 'NO'} |"
+        )
+    return lines
 
 
 def _host(rs: list[dict]) -> dict | None:
@@ -80,19 +115,21 @@ def _time_table(mcu: list[dict]) -> list[str]:
 def _host_lines(h: dict) -> list[str]:
     return [
         f"On the host (gcc -O2, the replay's CLOCK_MONOTONIC around each call, {h['rounds']} "
-        f"alternated rounds of the {h['qps']} QPs and {h['lps']} LPs): QP median "
+        f"alternated rounds of the {h['qps']} QPs and {h['lps']} LPs; QP times over the "
+        f"{h['qps_both_solved']} QPs both precisions solve): QP median "
         f"{h['qp_float_us']['median']:.2f} us in float against {h['qp_double_us']['median']:.2f}"
         f" us in double (float / double = {h['qp_float_over_double']:.2f}x; p99 "
         f"{h['qp_float_us']['p99']:.1f} / {h['qp_double_us']['p99']:.1f} us), LP median "
         f"{h['lp_float_us']['median']:.3f} / {h['lp_double_us']['median']:.3f} us "
-        f"({h['lp_float_over_double']:.2f}x). x86-64 does float and double at the same speed;",
-        "what float changes there is the memory traffic (half the workspace).",
+        f"({h['lp_float_over_double']:.2f}x). Scalar SSE arithmetic costs about the same in",
+        "float and double on x86-64 (division and square root a little less in float); float",
+        "halves the workspace, hence the memory traffic.",
     ]
 
 
-def targets(mcu: list[dict]) -> list[Target]:
+def targets(mcu: list[dict], agents: list[dict]) -> list[Target]:
     names = ", ".join(e["target"] for e in mcu)
-    return [
+    out = [
         (
             "onboard sources build with -Werror for both MCU targets",
             "cortex-m4f and cortex-m7",
@@ -106,11 +143,25 @@ def targets(mcu: list[dict]) -> list[Target]:
             all(e["equal_to_host"] for e in mcu),
         ),
     ]
+    if agents:
+        out.append(
+            (
+                "the agent step under QEMU matches the host build (>= 100 recorded steps)",
+                "bitwise",
+                ", ".join(
+                    f"{e['target']}: {e['samples']} samples "
+                    f"{'equal' if e['equal_to_host'] else 'differ'}"
+                    for e in agents
+                ),
+                all(e["equal_to_host"] and e["samples"] >= 100 for e in agents),
+            )
+        )
+    return out
 
 
 def section(rs: list[dict]) -> list[str]:
-    mcu, host = _rows(rs), _host(rs)
-    if not mcu and host is None:
+    mcu, agents, host = _rows(rs), _agents(rs), _host(rs)
+    if not mcu and not agents and host is None:
         return []
     lines = [
         "## The onboard C on flight MCUs, under QEMU (issue 11)",
@@ -124,9 +175,15 @@ def section(rs: list[dict]) -> list[str]:
         "",
     ]
     if mcu:
-        lines += [*_size_table(mcu), "", *_time_table(mcu), "", *ASSUMPTIONS, ""]
+        lines += ["### The solvers: every QP and LP", "", *_size_table(mcu), "", *_time_table(mcu)]
+        lines.append("")
+    if agents:
+        lines += ["### The agent's whole sample (agent.h: broadcast + step)", "", *AGENT_TEXT]
+        lines += ["", *_agent_table(agents), ""]
+    if mcu or agents:
+        lines += [*ASSUMPTIONS, ""]
     if host is not None:
         lines += [*_host_lines(host), ""]
     if mcu:
-        lines += ["### Targets of issue 11 (MCU)", "", *target_table(targets(mcu)), ""]
+        lines += ["### Targets of issue 11 (MCU)", "", *target_table(targets(mcu, agents)), ""]
     return lines
