@@ -100,6 +100,7 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
         (cell_mode || leaving ? UAVMPC_MSG_MEMBER : 0) | (leaving ? UAVMPC_MSG_LEAVING : 0);
     msg->stamp = in->t;
     msg->position[0] = x[0], msg->position[1] = x[1];
+    closest_point(in, x, msg->site);
     msg->velocity[0] = x[6], msg->velocity[1] = x[7];
     msg->exit_target[0] = work->exit_target[0], msg->exit_target[1] = work->exit_target[1];
     msg->fault_time = work->fault_time;
@@ -109,11 +110,6 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
 
 static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k) {
     return in->inbox + (in->pick != NULL ? in->pick[k] : k);
-}
-
-/* The id of the agent at site s of the clipping (an owner of the cell's faces). */
-static int site_id(const uavmpc_agent_work *work, const uavmpc_agent_input *in, int s) {
-    return received(in, work->site_msg[s])->id;
 }
 
 /* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
@@ -129,31 +125,123 @@ static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
     return best;
 }
 
-/* The cell (19) of the agent at self among the members it received, and its center (21);
- * the sites are the members' positions projected onto W, as the agent's own. */
+/* Keep the UAVMPC_AGENT_MAX_RECEIVED nearest sites in a max-heap on squared distance (entry
+ * 0 the farthest kept); returns that of a site left out, or of the one it evicted. */
+static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, int msg) {
+    uavmpc_real *dist = work->dist;
+    int *idx = work->site_msg, k;
+    if (*n == UAVMPC_AGENT_MAX_RECEIVED) {
+        if (d >= dist[0]) return d;
+        uavmpc_real out = dist[0];
+        for (k = 0;;) { /* sift the new entry down from the root */
+            int c = 2 * k + 1;
+            if (c >= *n) break;
+            if (c + 1 < *n && dist[c + 1] > dist[c]) ++c;
+            if (dist[c] <= d) break;
+            dist[k] = dist[c], idx[k] = idx[c], k = c;
+        }
+        dist[k] = d, idx[k] = msg;
+        return out;
+    }
+    for (k = (*n)++; k > 0 && dist[(k - 1) / 2] < d; k = (k - 1) / 2)
+        dist[k] = dist[(k - 1) / 2], idx[k] = idx[(k - 1) / 2];
+    dist[k] = d, idx[k] = msg;
+    return UAVMPC_HUGE;
+}
+
+/* The kept sites by increasing distance (insertion sort: n is small and the heap half
+ * ordered), copied into work->sites for the clipping, with their distances. */
+static void sort_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, int n) {
+    for (int a = 1; a < n; ++a) {
+        uavmpc_real d = work->dist[a];
+        int m = work->site_msg[a], b = a;
+        for (; b > 0 && work->dist[b - 1] > d; --b)
+            work->dist[b] = work->dist[b - 1], work->site_msg[b] = work->site_msg[b - 1];
+        work->dist[b] = d, work->site_msg[b] = m;
+    }
+    for (int c = 0; c < n; ++c) {
+        const uavmpc_agent_message *m = received(in, work->site_msg[c]);
+        work->sites[2 * c] = m->site[0], work->sites[2 * c + 1] = m->site[1];
+        work->dist[c] = sqrt(work->dist[c]);
+    }
+}
+
+static int kept(const uavmpc_agent_work *work, int n, int k) {
+    for (int c = 0; c < n; ++c)
+        if (work->site_msg[c] == k) return 1;
+    return 0;
+}
+
+/* Whether the bisector with site s cuts the cell: a vertex is nearer s than self. */
+static int cuts(const uavmpc_agent_output *out, int f, const uavmpc_real self[2],
+                const uavmpc_real s[2], uavmpc_real tol) {
+    for (int j = 0; j < f; ++j) {
+        const uavmpc_real *v = out->cell_vertices + 2 * j;
+        uavmpc_real as = (v[0] - s[0]) * (v[0] - s[0]) + (v[1] - s[1]) * (v[1] - s[1]);
+        uavmpc_real am = (v[0] - self[0]) * (v[0] - self[0]) + (v[1] - self[1]) * (v[1] - self[1]);
+        if (as < am - tol * tol) return 1;
+    }
+    return 0;
+}
+
+/* The members the nearest-first clipping left out, where one may still cut the cell (a
+ * large cell, many members): each that does cuts it now, the cell standing in for W.
+ * Returns the new face count. */
+static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                         const uavmpc_real self[2], int n, uavmpc_real tol,
+                         uavmpc_agent_output *out, int f) {
+    for (int k = 0; k < in->n && f >= 3 && f <= MAXF; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id || kept(work, n, k))
+            continue;
+        if (!cuts(out, f, self, m->site, tol)) continue;
+        uavmpc_real H[2 * MAXF], theta[MAXF], V[2 * MAXF];
+        int owner[MAXF], prev[MAXF];
+        memcpy(H, out->cell_H, sizeof(H)), memcpy(theta, out->cell_theta, sizeof(theta));
+        memcpy(V, out->cell_vertices, sizeof(V)), memcpy(prev, out->cell_owner, sizeof(prev));
+        f = uavmpc_voronoi_cell(self, 1, m->site, NULL, NULL, NULL, V, H, theta, f, tol,
+                                out->cell_H, out->cell_theta, out->cell_vertices, owner);
+        for (int j = 0; j < f && j < MAXF; ++j) /* -(e+1): face e of the previous cell */
+            out->cell_owner[j] = owner[j] >= 0 ? k : prev[-1 - owner[j]];
+    }
+    return f;
+}
+
+/* The cell (19) of the agent at self among the members it received, and its center (21).
+ * The sites are the members' broadcast sites (their positions projected onto W, as the
+ * agent's own), clipped nearest first until no farther one can cut the cell. */
 static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                             const uavmpc_real self[2], uavmpc_agent_output *out) {
     int n = 0;
-    uavmpc_real tol = EDGE_TOL * diameter(in);
+    uavmpc_real tol = EDGE_TOL * diameter(in), left_out = UAVMPC_HUGE;
     for (int k = 0; k < in->n; ++k) {
         const uavmpc_agent_message *m = received(in, k);
         if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
-        if (n == UAVMPC_AGENT_MAX_RECEIVED) {
-            out->flags |= UAVMPC_AGENT_TOO_MANY_RECEIVED;
-            break;
-        }
-        closest_point(in, m->position, work->sites + 2 * n);
-        if (work->sites[2 * n] == self[0] && work->sites[2 * n + 1] == self[1]) {
-            out->flags |= UAVMPC_AGENT_COINCIDENT; /* no bisector: skipped */
+        uavmpc_real dx = m->site[0] - self[0], dy = m->site[1] - self[1];
+        uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
+        if (d2 <= tol * tol) {              /* no bisector: skipped */
+            out->flags |= UAVMPC_AGENT_COINCIDENT;
             continue;
         }
-        work->site_msg[n++] = k;
+        d2 = keep_nearest(work, &n, d2, k);
+        if (d2 < left_out) left_out = d2;
     }
-    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, NULL, in->W_v, in->W_H, in->W_theta,
-                                in->m_W, tol, out->cell_H, out->cell_theta, out->cell_vertices,
-                                out->cell_owner);
+    sort_nearest(work, in, n);
+    left_out = sqrt(left_out);
+    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, NULL, work->dist, in->W_v, in->W_H,
+                                in->W_theta, in->m_W, tol, out->cell_H, out->cell_theta,
+                                out->cell_vertices, out->cell_owner);
     if (f < 3 || f > MAXF) {
         out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
+        out->nfaces = f;
+        return;
+    }
+    for (int j = 0; j < f; ++j) /* owners: from sites to messages */
+        if (out->cell_owner[j] >= 0) out->cell_owner[j] = work->site_msg[out->cell_owner[j]];
+    if (left_out <= 2 * uavmpc_polygon_reach(out->cell_vertices, f, self))
+        f = clip_left_out(work, in, self, n, tol, out, f);
+    if (f < 3 || f > MAXF) {
+        out->flags |= UAVMPC_AGENT_TOO_MANY_FACES;
         out->nfaces = f;
         return;
     }
@@ -185,13 +273,13 @@ static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_
     uavmpc_real dx = lv->exit_target[0] - lv_pos[0], dy = lv->exit_target[1] - lv_pos[1];
     uavmpc_real len = sqrt(dx * dx + dy * dy), nx = -dy / len, ny = dx / len;
     uavmpc_real tol = ON_LINE_TOL, w = work->config.w, kw = work->config.kappa * w;
-    int f = out->nfaces, order[MAXF], n = 0; /* order: sites, by the agents' ids */
+    int f = out->nfaces, order[MAXF], n = 0; /* order: messages, by the agents' ids */
     for (int j = 0; j < f; ++j) {
-        int site = out->cell_owner[j], k = n;
-        if (site < 0 || site_id(work, in, site) == lv->id) continue;
-        while (k > 0 && site_id(work, in, order[k - 1]) > site_id(work, in, site))
-            order[k] = order[k - 1], --k;
-        order[k] = site, ++n;
+        int k = out->cell_owner[j], c = n;
+        if (k < 0 || received(in, k)->id == lv->id) continue;
+        while (c > 0 && received(in, order[c - 1])->id > received(in, k)->id)
+            order[c] = order[c - 1], --c;
+        order[c] = k, ++n;
     }
     uavmpc_real s_i = (self[0] - lv_pos[0]) * nx + (self[1] - lv_pos[1]) * ny;
     if (fabs(s_i) <= tol) s_i = 0;
@@ -199,7 +287,7 @@ static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_
     for (int k = 0; k < n + f; ++k) {
         const uavmpc_real *p;
         if (k < n) {
-            p = work->sites + 2 * order[k];
+            p = received(in, order[k])->site;
         } else { /* vertex j is on W's border if edge j or edge j - 1 is */
             int j = k - n;
             if (out->cell_owner[j] >= 0 && out->cell_owner[(j + f - 1) % f] >= 0) continue;
@@ -312,7 +400,7 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     out->qp_status = status;
     apply(work, status, out);
     for (int j = 0; j < out->nfaces && j < MAXF && out->has_cell; ++j)
-        if (out->cell_owner[j] >= 0) out->cell_owner[j] = site_id(work, in, out->cell_owner[j]);
+        if (out->cell_owner[j] >= 0) out->cell_owner[j] = received(in, out->cell_owner[j])->id;
     return status;
 }
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from uavmpc.controllers import ControllerSettings, Mode
-from uavmpc.geometry import Workspace
+from uavmpc.geometry import Workspace, tessellate
 from uavmpc.model import hover_state
-from uavmpc.onboard import COINCIDENT, OnboardAgent, OnboardSwarm, ideal_delivery
+from uavmpc.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
 from uavmpc.scenarios import builtin
 from uavmpc.simulation import onboard_scope, simulate
 from uavmpc.solvers import QpStatus, load_library
@@ -22,21 +22,19 @@ def both(name: str):
     return simulate(sc, onboard=False), simulate(sc, onboard=True)
 
 
-@pytest.mark.parametrize("name", ["deploy", "incoming", "hexagon", "shrinking"])
-def test_builtin_trajectories_are_the_python_agents_bit_for_bit(name: str) -> None:
+@pytest.mark.parametrize("name", ["deploy", "outgoing", "incoming", "hexagon", "shrinking"])
+def test_builtin_trajectories_are_the_python_agents(name: str) -> None:
+    """The same trajectories to 1e-9 m (measured: 1e-14 m, outgoing 7e-12 m) and the same
+    modes and events. Not bit for bit: the C agent clips its cell nearest site first, the
+    Python tessellation in Qhull's order, so the vertices differ in their last bits, and
+    numpy sums the barycenter (IV-B) with BLAS."""
     py, c = both(name)
-    for field in ("x", "u", "u_bar", "target", "cell_center", "mode"):
-        np.testing.assert_array_equal(getattr(c, field), getattr(py, field), err_msg=field)
+    for field in ("x", "u", "target", "cell_center"):
+        np.testing.assert_allclose(getattr(c, field), getattr(py, field), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(c.u_bar, py.u_bar)
+    np.testing.assert_array_equal(c.mode, py.mode)
     assert c.events == py.events
     assert np.array_equal(c.qp_failures, py.qp_failures) and c.lp_failures == py.lp_failures
-
-
-def test_outgoing_matches_to_rounding_of_the_barycenter() -> None:
-    """numpy sums the barycenter's weighted points with BLAS, the C agent in order: the
-    targets differ in the last bits, the trajectories by ~1e-14 m."""
-    py, c = both("outgoing")
-    assert np.nanmax(np.abs(c.x - py.x)) <= 1e-10
-    assert np.array_equal(c.mode, py.mode) and c.events == py.events
 
 
 def test_scope_names_what_only_the_python_agent_runs() -> None:
@@ -87,27 +85,40 @@ def test_worst_case_guard_falls_back_to_the_shifted_plan_then_hover(limits, stat
     assert np.all(np.isnan(first["slacks"]))
 
 
-def test_delivery_gives_members_their_delaunay_neighbours_and_everyone_the_alarm() -> None:
+def test_the_alarm_turns_the_others_to_avoid_and_the_cells_tile_w() -> None:
     lib = load_library()
     swarm = OnboardSwarm(lib, 4, ControllerSettings())
     for i in range(4):
         swarm.init(i, Mode.DEPLOY)
     agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(4)]
     agents[3].fail(np.array([0.5, 1, 1, 1]), np.array([20.0, 5.0]))
-    x = np.array(
-        [
-            hover_state(np.array(p, float), lib.design.params)
-            for p in ([2, 2], [8, 2], [5, 8], [5, 4])
-        ]
-    )
+    starts = ([2, 2], [8, 2], [5, 8], [5, 4])
+    x = np.array([hover_state(np.array(p, float), lib.design.params) for p in starts])
     msgs, outs = swarm.sample(0.0, x, agents, SQUARE)
     assert list(outs["mode"]) == [Mode.AVOID] * 3 + [Mode.OUTGOING]
-    pick, start, count = ideal_delivery(msgs, SQUARE)
-    heard = [set(pick[start[j] : start[j] + count[j]]) for j in range(4)]
-    assert all(3 in heard[j] for j in range(3)) and all(j not in heard[j] for j in range(4))
-    # the cells tile W: their areas add up to W's
+    assert list(msgs["flags"] & MSG_LEAVING) == [0, 0, 0, MSG_LEAVING]
     areas = [Workspace.from_vertices(o["cell_vertices"][: o["nfaces"]]).area for o in outs]
     assert sum(areas) == pytest.approx(100.0, rel=1e-12)
+
+
+def test_many_agents_clip_only_with_the_nearest_and_match_the_tessellation() -> None:
+    """100 agents each receive all 99 others: the cells are the shared tessellation's."""
+    lib = load_library()
+    rng = np.random.default_rng(3)
+    W = Workspace.square(40.0)
+    pos = rng.uniform(-19, 19, (100, 2))
+    swarm = OnboardSwarm(lib, 100, ControllerSettings())
+    agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(100)]
+    for i in range(100):
+        swarm.init(i, Mode.DEPLOY)
+    x = np.array([hover_state(p, lib.design.params) for p in pos])
+    _, outs = swarm.sample(0.0, x, agents, W)
+    cells = tessellate(pos, W)
+    assert not np.any(outs["flags"])
+    for i, o in enumerate(outs):
+        mine = {tuple(np.round(v, 9)) for v in o["cell_vertices"][: o["nfaces"]]}
+        theirs = {tuple(np.round(v, 9)) for v in cells.vertices[i, : cells.nfaces[i]]}
+        assert mine == theirs, i
 
 
 def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third() -> None:

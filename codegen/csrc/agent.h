@@ -15,9 +15,15 @@
  * design, the "regions" avoidance, "cells" joining and the realism network with its Python
  * agent (uavmpc.controllers).
  *
+ * An agent may receive any number of messages. It clips W with the sites of the nearest
+ * UAVMPC_AGENT_MAX_RECEIVED members, nearest first, until no farther site can cut its cell
+ * (one farther than twice the cell's farthest vertex); if one it left out still could (a
+ * large cell among many members), a second pass over the messages clips with each that
+ * does. The cell is exact either way; the limit (-DUAVMPC_AGENT_MAX_RECEIVED=n) only sets
+ * how often the second pass runs.
+ *
  * Memory: everything is in uavmpc_agent_work (no heap, no globals): one per agent and
- * thread. At most UAVMPC_AGENT_MAX_RECEIVED messages are used per step (compile with
- * -DUAVMPC_AGENT_MAX_RECEIVED=n to raise it); more sets UAVMPC_AGENT_TOO_MANY_RECEIVED.
+ * thread.
  */
 #ifndef UAVMPC_AGENT_H
 #define UAVMPC_AGENT_H
@@ -31,7 +37,7 @@ extern "C" {
 #endif
 
 #ifndef UAVMPC_AGENT_MAX_RECEIVED
-#define UAVMPC_AGENT_MAX_RECEIVED 64
+#define UAVMPC_AGENT_MAX_RECEIVED 32
 #endif
 
 /* Modes (Section IV), the values of uavmpc.controllers.Mode */
@@ -51,11 +57,10 @@ extern "C" {
 #define UAVMPC_FALLBACK_HOVER 1
 
 /* Step flags (uavmpc_agent_output.flags) */
-#define UAVMPC_AGENT_LP_FALLBACK 1       /* the LP failed: the center is the vertex mean */
-#define UAVMPC_AGENT_TOO_MANY_FACES 2    /* cell beyond UAVMPC_MAX_FACES: no cell this step */
-#define UAVMPC_AGENT_TOO_MANY_RECEIVED 4 /* more than UAVMPC_AGENT_MAX_RECEIVED messages */
-#define UAVMPC_AGENT_COINCIDENT 8        /* a received site at its own position: skipped */
-#define UAVMPC_AGENT_BAD_WORKSPACE 16    /* W with fewer than 3 or too many edges */
+#define UAVMPC_AGENT_LP_FALLBACK 1    /* the LP failed: the center is the vertex mean */
+#define UAVMPC_AGENT_TOO_MANY_FACES 2 /* cell beyond UAVMPC_MAX_FACES: no cell this step */
+#define UAVMPC_AGENT_COINCIDENT 4     /* a received site at its own position: skipped */
+#define UAVMPC_AGENT_BAD_WORKSPACE 8  /* W with fewer than 3 or too many edges */
 
 typedef struct {
     int id;
@@ -63,6 +68,7 @@ typedef struct {
     double stamp;               /* time of the measurement [s] */
     uavmpc_real position[2];    /* measured horizontal position [m] */
     uavmpc_real velocity[2];    /* measured horizontal velocity [m/s] */
+    uavmpc_real site[2];        /* with UAVMPC_MSG_MEMBER: its site, position projected onto W */
     uavmpc_real exit_target[2]; /* with UAVMPC_MSG_LEAVING: the line H of IV-B ends here */
     double fault_time;          /* with UAVMPC_MSG_LEAVING: when it failed (the first avoided) */
 } uavmpc_agent_message;
@@ -128,6 +134,7 @@ typedef struct {
     int plan_next;                       /* its next unused input; -1: no plan */
     uavmpc_real sites[2 * UAVMPC_AGENT_MAX_RECEIVED];
     int site_msg[UAVMPC_AGENT_MAX_RECEIVED];
+    uavmpc_real dist[UAVMPC_AGENT_MAX_RECEIVED];
     uavmpc_real p[UAVMPC_NP];
     uavmpc_real z[UAVMPC_NZ];
     uavmpc_qp_work qp;

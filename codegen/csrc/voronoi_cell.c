@@ -79,17 +79,28 @@ static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const i
     return f;
 }
 
+uavmpc_real uavmpc_polygon_reach(const uavmpc_real *P, int n, const uavmpc_real self[2]) {
+    uavmpc_real r2 = 0;
+    for (int k = 0; k < n; ++k) {
+        uavmpc_real dx = P[2 * k] - self[0], dy = P[2 * k + 1] - self[1];
+        if (dx * dx + dy * dy > r2) r2 = dx * dx + dy * dy;
+    }
+    return sqrt(r2);
+}
+
 int uavmpc_voronoi_cell(const uavmpc_real self[2], int n, const uavmpc_real *sites, const int *pick,
-                        const int *ids, const uavmpc_real *W_v, const uavmpc_real *W_H,
-                        const uavmpc_real *W_theta, int m_W, uavmpc_real tol, uavmpc_real *H,
-                        uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
+                        const int *ids, const uavmpc_real *dist, const uavmpc_real *W_v,
+                        const uavmpc_real *W_H, const uavmpc_real *W_theta, int m_W,
+                        uavmpc_real tol, uavmpc_real *H, uavmpc_real *theta, uavmpc_real *vertices,
+                        int *owner) {
     uavmpc_real buf[2][2 * CAP];
     int own[2][CAP], cur = 0, count = m_W;
-    if (m_W < 3 || m_W > UAVMPC_MAX_WORKSPACE_EDGES) return -1;
+    if (m_W < 3 || m_W > CAP) return -1;
     memcpy(buf[0], W_v, 2 * (size_t)m_W * sizeof(uavmpc_real));
     for (int e = 0; e < m_W; ++e) own[0][e] = -1 - e;
     for (int c = 0; c < n && count > 0; ++c) {
         uavmpc_real h[2], t;
+        if (dist != NULL && dist[c] > 2 * uavmpc_polygon_reach(buf[cur], count, self)) break;
         bisector(self, site(sites, pick, c), h, &t);
         count = clip(buf[cur], own[cur], count, h, t, c, tol, buf[1 - cur], own[1 - cur]);
         cur = 1 - cur;

@@ -14,18 +14,19 @@ The structures below mirror ``agent.h`` as numpy record types (checked against t
 from __future__ import annotations
 
 import ctypes
+import time
 
 import numpy as np
 
 from uavmpc.controllers import Mode
-from uavmpc.geometry import Workspace, check_agents, delaunay_neighbours
+from uavmpc.geometry import Workspace, check_agents
 from uavmpc.model import NU, QuadrotorParams
 from uavmpc.realism import coincident
 
 #: ``UAVMPC_MSG_*``
 MSG_MEMBER, MSG_LEAVING = 1, 2
 #: ``UAVMPC_AGENT_*`` step flags
-LP_FALLBACK, TOO_MANY_FACES, TOO_MANY_RECEIVED, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8, 16
+LP_FALLBACK, TOO_MANY_FACES, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8
 
 
 def _record(fields: list[tuple]) -> np.dtype:
@@ -44,6 +45,7 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("stamp", f8),
                 ("position", f8, 2),
                 ("velocity", f8, 2),
+                ("site", f8, 2),
                 ("exit_target", f8, 2),
                 ("fault_time", f8),
             ]
@@ -155,6 +157,8 @@ class OnboardSwarm:
         lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
         lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(ctypes.c_double)
         self._np = dims["nparams"]
+        #: seconds spent inside the C agents' calls so far
+        self.c_time = 0.0
 
     def work(self, slot: int) -> int:
         """Address of agent ``slot``'s workspace."""
@@ -174,18 +178,19 @@ class OnboardSwarm:
     def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 1 for the agents ``slots``: their messages."""
         msgs = np.zeros(len(slots), self.types["message"])
-        self.lib.uavmpc_agent_broadcast_batch(
-            len(slots), ctypes.c_void_p(self._base), _addr(slots), _addr(inputs), _addr(msgs)
-        )
+        self._call(self.lib.uavmpc_agent_broadcast_batch, slots, inputs, msgs)
         return msgs
 
     def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 2 for the agents ``slots``: their outputs."""
         outs = np.zeros(len(slots), self.types["output"])
-        self.lib.uavmpc_agent_step_batch(
-            len(slots), ctypes.c_void_p(self._base), _addr(slots), _addr(inputs), _addr(outs)
-        )
+        self._call(self.lib.uavmpc_agent_step_batch, slots, inputs, outs)
         return outs
+
+    def _call(self, fn, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        fn(len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
+        self.c_time += time.perf_counter() - t0
 
     def qp_params(self, slot: int) -> np.ndarray:
         """A copy of the parameters of agent ``slot``'s last QP."""
@@ -193,11 +198,17 @@ class OnboardSwarm:
         return np.ctypeslib.as_array(p, (self._np,)).copy()
 
     def sample(
-        self, t: float, x: np.ndarray, agents: list[OnboardAgent], workspace: Workspace
+        self,
+        t: float,
+        x: np.ndarray,
+        agents: list[OnboardAgent],
+        workspace: Workspace,
+        altitude: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
-        they broadcast and their outputs, with the broadcasts delivered by
-        :func:`ideal_delivery`."""
+        they broadcast and their outputs, on a perfect network (every agent receives every
+        broadcast; each clips its cell with the nearest ones it needs); ``altitude`` [m] to
+        hold, None: ``z_bar``."""
         x = np.ascontiguousarray(x, dtype=float)
         slots = np.array([a.slot for a in agents], dtype=np.intc)
         Wv, WH, Wt = self._workspace_arrays(workspace)
@@ -205,16 +216,16 @@ class OnboardSwarm:
         inp["t"], inp["x"] = t, _addr(x) + np.arange(len(x), dtype=np.uintp) * x.strides[0]
         inp["W_v"], inp["W_H"], inp["W_theta"] = _addr(Wv), _addr(WH), _addr(Wt)
         inp["m_W"] = len(Wt)
-        inp["altitude"] = [np.nan if a.altitude is None else a.altitude for a in agents]
-        for j, a in enumerate(agents):
-            if a.fault_pending:
-                inp[j]["fault"], a.fault_pending = 1, False
-                inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
+        inp["altitude"] = np.nan if altitude is None else altitude
+        for j in [j for j, a in enumerate(agents) if a.fault_pending]:
+            a = agents[j]
+            a.fault_pending, inp[j]["fault"] = False, 1
+            inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
         msgs = self.broadcast(slots, inp)
-        pick, start, count = ideal_delivery(msgs, workspace)
-        inp["inbox"], inp["n"] = _addr(msgs), count
-        inp["pick"] = _addr(pick) + start.astype(np.uintp) * np.uintp(pick.itemsize)
-        return msgs, self.step(slots, inp)
+        inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # a perfect network: all hear all
+        outs = self.step(slots, inp)
+        check_distinct(msgs, outs, workspace)
+        return msgs, outs
 
     def _workspace_arrays(self, W: Workspace) -> tuple[np.ndarray, ...]:
         if getattr(self, "_W", None) is not W:  # the same object while W does not change
@@ -262,47 +273,16 @@ class OnboardAgent:
         self.mode, self.fault_pending = Mode.OUTGOING, True
 
 
-def _candidates(raw: np.ndarray, W: Workspace) -> tuple[np.ndarray, np.ndarray] | None:
-    """The members' Delaunay neighbours among their positions projected onto W, or None:
-    every member hears every other (Qhull could not help, or two members beyond one corner
-    of W project onto one point: each agent then clips without the sites at its own)."""
-    x = np.ascontiguousarray(W.closest_point(raw))
-    try:
-        candidates = delaunay_neighbours(x, W)
-        if candidates is None:
-            check_agents(x, W)  # distinct sites, or the run stops (as tessellate)
-    except ValueError:
-        if coincident(raw, W):
-            raise
-        return None
-    return candidates
-
-
-def ideal_delivery(msgs: np.ndarray, W: Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Who hears whom on a perfect network: each member of the tessellation receives its
-    Delaunay neighbours among the members (all of them where Qhull cannot say), in Qhull's
-    order, and every agent the broadcast of each faulty agent inside W (the alarm).
-
-    Returns ``(pick, start, count)``: agent j received ``msgs[pick[start[j]:][:count[j]]]``.
-    """
-    n = len(msgs)
+def check_distinct(msgs: np.ndarray, outs: np.ndarray, W: Workspace) -> None:
+    """Stop the run as the Python agent's tessellation does when two members are at one
+    point (ValueError naming them); two that only project onto one point of W (pushed beyond
+    one corner) each clip without the other, flagged ``COINCIDENT``."""
+    if not np.any(outs["flags"] & COINCIDENT):
+        return
     members = np.flatnonzero(msgs["flags"] & MSG_MEMBER)
-    leaving = np.flatnonzero(msgs["flags"] & MSG_LEAVING).astype(np.intc)
-    lists = [leaving] * n
-    if members.size:
-        candidates = _candidates(msgs["position"][members], W)
-        for a, j in enumerate(members):
-            if candidates is None:
-                heard = members[members != j]
-            else:
-                indptr, nbr = candidates
-                heard = members[nbr[indptr[a] : indptr[a + 1]]]
-            extra = leaving[~np.isin(leaving, heard) & (leaving != j)]
-            lists[j] = np.concatenate([heard, extra]).astype(np.intc)
-    count = np.array([len(v) for v in lists], dtype=np.intc)
-    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
-    pick = np.concatenate([*lists, np.zeros(1, np.intc)]).astype(np.intc)
-    return pick, start, count
+    raw = msgs["position"][members]
+    if coincident(raw, W):
+        check_agents(W.closest_point(raw), W)
 
 
-__all__ = ["OnboardAgent", "OnboardSwarm", "ideal_delivery", "layouts"]
+__all__ = ["OnboardAgent", "OnboardSwarm", "check_distinct", "layouts"]

@@ -211,7 +211,10 @@ class Trajectory:
     peak : (N, 12) array
         Largest ``|x|`` of each agent over the RK4 sub-steps, i.e. between the samples too.
     phase_times : dict
-        Wall seconds spent in each part of the loop.
+        Wall seconds spent in each part of the loop: ``events_modes``, ``geometry``,
+        ``lp``, ``qp``, ``integrate``; with the onboard C agents, ``agents`` is the time
+        inside their two calls per sample (cells, LPs, QPs: ``lp`` is part of it) and
+        ``qp`` the harness's time around them.
     wall_time : float
         Wall seconds of the whole run.
     recorded : RecordedInstances or None
@@ -329,7 +332,8 @@ class _Run:
         self.lp_failures = 0
         self.closest: tuple[float, float, tuple[int, int]] = (np.inf, np.nan, (-1, -1))
         self.peak = full((N, NX), np.nan)
-        self.phase = dict.fromkeys(("events_modes", "geometry", "lp", "qp", "integrate"), 0.0)
+        phases = ("events_modes", "geometry", "lp", "qp", "integrate", "agents")
+        self.phase = dict.fromkeys(phases, 0.0)
         self.join_step = [self._step_of(a.join_time) for a in sc.agents]
         self.fault_step = [self._step_of(f.time) for f in sc.faults]
         self.recording: dict[str, list] | None = (
@@ -698,18 +702,36 @@ class _Run:
 
     def onboard_control(self, k: int) -> None:
         """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), self.onboard.c_time
         present = self.present
         agents = [self.controllers[i] for i in present]
-        _, outs = self.onboard.sample(float(self.t[k]), self.xm[present], agents, self.W)
-        nfaces, too_many = outs["nfaces"], outs["flags"] & TOO_MANY_FACES
+        z = self.scenario.altitude_at(float(self.t[k]))
+        _, outs = self.onboard.sample(float(self.t[k]), self.xm[present], agents, self.W, z)
+        too_many = outs["flags"] & TOO_MANY_FACES
         if np.any(too_many):
-            check_faces(np.where(too_many, nfaces, 0), self.library.dims["max_faces"])
-        for j, (i, a) in enumerate(zip(present, agents, strict=True)):
-            mode = Mode(int(outs["mode"][j]))
-            if mode != a.mode:
-                self.log(k, i, "mode", f"{a.mode.name} -> {mode.name}")
+            check_faces(np.where(too_many, outs["nfaces"], 0), self.library.dims["max_faces"])
+        modes = outs["mode"]
+        for j in np.flatnonzero(modes != [a.mode for a in agents]):
+            a, mode = agents[j], Mode(int(modes[j]))
+            self.log(k, present[j], "mode", f"{a.mode.name} -> {mode.name}")
             a.mode = mode
+        self.onboard_account(k, present, agents, outs)
+        rec = self.rec
+        rec["u_bar"][k, present] = self.params.hover_input(self.eta[present])
+        rec["u"][k, present] = outs["u"]
+        rec["target"][k, present] = outs["target"]
+        rec["mode"][k, present] = modes
+        in_cell = modes <= Mode.AVOID  # DEPLOY or AVOID
+        rec["cell_center"][k, np.asarray(present)[in_cell]] = outs["center"][in_cell]
+        rec["x"][k, present] = self.x[present]
+        inside = self.onboard.c_time - c0
+        self.phase["agents"] += inside
+        self.phase["qp"] += time.perf_counter() - t0 - inside
+
+    def onboard_account(
+        self, k: int, present: list[int], agents: list[OnboardAgent], outs: np.ndarray
+    ) -> None:
+        """Times, failures, slacks and the recorded instances of the C agents' sample."""
         cells = np.flatnonzero(outs["has_cell"])
         lp_times = outs["lp_time_s"][cells]
         self.lp_times.extend(lp_times.tolist())
@@ -722,12 +744,12 @@ class _Run:
             self.remember(
                 lp_H=outs["cell_H"][cells],
                 lp_theta=outs["cell_theta"][cells],
-                lp_nfaces=nfaces[cells],
+                lp_nfaces=outs["nfaces"][cells],
                 qp_params=[self.onboard.qp_params(i) for i in present],
                 qp_agent=present,
                 qp_step=[k] * len(present),
                 qp_mode=outs["mode"],
-                qp_effectiveness=[a.effectiveness for a in agents],
+                qp_effectiveness=self.eta[present],
             )
         self.qp_times.extend(outs["qp_info"]["time"].tolist())
         self.slack_counts[present] += outs["slacks"] > SLACK_TOL
@@ -737,15 +759,6 @@ class _Run:
             self.fallbacks[i, fallback] += 1
             status = QpStatus(int(outs["qp_status"][j])).name
             self.log(k, i, "qp_failure", f"QP {status}; applied {fallback.name.lower()}")
-        rec = self.rec
-        rec["u_bar"][k, present] = np.array([a.hover_input for a in agents])
-        rec["u"][k, present] = outs["u"]
-        rec["target"][k, present] = outs["target"]
-        rec["mode"][k, present] = outs["mode"]
-        in_cell = np.isin(outs["mode"], (Mode.DEPLOY, Mode.AVOID))
-        rec["cell_center"][k, np.asarray(present)[in_cell]] = outs["center"][in_cell]
-        rec["x"][k, present] = self.x[present]
-        self.phase["qp"] += time.perf_counter() - t0 - float(lp_times.sum())
 
     def remember(self, **arrays) -> None:
         for name, a in arrays.items():
