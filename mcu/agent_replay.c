@@ -16,7 +16,7 @@
  *          real x[UAVMPC_PLANT_NX], W_v[2 E], W_H[2 E], W_theta[E], altitude,
  *               effectiveness[4], exit_target[2]
  *          n received x { int32[2] = id, flags; double[2] = stamp, fault_time;
- *                         real[6] = position, velocity, exit_target }
+ *                         real[8] = position, velocity, site, exit_target }
  *      }
  * OUT: header int32[8] = MAGIC, VERSION, n_samples, sizeof(uavmpc_real),
  *                        uavmpc_agent_work_size(), 0, 0, 0
@@ -37,9 +37,12 @@
 #define VERSION 1
 #define E UAVMPC_MAX_WORKSPACE_EDGES
 #define NXP UAVMPC_PLANT_NX
+/* the most messages one sample may have received (the agent uses the nearest
+ * UAVMPC_AGENT_MAX_RECEIVED of them) */
+#define MAX_INBOX 256
 
 static uavmpc_agent_work work; /* one agent's workspace, static as on board */
-static uavmpc_agent_message inbox[UAVMPC_AGENT_MAX_RECEIVED];
+static uavmpc_agent_message inbox[MAX_INBOX];
 
 typedef struct {
     int in, out, agent;
@@ -74,7 +77,7 @@ static int read_messages(const replay_state *s, int n) {
     for (int k = 0; k < n; ++k) {
         int32_t ids[2];
         double times[2];
-        uavmpc_real v[6];
+        uavmpc_real v[8];
         if (replay_read(s->in, ids, sizeof(ids)) != 0 ||
             replay_read(s->in, times, sizeof(times)) != 0 || replay_read(s->in, v, sizeof(v)) != 0)
             return -1;
@@ -82,7 +85,8 @@ static int read_messages(const replay_state *s, int n) {
         m->id = ids[0], m->flags = ids[1], m->stamp = times[0], m->fault_time = times[1];
         memcpy(m->position, v, sizeof(m->position));
         memcpy(m->velocity, v + 2, sizeof(m->velocity));
-        memcpy(m->exit_target, v + 4, sizeof(m->exit_target));
+        memcpy(m->site, v + 4, sizeof(m->site));
+        memcpy(m->exit_target, v + 6, sizeof(m->exit_target));
     }
     return 0;
 }
@@ -94,7 +98,7 @@ static int read_sample(replay_state *s, sample_arrays *a, uavmpc_agent_input *in
     if (replay_read(s->in, h, sizeof(h)) != 0 || replay_read(s->in, &t, sizeof(t)) != 0 ||
         replay_read(s->in, a, sizeof(*a)) != 0)
         return -1;
-    if (h[3] < 0 || h[3] > E || h[4] < 0 || h[4] > UAVMPC_AGENT_MAX_RECEIVED) return -1;
+    if (h[3] < 0 || h[3] > E || h[4] < 0 || h[4] > MAX_INBOX) return -1;
     if (h[0] != s->agent) { /* the next agent: its own workspace from scratch */
         s->config.id = h[0], s->config.initial_mode = h[1], s->agent = h[0];
         if (uavmpc_agent_init(&work, &s->config) != 0) return -1;

@@ -88,8 +88,11 @@ class _Recorder:
         sent = _view(inp["inbox"][0], msg_t, len(slots))
         for j, slot in enumerate(slots):
             self.rows.append(self._row(int(slot), inp[j]))
-            pick = _view(inp["pick"][j], np.dtype(np.intc), int(inp["n"][j]))
-            self.messages.append(sent[pick])
+            n = int(inp["n"][j])
+            if inp["pick"][j] == 0:  # no pick list: inbox[0..n)
+                self.messages.append(sent[:n])
+            else:
+                self.messages.append(sent[_view(inp["pick"][j], np.dtype(np.intc), n)])
         self.answers.append(outs.copy())
 
     def _row(self, slot: int, inp: np.void) -> np.ndarray:
@@ -175,7 +178,7 @@ def write_agent_input(path: Path, smp: AgentSamples, single: bool) -> None:
 
 
 def _message_bytes(m: np.void, real: np.dtype) -> bytes:
-    v = np.concatenate([m["position"], m["velocity"], m["exit_target"]]).astype(real)
+    v = np.concatenate([m["position"], m["velocity"], m["site"], m["exit_target"]]).astype(real)
     ids = np.array([m["id"], m["flags"]], "<i4").tobytes()
     return ids + np.array([m["stamp"], m["fault_time"]], "<f8").tobytes() + v.tobytes()
 
