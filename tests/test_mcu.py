@@ -35,11 +35,9 @@ from uavmpc.mcu import (
     M4F,
     M7,
     MCU_TARGETS,
-    Build,
     Guard,
     Instances,
     ReplayResult,
-    build,
     build_calibration,
     calibrate,
     host_target,
@@ -89,28 +87,19 @@ def out_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("mcu")
 
 
-_builds: dict[str, Build] = {}
-_results: dict[str, ReplayResult] = {}
+@pytest.fixture(scope="module")
+def replay(mcu_programs, instances):
+    """``replay(target)``: its run on ``instances``, once per target in this module, with no
+    guard beyond the solver's defaults."""
+    results: dict[str, ReplayResult] = {}
 
+    def get(target) -> ReplayResult:
+        key = f"{target.name}-{target.precision}"
+        if key not in results:
+            results[key] = run(mcu_programs(target)["replay"], instances)
+        return results[key]
 
-def _build(target, out_root: Path) -> Build:
-    """Build (with -Werror) once per target in this module."""
-    key = f"{target.name}-{target.precision}"
-    if key not in _builds:
-        _builds[key] = build(target, out_root / key)
-    return _builds[key]
-
-
-def _replay(target, instances: Instances, out_root: Path) -> ReplayResult:
-    """Run once per target in this module, without a guard beyond the solver's defaults."""
-    key = f"{target.name}-{target.precision}"
-    if key not in _results:
-        _results[key] = run(_build(target, out_root), instances)
-    return _results[key]
-
-
-def _host(cc: str, single: bool, instances: Instances, out_root: Path) -> ReplayResult:
-    return _replay(HOSTS[(cc, single)], instances, out_root)
+    return get
 
 
 def _assert_same(a: ReplayResult, b: ReplayResult) -> None:
@@ -123,8 +112,8 @@ def _assert_same(a: ReplayResult, b: ReplayResult) -> None:
 
 @pytest.mark.parametrize("single", [False, True], ids=["double", "float"])
 @pytest.mark.parametrize("cc", ["gcc", pytest.param("clang", marks=needs_clang)])
-def test_host_build_runs_every_instance(cc, single, instances, out_root) -> None:
-    res = _host(cc, single, instances, out_root)
+def test_host_build_runs_every_instance(cc, single, instances, replay) -> None:
+    res = replay(HOSTS[(cc, single)])
     assert len(res.qp) == len(instances.qp_stream) >= 100
     assert len(res.lp) == len(instances.lp_nfaces) >= 100
     assert (res.lp["status"] == 0).all()
@@ -138,16 +127,14 @@ def test_host_build_runs_every_instance(cc, single, instances, out_root) -> None
 
 @needs_clang
 @pytest.mark.parametrize("single", [False, True], ids=["double", "float"])
-def test_gcc_and_clang_builds_agree_bitwise(single, instances, out_root) -> None:
-    _assert_same(
-        _host("gcc", single, instances, out_root), _host("clang", single, instances, out_root)
-    )
+def test_gcc_and_clang_builds_agree_bitwise(single, replay) -> None:
+    _assert_same(replay(HOSTS[("gcc", single)]), replay(HOSTS[("clang", single)]))
 
 
-def test_host_replay_equals_the_simulators_solver(recorded, instances, out_root) -> None:
+def test_host_replay_equals_the_simulators_solver(recorded, instances, replay) -> None:
     """The replay (one workspace, reset per agent) solves what the simulator's per-agent
     solvers solved: the library's solve of the same stream gives the same inputs."""
-    res = _host("gcc", False, instances, out_root)
+    res = replay(HOSTS[("gcc", False)])
     lib = load_library()
     solvers = {a: MpcSolver(lib) for a in np.unique(instances.qp_stream)}
     order = np.argsort(recorded.qp_agent, kind="stable")
@@ -167,19 +154,19 @@ def test_host_replay_equals_the_simulators_solver(recorded, instances, out_root)
 
 @needs_mcu
 @pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
-def test_qemu_equals_the_host_build_bitwise(target, instances, out_root) -> None:
-    mcu = _replay(target, instances, out_root)
-    _assert_same(mcu, _host("gcc", target.single, instances, out_root))
+def test_qemu_equals_the_host_build_bitwise(target, replay) -> None:
+    mcu = replay(target)
+    _assert_same(mcu, replay(HOSTS[("gcc", target.single)]))
     assert mcu.max_qp_iterations == mcu.qp["iterations"].max()
     assert 0 < mcu.stack_used < 16 * 1024  # the linker scripts' STACK_SIZE
     assert mcu.work_size > 0 and (mcu.qp["ticks"] > 0).all()
 
 
 @needs_mcu
-def test_float_build_inputs_match_double(instances, out_root) -> None:
+def test_float_build_inputs_match_double(replay) -> None:
     """The M4F's float solves against the M7's double ones, on the same closed-loop QPs
     (those both solve) and cells."""
-    f, d = _replay(M4F, instances, out_root), _replay(M7, instances, out_root)
+    f, d = replay(M4F), replay(M7)
     both = (f.qp["status"] == 0) & (d.qp["status"] == 0)
     assert both.sum() >= 0.95 * len(both)
     du = f.qp["z"][both, :NU] - d.qp["z"][both, :NU]
@@ -196,8 +183,8 @@ def test_float_build_inputs_match_double(instances, out_root) -> None:
     "iterations, 12 NUMERICAL; steps 0-13 of agents 1-4, cold starts too) that double solves; "
     "reported to main",
 )
-def test_float_build_statuses_match_double(instances, out_root) -> None:
-    f, d = _replay(M4F, instances, out_root), _replay(M7, instances, out_root)
+def test_float_build_statuses_match_double(replay) -> None:
+    f, d = replay(M4F), replay(M7)
     np.testing.assert_array_equal(f.qp["status"], d.qp["status"])
 
 
@@ -212,14 +199,14 @@ def test_timer_ticks_count_instructions(target, out_root) -> None:
 
 
 @needs_mcu
-def test_worst_case_guard_stops_solves_on_the_mcu(instances, out_root) -> None:
+def test_worst_case_guard_stops_solves_on_the_mcu(instances, mcu_programs) -> None:
     """Issue 11 item 5 on the M7: an iteration cap and a time budget per solve, read
     through the board timer's uavmpc_clock_s() (virtual time under QEMU: 8 ns per
     instruction). Solves that run out stop with their status and write nothing; the rest
     solve. (Unguarded, these QPs take at most 17 iterations and 449,000 instructions; a cap
     or budget below a cold start's cost, e.g. 3 iterations or 800 us here, stops every solve,
     since a stopped solve drops the hot start.)"""
-    prog = _build(M7, out_root)
+    prog = mcu_programs(M7)["replay"]
     capped = run(prog, instances, guard=Guard(max_iter=12)).qp
     stopped = capped["status"] == QpStatus.MAX_ITER
     assert stopped.any() and (capped["status"][~stopped] == QpStatus.OPTIMAL).any()

@@ -13,13 +13,11 @@ precision changes the next sample's problem).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from test_mcu import FLOAT_INPUT_ATOL, FLOAT_LP_ATOL, needs_mcu
 
-from uavmpc.mcu import M4F, M7, MCU_TARGETS, build, host_target
+from uavmpc.mcu import M4F, M7, MCU_TARGETS, host_target
 from uavmpc.mcu_agent import (
     OUTPUT_FIELDS,
     AgentReplay,
@@ -30,7 +28,6 @@ from uavmpc.mcu_agent import (
 from uavmpc.scenarios import builtin
 
 VALUES = ("u", "u_tilde", "target", "center", "radius")
-_runs: dict[str, AgentReplay] = {}
 
 
 @pytest.fixture(scope="module")
@@ -39,21 +36,21 @@ def samples() -> AgentSamples:
 
 
 @pytest.fixture(scope="module")
-def out_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("mcu-agent")
+def replay(mcu_programs, samples):
+    """``replay(target)``: its run on ``samples``, once per target in this module."""
+    results: dict[str, AgentReplay] = {}
+
+    def get(target) -> AgentReplay:
+        key = f"{target.name}-{target.precision}"
+        if key not in results:
+            results[key] = run_agent(mcu_programs(target)["agent_replay"], samples)
+        return results[key]
+
+    return get
 
 
-def _replay(target, samples: AgentSamples, out_root: Path) -> AgentReplay:
-    """Build (with -Werror) and run once per target in this module."""
-    key = f"{target.name}-{target.precision}"
-    if key not in _runs:
-        prog = build(target, out_root / key, program="agent_replay")
-        _runs[key] = run_agent(prog, samples)
-    return _runs[key]
-
-
-def test_host_agent_replay_equals_the_simulator(samples, out_root) -> None:
-    res = _replay(host_target("gcc"), samples, out_root)
+def test_host_agent_replay_equals_the_simulator(samples, replay) -> None:
+    res = replay(host_target("gcc"))
     assert len(res.out) == len(samples.inputs) >= 100
     for field in OUTPUT_FIELDS:
         np.testing.assert_array_equal(res.out[field], samples.answers[field], err_msg=field)
@@ -64,9 +61,9 @@ def test_host_agent_replay_equals_the_simulator(samples, out_root) -> None:
 
 @needs_mcu
 @pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
-def test_agent_on_qemu_equals_the_host_build_bitwise(target, samples, out_root) -> None:
-    mcu = _replay(target, samples, out_root)
-    host = _replay(host_target("gcc", target.single), samples, out_root).out
+def test_agent_on_qemu_equals_the_host_build_bitwise(target, replay) -> None:
+    mcu = replay(target)
+    host = replay(host_target("gcc", target.single)).out
     for field in mcu.out.dtype.names:
         if field != "ticks":
             np.testing.assert_array_equal(mcu.out[field], host[field], err_msg=field)
@@ -74,8 +71,8 @@ def test_agent_on_qemu_equals_the_host_build_bitwise(target, samples, out_root) 
 
 
 @needs_mcu
-def test_float_agent_matches_double(samples, out_root) -> None:
-    f, d = _replay(M4F, samples, out_root).out, _replay(M7, samples, out_root).out
+def test_float_agent_matches_double(samples, replay) -> None:
+    f, d = replay(M4F).out, replay(M7).out
     np.testing.assert_array_equal(f["mode"], d["mode"])
     np.testing.assert_array_equal(f["has_cell"], d["has_cell"])
     ok = (f["qp_status"] == 0) & (d["qp_status"] == 0)

@@ -24,6 +24,7 @@ import subprocess
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,8 @@ MCU_SUPPORT = ("io_semihost.c", "semihost.c", "timer.c", "stack.c", "startup.c")
 #: the calibration program (mcu/calibrate.c) and the support it needs
 CALIBRATION_SOURCES = ("calibrate.c", "semihost.c", "timer.c", "stack.c", "startup.c")
 MAGIC, VERSION = 0x43504D55, 1
+#: the replay programs: QPs and LPs (mcu/replay.c), the agent's samples (mcu/agent_replay.c)
+PROGRAMS = ("replay", "agent_replay")
 
 
 class McuError(RuntimeError):
@@ -225,17 +228,29 @@ def build(target: Target, out_dir: Path, src: Path | None = None, program: str =
         If a file does not compile (every warning is an error) or the program does not
         link (for an MCU: also when it does not fit the flight chip's flash and RAM).
     """
+    return build_programs(target, out_dir, src, (program,))[program]
+
+
+def build_programs(
+    target: Target, out_dir: Path, src: Path | None = None, programs: tuple[str, ...] = PROGRAMS
+) -> dict[str, Build]:
+    """:func:`build` for several programs at once, the shared objects compiled once."""
     src = generated_dir() if src is None else Path(src)
     out_dir.mkdir(parents=True, exist_ok=True)
     onboard = onboard_sources(src)
     support = [mcu_dir() / n for n in (MCU_SUPPORT if target.is_mcu else ("io_stdio.c",))]
     extra = [] if target.is_mcu else [host_clock(src)]
-    sources = [*onboard, mcu_dir() / f"{program}.c", *support, *extra]
+    mains = [mcu_dir() / f"{p}.c" for p in programs]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        objs = list(pool.map(lambda s: _compile(target, src, s, out_dir), sources))
-    out = out_dir / (f"{program}.elf" if target.is_mcu else program)
-    _run(_link_command(target, objs, out), f"linking {program} for {target.name}")
-    return Build(target, out, tuple(objs[: len(onboard)]))
+        compile_ = partial(_compile, target, src, out_dir=out_dir)
+        objs = list(pool.map(compile_, [*onboard, *support, *extra, *mains]))
+    shared, main_objs = objs[: -len(programs)], objs[-len(programs) :]
+    out = {}
+    for name, main in zip(programs, main_objs, strict=True):
+        exe = out_dir / (f"{name}.elf" if target.is_mcu else name)
+        _run(_link_command(target, [*shared, main], exe), f"linking {name} for {target.name}")
+        out[name] = Build(target, exe, tuple(objs[: len(onboard)]))
+    return out
 
 
 def build_calibration(target: Target, out_dir: Path, src: Path | None = None) -> Path:
