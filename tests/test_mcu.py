@@ -50,8 +50,6 @@ from uavmpc.scenarios import builtin
 from uavmpc.simulation import simulate
 
 NU = 4
-#: UAVMPC_QP_TIME_LIMIT of qp_solver.h (QpStatus has no member for it yet)
-TIME_LIMIT = 5
 #: |u_float - u_double| allowed on the first inputs: 1 % of their bound (0.015, the
 #: deviation of a rotor input from hover), a change of thrust the closed loop does not
 #: notice. Float rounds a parameter to 6e-8 of itself (2e-6 m of a 30 m position); the QP's
@@ -214,7 +212,7 @@ def test_worst_case_guard_stops_solves_on_the_mcu(instances, mcu_programs) -> No
     assert (capped["iterations"][stopped] == 12).all() and (capped["z"][stopped] == 0).all()
     budget_us = 1500  # 187,500 instructions
     timed = run(prog, instances, guard=Guard(time_budget_us=budget_us)).qp
-    late = timed["status"] == TIME_LIMIT
+    late = timed["status"] == QpStatus.TIME_LIMIT
     assert late.any() and (timed["status"][~late] == QpStatus.OPTIMAL).any()
     assert (timed["status"][~late] == QpStatus.OPTIMAL).all()
     # a solve stops only once past its budget (checked once per iteration)
