@@ -8,6 +8,7 @@ import pytest
 
 from uavmpc.controllers import ControllerSettings, Mode
 from uavmpc.geometry import Workspace, tessellate
+from uavmpc.metrics import check_success
 from uavmpc.model import hover_state
 from uavmpc.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
 from uavmpc.scenarios import builtin
@@ -142,3 +143,18 @@ def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third
     assert all(o["has_cell"] and o["qp_status"] == QpStatus.OPTIMAL for o in outs)
     owners = outs[2]["cell_owner"][: outs[2]["nfaces"]]
     assert sorted(owners[owners >= 0].tolist()) == [0]
+
+
+def test_single_precision_agents_deploy_and_meet_the_criteria() -> None:
+    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's deploy: the
+    criteria hold (the QP's rarer float failures are caught by the fallback, logged)."""
+    lib = load_library(precision="single")
+    traj = simulate(builtin("deploy"), library=lib, onboard=True)
+    assert check_success(traj) == []
+    failures = sum(e.kind == "qp_failure" for e in traj.events)
+    assert failures == traj.qp_failures.sum() and failures <= 0.02 * traj.qp_times.size
+
+
+def test_precision_must_be_named() -> None:
+    with pytest.raises(ValueError, match="precision must be one of.*'double', 'single'"):
+        load_library(precision="half")

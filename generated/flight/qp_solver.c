@@ -36,11 +36,11 @@ void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
     work->settings.max_iter = 1000; /* aggressive soft instances need up to ~250 */
     work->settings.time_budget_s = 0.0;
-    /* float: rows are O(1) (positions in m, angles in rad, inputs ~1e-2) */
-    work->settings.primal_tol = UAVMPC_TOL(1e-9, 1e-5);
-    work->settings.feasibility_check_tol = UAVMPC_TOL(1e-6, 1e-3);
-    work->settings.dual_tol = UAVMPC_TOL(1e-12, 1e-7);
-    work->settings.zero_tol = UAVMPC_TOL(1e-11, 1e-6);
+    /* float: of five settings tried, the fewest fallbacks in deploy, incoming, outgoing */
+    work->settings.primal_tol = UAVMPC_TOL(1e-9, 1e-4);
+    work->settings.feasibility_check_tol = UAVMPC_TOL(1e-6, 1e-2);
+    work->settings.dual_tol = UAVMPC_TOL(1e-12, 1e-6);
+    work->settings.zero_tol = UAVMPC_TOL(1e-11, 1e-5);
     work->settings.hot_start = 1;
 }
 

@@ -14,6 +14,8 @@ from pathlib import Path
 
 LIBRARY_NAME = "libuavmpc.so"
 CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall")
+#: extra flags of each precision of the onboard sources (uavmpc_platform.h)
+PRECISIONS = {"double": (), "single": ("-DUAVMPC_SINGLE_PRECISION",)}
 
 
 class BuildError(RuntimeError):
@@ -65,28 +67,32 @@ def _sources(src: Path) -> list[Path]:
     return files
 
 
-def source_digest(src: Path) -> str:
+def source_digest(src: Path, precision: str = "double") -> str:
     """Hash of every generated C file, the manifest and the compiler command (not of the
     forms' tables, which Python reads and nothing compiles)."""
-    h = hashlib.sha256(" ".join(compiler() + list(CFLAGS)).encode())
+    h = hashlib.sha256(" ".join(compiler() + list(CFLAGS + PRECISIONS[precision])).encode())
     for path in sorted(src.glob("*.[ch]")) + sorted(src.glob("manifest.json")):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:24]
 
 
-def _compile(cc: list[str], source: Path, obj: Path) -> None:
-    cmd = [*cc, *CFLAGS, "-c", str(source), "-o", str(obj)]
+def _compile(cc: list[str], source: Path, obj: Path, flags: tuple[str, ...]) -> None:
+    cmd = [*cc, *CFLAGS, *flags, "-c", str(source), "-o", str(obj)]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         raise BuildError(f"compiling {source} failed:\n{shlex.join(cmd)}\n{run.stderr[-4000:]}")
 
 
-def build_library(src: Path | None = None, out_dir: Path | None = None) -> Path:
+def build_library(
+    src: Path | None = None, out_dir: Path | None = None, precision: str = "double"
+) -> Path:
     """Compile ``src`` (default: :func:`generated_dir`) into ``out_dir`` (default: the cache
-    entry for the sources' hash) and return the library path; reuses a cached build."""
+    entry for the sources' hash) and return the library path; reuses a cached build.
+    ``precision`` selects :data:`PRECISIONS`' flags."""
     src = generated_dir() if src is None else Path(src)
-    out_dir = cache_root() / source_digest(src) if out_dir is None else Path(out_dir)
+    flags = PRECISIONS[precision]
+    out_dir = cache_root() / source_digest(src, precision) if out_dir is None else Path(out_dir)
     lib = out_dir / LIBRARY_NAME
     if lib.exists():
         return lib
@@ -95,7 +101,8 @@ def build_library(src: Path | None = None, out_dir: Path | None = None) -> Path:
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         objs = [Path(tmp) / (s.stem + ".o") for s in _sources(src)]
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            list(pool.map(lambda so: _compile(cc, *so), zip(_sources(src), objs, strict=True)))
+            pairs = zip(_sources(src), objs, strict=True)
+            list(pool.map(lambda so: _compile(cc, *so, flags), pairs))
         tmp_lib = Path(tmp) / LIBRARY_NAME
         cmd = [*cc, "-shared", "-o", str(tmp_lib), *map(str, objs), "-lm"]
         run = subprocess.run(cmd, capture_output=True, text=True)

@@ -33,9 +33,10 @@ def _record(fields: list[tuple]) -> np.dtype:
     return np.dtype(fields, align=True)
 
 
-def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
-    """The record types of ``agent.h`` for the generated sizes (double precision)."""
-    f8, i4, ptr = np.float64, np.intc, np.uintp
+def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str, np.dtype]:
+    """The record types of ``agent.h`` for the generated sizes; ``real`` is
+    ``uavmpc_real`` (float32 in a single-precision build). Times stay double."""
+    f8, r, i4, ptr = np.float64, real, np.intc, np.uintp
     qp_info = _record([("status", i4), ("iterations", i4), ("n_active", i4), ("time", f8)])
     return {
         "message": _record(
@@ -43,10 +44,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("id", i4),
                 ("flags", i4),
                 ("stamp", f8),
-                ("position", f8, 2),
-                ("velocity", f8, 2),
-                ("site", f8, 2),
-                ("exit_target", f8, 2),
+                ("position", r, 2),
+                ("velocity", r, 2),
+                ("site", r, 2),
+                ("exit_target", r, 2),
                 ("fault_time", f8),
             ]
         ),
@@ -54,10 +55,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
             [
                 ("id", i4),
                 ("initial_mode", i4),
-                ("lam", f8),
-                ("w", f8),
-                ("kappa", f8),
-                ("exit_radius", f8),
+                ("lam", r),
+                ("w", r),
+                ("kappa", r),
+                ("exit_radius", r),
                 ("max_iter", i4),
                 ("time_budget_s", f8),
             ]
@@ -70,10 +71,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("W_H", ptr),
                 ("W_theta", ptr),
                 ("m_W", i4),
-                ("altitude", f8),
+                ("altitude", r),
                 ("fault", i4),
-                ("effectiveness", f8, NU),
-                ("exit_target", f8, 2),
+                ("effectiveness", r, NU),
+                ("exit_target", r, 2),
                 ("inbox", ptr),
                 ("pick", ptr),
                 ("n", i4),
@@ -83,22 +84,22 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
             [
                 ("mode", i4),
                 ("flags", i4),
-                ("u", f8, NU),
-                ("u_tilde", f8, NU),
-                ("target", f8, 2),
+                ("u", r, NU),
+                ("u_tilde", r, NU),
+                ("target", r, 2),
                 ("has_cell", i4),
                 ("nfaces", i4),
-                ("cell_H", f8, (max_faces, 2)),
-                ("cell_theta", f8, max_faces),
-                ("cell_vertices", f8, (max_faces, 2)),
+                ("cell_H", r, (max_faces, 2)),
+                ("cell_theta", r, max_faces),
+                ("cell_vertices", r, (max_faces, 2)),
                 ("cell_owner", i4, max_faces),
-                ("center", f8, 2),
-                ("radius", f8),
+                ("center", r, 2),
+                ("radius", r),
                 ("lp_status", i4),
                 ("lp_time_s", f8),
                 ("qp_status", i4),
                 ("fallback", i4),
-                ("slacks", f8, n_slacks),
+                ("slacks", r, n_slacks),
                 ("qp_info", qp_info),
             ]
         ),
@@ -135,7 +136,9 @@ class OnboardSwarm:
             )
         dims = library.dims
         self.lib = lib = library.lib
-        self.types = t = layouts(dims["max_faces"], dims["nz"] - NU * dims["horizon"])
+        self.real = np.float32 if library.precision == "single" else np.float64
+        n_slacks = dims["nz"] - NU * dims["horizon"]
+        self.types = t = layouts(dims["max_faces"], n_slacks, self.real)
         sizes = (ctypes.c_size_t * 5)()
         lib.uavmpc_agent_struct_sizes(sizes)
         mine = [t[k].itemsize for k in ("message", "config", "input", "output")]
@@ -155,7 +158,8 @@ class OnboardSwarm:
         lib.uavmpc_agent_broadcast_batch.argtypes = batch
         lib.uavmpc_agent_step_batch.argtypes = batch
         lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
-        lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(ctypes.c_double)
+        c_real = ctypes.c_float if self.real == np.float32 else ctypes.c_double
+        lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(c_real)
         self._np = dims["nparams"]
         #: seconds spent inside the C agents' calls so far
         self.c_time = 0.0
@@ -209,7 +213,7 @@ class OnboardSwarm:
         they broadcast and their outputs, on a perfect network (every agent receives every
         broadcast; each clips its cell with the nearest ones it needs); ``altitude`` [m] to
         hold, None: ``z_bar``."""
-        x = np.ascontiguousarray(x, dtype=float)
+        x = np.ascontiguousarray(x, dtype=self.real)
         slots = np.array([a.slot for a in agents], dtype=np.intc)
         Wv, WH, Wt = self._workspace_arrays(workspace)
         inp = np.zeros(len(agents), self.types["input"])
@@ -231,7 +235,7 @@ class OnboardSwarm:
         if getattr(self, "_W", None) is not W:  # the same object while W does not change
             self._W = W
             self._W_arrays = tuple(
-                np.ascontiguousarray(a, dtype=float) for a in (W.vertices, W.H, W.theta)
+                np.ascontiguousarray(a, dtype=self.real) for a in (W.vertices, W.H, W.theta)
             )
         return self._W_arrays
 

@@ -74,13 +74,15 @@ def _iptr(a: np.ndarray) -> ctypes._Pointer:
 class SolverLibrary:
     """A compiled copy of ``generated/`` and its manifest. Use :func:`load_library`."""
 
-    def __init__(self, src: Path) -> None:
+    def __init__(self, src: Path, precision: str = "double") -> None:
         manifest_path = src / "manifest.json"
         if not manifest_path.exists():
             raise StaleSolverError(f"{manifest_path} is missing; run `uavmpc-codegen`")
         self.manifest = json.loads(manifest_path.read_text())
         self.src = src
-        self.path = _build.build_library(src)
+        #: "double", or "single": the onboard sources built in float
+        self.precision = precision
+        self.path = _build.build_library(src, precision=precision)
         self.lib = ctypes.CDLL(str(self.path))
         self._declare()
         digest = self.lib.uavmpc_design_digest().decode()
@@ -186,23 +188,31 @@ def _design_from_manifest(manifest: dict) -> MpcDesign:
 
 
 @cache
-def _load(src: str) -> SolverLibrary:
+def _load(src: str, precision: str = "double") -> SolverLibrary:
     # cached for the life of the process: unloading a ctypes library is unsafe
-    return SolverLibrary(Path(src))
+    return SolverLibrary(Path(src), precision)
 
 
 @cache
-def _load_default(env: str | None, design: str) -> SolverLibrary:
+def _load_default(env: str | None, design: str, precision: str) -> SolverLibrary:
     # keyed on $UAVMPC_GENERATED_DIR: finding the packaged directory costs ~15 us per call
-    return _load(str(_build.generated_dir(design)))
+    return _load(str(_build.generated_dir(design)), precision)
 
 
-def load_library(src: Path | str | None = None, design: str = "paper") -> SolverLibrary:
+def load_library(
+    src: Path | str | None = None, design: str = "paper", precision: str = "double"
+) -> SolverLibrary:
     """The compiled solvers of ``src`` (default: the packaged generated tree of ``design``,
-    ``"paper"`` or ``"flight"``, or the one in ``$UAVMPC_GENERATED_DIR``)."""
+    ``"paper"`` or ``"flight"``, or the one in ``$UAVMPC_GENERATED_DIR``).
+
+    ``precision="single"`` builds the onboard sources in float (``UAVMPC_SINGLE_PRECISION``,
+    as for a Cortex-M4F); only the onboard agent (``uavmpc.onboard``) runs on that build,
+    the plant stays double."""
+    if precision not in _build.PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(_build.PRECISIONS)}, got {precision!r}")
     if src is None:
-        return _load_default(os.environ.get("UAVMPC_GENERATED_DIR"), design)
-    return _load(str(Path(src)))
+        return _load_default(os.environ.get("UAVMPC_GENERATED_DIR"), design, precision)
+    return _load(str(Path(src)), precision)
 
 
 # --- the Chebyshev LP ----------------------------------------------------------------------
