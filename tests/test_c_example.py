@@ -10,6 +10,9 @@ import pytest
 
 from uavmpc import MpcSolver, chebyshev_center
 from uavmpc._build import compiler, generated_dir
+from uavmpc.geometry import Workspace
+from uavmpc.scenarios import AgentSpec, Scenario
+from uavmpc.simulation import simulate
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "c" / "main.c"
 CELL_H = np.array([[1.0, 0], [0, 1], [-1, 0], [0, -1], [0.6, 0.8]])
@@ -59,3 +62,25 @@ def test_c_example_qp_matches_python(example_output: dict[str, list[float]]) -> 
     )
     assert status == 0 and sol.ok
     np.testing.assert_allclose(u, sol.u, rtol=1e-9, atol=1e-14)
+
+
+AGENTS = EXAMPLE.with_name("agent_main.c")
+STARTS = ((-8, -8), (-7, -8.5), (-8.5, -6), (-6, -6.5), (-9, -9))
+
+
+def test_agent_example_deploys_as_the_simulator(tmp_path: Path) -> None:
+    """examples/c/agent_main.c: five C agents and the plant, from main(); they converge, and
+    the final positions are the simulator's for the same scenario (same C agent, same plant)."""
+    exe = tmp_path / "agents"
+    src = generated_dir()
+    sources = sorted(str(p) for p in src.glob("*.c"))
+    flags = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{src}"]
+    subprocess.run([*compiler(), *flags, str(AGENTS), *sources, "-lm", "-o", str(exe)], check=True)
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+    rows = [line.split() for line in run.stdout.splitlines() if line.startswith("agent")]
+    final = np.array([[float(r[3]), float(r[4])] for r in rows])
+    assert all(r[-1] == "0" for r in rows)  # no fallback
+    sc = Scenario("agents", Workspace.square(20.0), tuple(AgentSpec(p) for p in STARTS), 30.0)
+    traj = simulate(sc, onboard=True)
+    np.testing.assert_allclose(final, traj.x[-1, :, :2], atol=1e-8)
