@@ -145,14 +145,18 @@ def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third
     assert sorted(owners[owners >= 0].tolist()) == [0]
 
 
-def test_single_precision_agents_deploy_and_meet_the_criteria() -> None:
-    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's deploy: the
-    criteria hold (the QP's rarer float failures are caught by the fallback, logged)."""
-    lib = load_library(precision="single")
-    traj = simulate(builtin("deploy"), library=lib, onboard=True)
-    assert check_success(traj) == []
-    failures = sum(e.kind == "qp_failure" for e in traj.events)
-    assert failures == traj.qp_failures.sum() and failures <= 0.02 * traj.qp_times.size
+@pytest.mark.parametrize("name", ["deploy", "incoming", "outgoing"])
+def test_single_precision_agents_fly_the_paper_and_meet_the_criteria(name: str) -> None:
+    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's scenarios:
+    every criterion holds, no QP fails, and (but for outgoing, where the swarm may take
+    the other way around the faulty agent) the float swarm stays within 0.1 m of the
+    double one (measured: 0.054 and 0.088 m)."""
+    single = simulate(builtin(name), library=load_library(precision="single"), onboard=True)
+    assert check_success(single) == []
+    assert single.qp_failures.sum() == 0
+    if name != "outgoing":
+        double = simulate(builtin(name), onboard=True)
+        assert np.nanmax(np.abs(single.x[..., :2] - double.x[..., :2])) <= 0.1
 
 
 def test_precision_must_be_named() -> None:

@@ -70,6 +70,8 @@ typedef struct {
     signed char ws_side[UAVMPC_NZ];                /* +1 upper bound active, -1 lower */
     uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
+    signed char excluded[UAVMPC_NROWS];  /* set aside for this solve against cycling */
+    unsigned char entered[UAVMPC_NROWS]; /* times each row entered W in this solve */
     uavmpc_real Mw[UAVMPC_NZ * UAVMPC_NZ];
     uavmpc_real L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
     uavmpc_real D[UAVMPC_NZ + 1];

@@ -22,6 +22,7 @@
 #define NR UAVMPC_NROWS
 #define NT UAVMPC_TERMS
 #define MID (UAVMPC_HORIZON * UAVMPC_NX + NZ) /* first mid-interval basis value */
+#define MAX_ENTRIES 6                         /* times a row may enter W in one solve */
 
 size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
 
@@ -117,6 +118,8 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
     memset(work->in_ws, 0, sizeof(work->in_ws));
     memset(work->shifted, 0, sizeof(work->shifted));
+    memset(work->excluded, 0, sizeof(work->excluded));
+    memset(work->entered, 0, sizeof(work->entered));
     for (int i = 0; i < NR; ++i) work->nrm[i] = -1.0;
     return UAVMPC_QP_OPTIMAL;
 }
@@ -272,7 +275,7 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
     int best = -1;
     uavmpc_real best_dist = 0.0, tol = work->settings.primal_tol;
     for (int i = 0; i < NR; ++i) { /* disabled rows have infinite bounds: never violated */
-        if (work->in_ws[i]) continue;
+        if (work->in_ws[i] || work->excluded[i]) continue;
         uavmpc_real v = row_value(work, i, work->y);
         uavmpc_real viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
         uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
@@ -295,6 +298,11 @@ static int working_set_holds(const uavmpc_qp_work *work) {
     uavmpc_real tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k) {
         int i = work->ws_row[k];
+        uavmpc_real v = row_value(work, i, work->y);
+        if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
+    }
+    for (int i = 0; i < NR; ++i) { /* and the rows set aside against cycling */
+        if (!work->excluded[i]) continue;
         uavmpc_real v = row_value(work, i, work->y);
         if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
     }
@@ -438,6 +446,13 @@ static int iterate(uavmpc_qp_work *work, int *iterations, double deadline) {
         primal_point(work);
         int side = 0, row = most_violated(work, &side);
         if (row < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
+        /* a row entering W a seventh time is cycling on rounding (in float, of the z-space
+         * prediction): it is set aside for this solve, and must hold to
+         * feasibility_check_tol at the end (working_set_holds) */
+        if (++work->entered[row] > MAX_ENTRIES) {
+            work->excluded[row] = 1;
+            continue;
+        }
         form_row(work, row, work->mnew);
         int status = add_row(work, row, side);
         if (status != UAVMPC_QP_OPTIMAL) return status;
