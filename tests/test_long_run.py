@@ -42,7 +42,8 @@ from uavmpc.metrics import (
     distance_to_centers,
 )
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario, random_positions
-from uavmpc.simulation import Trajectory, simulate
+from uavmpc.simulation import simulate
+from uavmpc.trajectory import Trajectory
 
 DURATION = 600.0
 SEED = 4

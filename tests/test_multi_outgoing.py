@@ -16,12 +16,13 @@ from shapely.geometry import LineString, Point, Polygon
 from uavmpc import plots
 from uavmpc.controllers import Mode
 from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.metrics import check_success
+from uavmpc.metrics import check_success, summarize
 from uavmpc.realism import Realism
 from uavmpc.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
 from uavmpc.simulation import simulate
 from uavmpc.solvers import load_library
+from uavmpc.trajectory import SavedRun
 
 D = 1.5
 AREA_TOL = 1e-6
@@ -180,7 +181,7 @@ def test_a_cut_beyond_max_faces_names_the_codegen_option() -> None:
 def multi(tmp_path_factory):
     traj = simulate(builtin("multi-outgoing"))
     run_dir = tmp_path_factory.mktemp("multi-outgoing")
-    traj.save(run_dir)
+    traj.save(run_dir, summarize(traj))
     return traj, run_dir
 
 
@@ -200,7 +201,7 @@ def test_multi_outgoing_meets_its_criteria(multi) -> None:
 
 def test_multi_outgoing_plots_draw_the_corridors(multi) -> None:
     traj, run_dir = multi
-    run = plots.Run.load(run_dir)
+    run = SavedRun.load(run_dir)
     assert run.corridor == traj.scenario.corridor
     legend = plots._fig2_trajectories(run).legends[0]
     assert "corridors at t = 20.0 s" in [t.get_text() for t in legend.get_texts()]

@@ -18,7 +18,8 @@ import pytest
 from PIL import Image
 
 from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.plots import Run, _controls_views, _frame_samples, save_animation, save_figures
+from uavmpc.plots import _controls_views, _frame_samples, save_animation, save_figures
+from uavmpc.trajectory import SavedRun
 
 MODES = ("DEPLOY", "AVOID", "OUTGOING", "INCOMING", "LEFT")
 DEPLOY, AVOID, OUTGOING, INCOMING, LEFT = range(len(MODES))
@@ -166,7 +167,7 @@ def _assert_image(path: Path, fmt: str, min_size: tuple[int, int]) -> None:
 
 
 def test_synthetic_run_is_plausible(mixed_run):
-    run = Run.load(mixed_run)
+    run = SavedRun.load(mixed_run)
     assert run.mode_names == MODES
     assert run.positions.shape == (121, 6, 2)
     assert list(run.agents_in_mode("OUTGOING")) == [1]
@@ -203,7 +204,7 @@ PAPER_JOIN = ((-10.0, 30.0, 0.0), (0.0, 30.0, 0.0), (10.0, 30.0, 0.0))
     ],
 )
 def test_controls_agent_is_the_papers(tmp_path, kwargs, expected):
-    run = Run.load(write_run(tmp_path, duration=3.0, **kwargs))
+    run = SavedRun.load(write_run(tmp_path, duration=3.0, **kwargs))
     views = _controls_views(run, None)
     assert [(v.filename, v.agent) for v in views] == expected
     if views[0].filename.startswith("fig4"):
@@ -279,7 +280,7 @@ def test_truncated_npz(broken_run):
     path = broken_run / "trajectory.npz"
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     with pytest.raises(ValueError, match="trajectory.npz"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)
 
 
 def test_missing_and_misshapen_arrays(broken_run):
@@ -288,10 +289,10 @@ def test_missing_and_misshapen_arrays(broken_run):
         arrays = dict(npz)
     np.savez(path, **{k: v for k, v in arrays.items() if k != "u_bar"})
     with pytest.raises(ValueError, match=r"trajectory.npz: missing arrays \['u_bar'\]"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)
     np.savez(path, **{**arrays, "target": arrays["target"][:, :, :1]})
     with pytest.raises(ValueError, match="trajectory.npz: 'target' has shape"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)
 
 
 def test_bad_mode_index(broken_run):
@@ -300,13 +301,13 @@ def test_bad_mode_index(broken_run):
         arrays = dict(npz)
     np.savez(path, **{**arrays, "mode": np.full_like(arrays["mode"], 7)})
     with pytest.raises(ValueError, match="trajectory.npz: 'mode'"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)
 
 
 def test_bad_summary(broken_run):
     (broken_run / "summary.json").write_text("{not json")
     with pytest.raises(ValueError, match="summary.json"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)
     (broken_run / "summary.json").unlink()
     with pytest.raises(FileNotFoundError, match="summary.json"):
-        Run.load(broken_run)
+        SavedRun.load(broken_run)

@@ -12,7 +12,6 @@ import pytest
 from uavmpc import cli
 from uavmpc.metrics import check_success
 from uavmpc.scenarios import (
-    BUILTINS,
     DEFAULT_SEED,
     Scenario,
     ScenarioError,

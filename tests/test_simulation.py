@@ -21,6 +21,7 @@ from uavmpc.metrics import (
     SPEED_TOL,
     check_success,
     convergence_time,
+    summarize,
 )
 from uavmpc.model import QuadrotorParams, dynamics, hover_state
 from uavmpc.plant import Plant
@@ -256,7 +257,7 @@ def test_failed_solve_applies_the_shifted_plan_then_hovers(monkeypatch) -> None:
 # --- outputs -------------------------------------------------------------------------------
 def test_saved_outputs_reproduce_the_run(runs, tmp_path) -> None:
     traj = runs["incoming"]
-    npz_path, summary_path = traj.save(tmp_path, check_success(traj))
+    npz_path, summary_path = traj.save(tmp_path, summarize(traj, check_success(traj)))
     with np.load(npz_path) as npz:
         T, N = traj.t.size, 10
         shapes = {

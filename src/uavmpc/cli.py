@@ -17,7 +17,8 @@ from tqdm import tqdm
 from uavmpc.controllers import DESIGNS
 from uavmpc.metrics import check_success, summarize
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
-from uavmpc.simulation import SimulationError, Trajectory, n_samples, simulate
+from uavmpc.simulation import SimulationError, n_samples, simulate
+from uavmpc.trajectory import Trajectory
 
 #: The paper's entry time of the incoming agents into W (Section V-B).
 PAPER_ENTRY_TIME = 3.4
@@ -111,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"uavmpc-sim: the simulation stopped: {err}", file=sys.stderr)
         return 1
     failures = check_success(traj)
-    traj.save(run_dir, failures)
+    traj.save(run_dir, summarize(traj, failures))
     if not args.quiet:
         print(format_summary(traj))
     if args.plot or args.animate:

@@ -66,11 +66,16 @@ def _floats(a: ArrayLike, what: str) -> FloatArray:
     return out
 
 
-def _real(value: object) -> bool:
+def is_real(value: object) -> bool:
     """Whether ``value`` is a real number (not a bool, a string or None)."""
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
         value, bool | np.bool_
     )
+
+
+def is_finite_real(value: object) -> bool:
+    """Whether ``value`` is a real, finite number (not a bool, a string or None)."""
+    return is_real(value) and bool(np.isfinite(value))
 
 
 def _points(points: ArrayLike, what: str) -> FloatArray:
@@ -300,7 +305,7 @@ class Workspace:
     @classmethod
     def square(cls, side: float = 20.0, center: ArrayLike = (0.0, 0.0)) -> Workspace:
         """Axis-aligned square of side ``side`` centred at ``center`` (the paper's W, V-A)."""
-        if not (_real(side) and np.isfinite(side) and side > 0):
+        if not (is_real(side) and np.isfinite(side) and side > 0):
             raise ValueError(f"Workspace.square: side must be positive and finite, got {side!r}")
         c = _points(center, "Workspace.square: center").reshape(2)
         corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
@@ -885,7 +890,7 @@ def contract_cell(
     lam : float
         Contraction factor, ``0 <= lam < 1``.
     """
-    if not (_real(lam) and 0.0 <= lam < 1.0):
+    if not (is_real(lam) and 0.0 <= lam < 1.0):
         raise ValueError(f"contract_cell: lam must satisfy 0 <= lam < 1, got {lam!r}")
     H, theta = _floats(H, "contract_cell: H"), _floats(theta, "contract_cell: theta")
     c = _points(center, "contract_cell: center").reshape(2)
@@ -952,7 +957,7 @@ def barycenter_target(
         )
     if i == leaving_index:
         raise ValueError(f"barycenter_target: agent {i} is the leaving agent; it has no barycenter")
-    if not (_real(w) and _real(kappa) and np.isfinite(w * kappa) and w > 0 and kappa > 1):
+    if not (is_real(w) and is_real(kappa) and np.isfinite(w * kappa) and w > 0 and kappa > 1):
         raise ValueError(
             f"barycenter_target: need finite w > 0 and kappa > 1, got w={w!r}, kappa={kappa!r}"
         )

@@ -1,10 +1,10 @@
 """What a run measured, and whether it met its scenario's success criteria.
 
-Both read a :class:`~uavmpc.simulation.Trajectory` and nothing else:
+Both read a :class:`~uavmpc.trajectory.Trajectory` and nothing else:
 
 * the measurements: the distance of each agent to its Chebyshev center, the convergence
   time, the excess over the bounds, the distance outside W, and :func:`summarize`, their
-  collection (``summary.json``, written by :meth:`~uavmpc.simulation.Trajectory.save`, and
+  collection (``summary.json``, written by :meth:`~uavmpc.trajectory.Trajectory.save`, and
   the table of ``uavmpc-sim``);
 * the success criteria: :func:`check_success` and its tolerances (the exit code of
   ``uavmpc-sim``).
@@ -21,8 +21,8 @@ import numpy as np
 
 from uavmpc.controllers import MODE_NAMES, SLACK_NAMES, Fallback, Mode
 
-if TYPE_CHECKING:  # annotations only: simulation imports this module to save a run
-    from uavmpc.simulation import Trajectory
+if TYPE_CHECKING:
+    from uavmpc.trajectory import Trajectory
 
 # --- the numbers of the summary ----------------------------------------------------------
 #: An agent of the formation is converged within this distance of its Chebyshev center [m].
@@ -151,8 +151,9 @@ def _agent_summary(traj: Trajectory, i: int, dist: np.ndarray) -> dict:
     }
 
 
-def summarize(traj: Trajectory) -> dict:
-    """The numbers of the run: per agent, swarm-wide, timings, events and the scenario."""
+def summarize(traj: Trajectory, failures: list[str] | None = None) -> dict:
+    """The numbers of the run: per agent, swarm-wide, timings, events and the scenario;
+    with ``failures`` (:func:`check_success`) also whether it met its success criteria."""
     dist = distance_to_centers(traj)
     d_min, t_min, pair = traj.closest
     x = traj.x
@@ -161,7 +162,7 @@ def summarize(traj: Trajectory) -> dict:
         n: float(np.nanmax(np.abs(x[..., k])))
         for n, k in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), strict=True)
     }
-    return {
+    summary = {
         "agents": [_agent_summary(traj, i, dist) for i in range(x.shape[1])],
         "swarm": {
             "n_final_formation": int(final.sum()),
@@ -208,6 +209,9 @@ def summarize(traj: Trajectory) -> dict:
         "numbering": "agents and rotors are numbered from 1, as in the paper; the arrays of "
         "trajectory.npz are indexed from 0",
     }
+    if failures is not None:
+        summary["success"] = {"passed": not failures, "failures": failures}
+    return summary
 
 
 # --- success criteria -----------------------------------------------------------------------

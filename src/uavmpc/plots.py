@@ -1,6 +1,7 @@
 """Figures 2-7 and the videos of Section V, drawn from a simulator run directory.
 
-A run directory holds ``trajectory.npz`` and ``summary.json`` (see :class:`Run`).
+A run directory holds ``trajectory.npz`` and ``summary.json``, read by
+:class:`uavmpc.trajectory.SavedRun`.
 :func:`save_figures` writes the figures of the paper that the run's modes call for and
 :func:`save_animation` a GIF of the swarm (plus an MP4 when ffmpeg is on PATH). Agents are
 0-based in the arrays and labelled 1-based in the figures, as in the paper.
@@ -11,11 +12,8 @@ switch, so the module works headless and leaves the caller's backend alone.
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,8 +27,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from PIL import Image
 
-from uavmpc.geometry import Workspace, voronoi_cells
+from uavmpc.geometry import voronoi_cells
 from uavmpc.regions import Corridors, safety_regions
+from uavmpc.trajectory import SavedRun
 
 #: Resolution of the PNG figures.
 DPI = 150
@@ -68,166 +67,6 @@ MODE_STYLES = {
 }
 OTHER_MODE = ("tab:olive", "P")
 
-_ARRAYS = {  # name -> shape after the time axis; "N" is the number of agents
-    "t": (),
-    "x": ("N", 12),
-    "u": ("N", 4),
-    "u_bar": ("N", 4),
-    "target": ("N", 2),
-    "cell_center": ("N", 2),
-    "mode": ("N",),
-    "active": ("N",),
-}
-
-
-@dataclass(frozen=True, eq=False)
-class Run:
-    """One simulator run, as written to a run directory.
-
-    Attributes
-    ----------
-    run_dir : Path
-    scenario : str
-        ``summary.json["scenario"]["name"]``.
-    t : (T,) ndarray
-        Sample times [s].
-    x : (T, N, 12) ndarray
-        States ``[x y z phi theta psi vx vy vz wx wy wz]``; NaN rows where absent.
-    u, u_bar : (T, N, 4) ndarray
-        Rotor inputs and the hover input in effect.
-    target, cell_center : (T, N, 2) ndarray
-        Objective point, and Chebyshev center of the Voronoi cell (NaN when not in formation).
-    mode : (T, N) ndarray of int
-        Index into ``mode_names``.
-    mode_names : tuple of str
-    active : (T, N) ndarray of bool
-        Agent present.
-    workspace : Workspace
-        W at the end of the run (the final cells lie in it).
-    safety_distance : float
-    corridor : float or None
-        Half-width of the corridors around the outgoing agents' paths with the ``"regions"``
-        avoidance (``uavmpc.regions``); None with the barycenter rule.
-    workspace_start : Workspace or None
-        W at t = 0 when it differs from ``workspace`` (a time-varying W), else None.
-    """
-
-    run_dir: Path
-    scenario: str
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    u_bar: np.ndarray
-    target: np.ndarray
-    cell_center: np.ndarray
-    mode: np.ndarray
-    mode_names: tuple[str, ...]
-    active: np.ndarray
-    workspace: Workspace
-    safety_distance: float
-    corridor: float | None = None
-    workspace_start: Workspace | None = None
-
-    @classmethod
-    def load(cls, run_dir: Path | str) -> Run:
-        """Read ``trajectory.npz`` and ``summary.json`` of ``run_dir``.
-
-        Raises
-        ------
-        FileNotFoundError
-            A file is missing (the message names it).
-        ValueError
-            A file is corrupt, or an array is missing or has the wrong shape (the message
-            names the file).
-        """
-        run_dir = Path(run_dir)
-        npz = run_dir / "trajectory.npz"
-        a = _read_npz(npz)
-        try:
-            workspace = Workspace.from_vertices(a["workspace"])
-            start = a.get("workspace_start")
-            moved = start is not None and not np.array_equal(start, a["workspace"])
-            workspace_start = Workspace.from_vertices(start) if moved else None
-        except ValueError as exc:
-            raise ValueError(f"{npz}: bad 'workspace': {exc}") from exc
-        scenario = _read_scenario(run_dir / "summary.json")
-        controller = scenario.get("controller", {})
-        regions = controller.get("avoidance") == "regions"
-        return cls(
-            run_dir=run_dir,
-            scenario=str(scenario["name"]),
-            **{name: a[name] for name in _ARRAYS},
-            mode_names=tuple(str(s).upper() for s in a["mode_names"]),
-            workspace=workspace,
-            safety_distance=float(a["safety_distance"]),
-            corridor=float(controller["corridor"]) if regions else None,
-            workspace_start=workspace_start,
-        )
-
-    @property
-    def n_agents(self) -> int:
-        return self.x.shape[1]
-
-    @property
-    def positions(self) -> np.ndarray:
-        """(T, N, 2) horizontal positions."""
-        return self.x[..., :2]
-
-    def in_mode(self, name: str) -> np.ndarray:
-        """(T, N) mask of the present agents in mode ``name`` (all False if unknown)."""
-        if name not in self.mode_names:
-            return np.zeros_like(self.active)
-        return self.active & (self.mode == self.mode_names.index(name))
-
-    def agents_in_mode(self, name: str) -> np.ndarray:
-        """Agents ever in mode ``name``, by the time they first enter it."""
-        mask = self.in_mode(name)
-        agents = np.flatnonzero(mask.any(axis=0))
-        return agents[np.argsort(mask[:, agents].argmax(axis=0), kind="stable")]
-
-    def mode_changes(self, agent: int) -> list[tuple[int, str]]:
-        """Samples ``k`` where ``agent`` enters a new mode, with the mode's name."""
-        m, on = self.mode[:, agent], self.active[:, agent]
-        ks = np.flatnonzero(on[1:] & on[:-1] & (m[1:] != m[:-1])) + 1
-        return [(int(k), self.mode_names[m[k]]) for k in ks]
-
-
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file (a run directory needs trajectory.npz)")
-    try:
-        with path.open("rb") as f, np.load(f, allow_pickle=False) as npz:  # f: closed on error
-            arrays = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, EOFError, AttributeError, zipfile.BadZipFile, zlib.error) as e:
-        # a file that is not an .npz archive comes back as an array, without __enter__
-        raise ValueError(f"{path}: not a readable .npz archive ({e})") from e
-    missing = sorted({*_ARRAYS, "mode_names", "workspace", "safety_distance"} - set(arrays))
-    if missing:
-        raise ValueError(f"{path}: missing arrays {missing}")
-    T = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
-    N = arrays["x"].shape[1] if arrays["x"].ndim == 3 else -1
-    for name, tail in _ARRAYS.items():
-        want = (T, *(N if d == "N" else d for d in tail))
-        if arrays[name].shape != want or T < 1:
-            raise ValueError(f"{path}: '{name}' has shape {arrays[name].shape}, expected {want}")
-    arrays["active"] = arrays["active"].astype(bool)
-    K = len(arrays["mode_names"])
-    mode = arrays["mode"][arrays["active"]]
-    if np.any((mode < 0) | (mode >= K)):
-        raise ValueError(f"{path}: 'mode' of a present agent is not an index of 'mode_names'")
-    return arrays
-
-
-def _read_scenario(path: Path) -> dict:
-    """The ``scenario`` table of a run summary (it has a ``name``)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file (a run directory needs summary.json)")
-    try:
-        scenario = json.loads(path.read_text())["scenario"]
-        return {**scenario, "name": str(scenario["name"])}
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: not a run summary with scenario.name ({exc!r})") from exc
-
 
 # --- shared drawing helpers --------------------------------------------------------------
 def _figure(layout: str = "constrained", **kwargs) -> Figure:
@@ -249,12 +88,12 @@ def _mode_style(name: str) -> tuple[str, str]:
     return MODE_STYLES.get(name, OTHER_MODE)
 
 
-def _title(fig: Figure, run: Run, figure: str, what: str) -> None:
+def _title(fig: Figure, run: SavedRun, figure: str, what: str) -> None:
     fig.suptitle(f"{figure}: {what}\n(Chevet et al., ICUAS 2018; scenario {run.scenario})")
 
 
 def _plane_figure(
-    run: Run, agents: np.ndarray | None = None, dpi: float = DPI, min_width: float = 7.0
+    run: SavedRun, agents: np.ndarray | None = None, dpi: float = DPI, min_width: float = 7.0
 ) -> tuple[Figure, Axes]:
     """Figure of the horizontal plane, with W drawn and axes in metres.
 
@@ -292,7 +131,7 @@ def _plane_figure(
     return fig, ax
 
 
-def _limits(run: Run, agents: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+def _limits(run: SavedRun, agents: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Corners of a box around W and the positions of ``agents`` (None: all), with a margin."""
     p = run.positions if agents is None else run.positions[:, agents]
     p = p[np.all(np.isfinite(p), axis=-1)]
@@ -309,7 +148,7 @@ def _bottom_legend(fig: Figure, handles: list[Line2D], fontsize: float = 9) -> N
     fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=fontsize)
 
 
-def _workspace_handles(run: Run) -> list[Line2D]:
+def _workspace_handles(run: SavedRun) -> list[Line2D]:
     final = "final workspace W" if run.workspace_start is not None else "workspace W"
     handles = [Line2D([], [], color="k", lw=1.6, label=final)]
     if run.workspace_start is not None:
@@ -317,13 +156,13 @@ def _workspace_handles(run: Run) -> list[Line2D]:
     return handles
 
 
-def _path(run: Run, agent: int) -> np.ndarray:
+def _path(run: SavedRun, agent: int) -> np.ndarray:
     """(n, 2) positions of ``agent`` at the samples where it is present."""
     p = run.positions[:, agent]
     return p[run.active[:, agent] & np.all(np.isfinite(p), axis=1)]
 
 
-def _inside(run: Run, k: int) -> np.ndarray:
+def _inside(run: SavedRun, k: int) -> np.ndarray:
     """Agents present at sample ``k`` and inside W."""
     p = run.positions[k]
     ok = run.active[k] & np.all(np.isfinite(p), axis=1)
@@ -331,7 +170,7 @@ def _inside(run: Run, k: int) -> np.ndarray:
     return np.flatnonzero(ok)
 
 
-def _final_tessellation(ax: Axes, run: Run) -> None:
+def _final_tessellation(ax: Axes, run: SavedRun) -> None:
     """Voronoi cells of the agents inside W at the end, and their Chebyshev centers."""
     agents = _inside(run, -1)
     if agents.size == 0:
@@ -346,7 +185,7 @@ def _final_tessellation(ax: Axes, run: Run) -> None:
     ax.plot(c[:, 0], c[:, 1], "kx", ms=8, mew=1.4, zorder=7)
 
 
-def _paths(run: Run, k: int) -> Corridors | None:
+def _paths(run: SavedRun, k: int) -> Corridors | None:
     """The outgoing agents' paths at sample ``k`` under the ``"regions"`` avoidance: those of
     the agents in mode OUTGOING inside W; None if there is none or the rule is another."""
     if run.corridor is None:
@@ -357,7 +196,7 @@ def _paths(run: Run, k: int) -> Corridors | None:
     return Corridors.through(run.positions[k, leaving], run.target[k, leaving], run.corridor)
 
 
-def _corridors(run: Run, paths: Corridors | None) -> list[np.ndarray]:
+def _corridors(run: SavedRun, paths: Corridors | None) -> list[np.ndarray]:
     """Vertices of the corridors of ``paths`` in W (none for None)."""
     if paths is None:
         return []
@@ -365,7 +204,7 @@ def _corridors(run: Run, paths: Corridors | None) -> list[np.ndarray]:
     return [c.vertices for c in polygons if c is not None]
 
 
-def _first_corridors(ax: Axes, run: Run) -> list[Patch]:
+def _first_corridors(ax: Axes, run: SavedRun) -> list[Patch]:
     """Draw the corridors at the first sample that has some; their legend entry."""
     for k in np.flatnonzero(run.in_mode("OUTGOING").any(axis=1)):
         if polygons := _corridors(run, _paths(run, k)):
@@ -389,7 +228,7 @@ def _endpoint_handles() -> list[Line2D]:
     ]
 
 
-def _draw_path(ax: Axes, run: Run, agent: int, lw: float = 1.3) -> None:
+def _draw_path(ax: Axes, run: SavedRun, agent: int, lw: float = 1.3) -> None:
     """Trajectory, red filled initial point, final square and number of ``agent``."""
     p, colour = _path(run, agent), _agent_colour(agent)
     ax.plot(p[:, 0], p[:, 1], color=colour, lw=lw)
@@ -408,7 +247,7 @@ def _draw_path(ax: Axes, run: Run, agent: int, lw: float = 1.3) -> None:
 
 
 # --- the figures -------------------------------------------------------------------------
-def _fig2_trajectories(run: Run) -> Figure:
+def _fig2_trajectories(run: SavedRun) -> Figure:
     what = "trajectories, final Voronoi tessellation and Chebyshev centers"
     fig, ax = _plane_figure(run)
     _title(fig, run, "Fig. 2", what)
@@ -433,7 +272,7 @@ class _ControlsView:
     what: str
 
 
-def _controls_views(run: Run, agent: int | None) -> list[_ControlsView]:
+def _controls_views(run: SavedRun, agent: int | None) -> list[_ControlsView]:
     """Fig. 4 for a faulty agent, Fig. 6 for a joining one, else Fig. 3; or ``agent``'s."""
     faulty, joining = run.agents_in_mode("OUTGOING"), run.agents_in_mode("INCOMING")
     first = run.active.argmax(axis=0)
@@ -461,7 +300,7 @@ def _controls_views(run: Run, agent: int | None) -> list[_ControlsView]:
     return views
 
 
-def _mode_strip(ax: Axes, run: Run, agent: int, ks: np.ndarray) -> list[str]:
+def _mode_strip(ax: Axes, run: SavedRun, agent: int, ks: np.ndarray) -> list[str]:
     """Colour the time axis of ``ax`` by the mode of ``agent`` over samples ``ks``."""
     m = np.where(run.active[ks, agent], run.mode[ks, agent], -1)
     cut = np.flatnonzero(np.diff(m)) + 1
@@ -475,7 +314,7 @@ def _mode_strip(ax: Axes, run: Run, agent: int, ks: np.ndarray) -> list[str]:
     return [n for n in run.mode_names if n in names]
 
 
-def _fig_controls(run: Run, view: _ControlsView) -> Figure:
+def _fig_controls(run: SavedRun, view: _ControlsView) -> Figure:
     fig = _figure(figsize=(8.0, 7.5))
     strip, *axes = fig.subplots(5, 1, sharex=True, height_ratios=[0.22, 1, 1, 1, 1])
     ks = np.arange(view.start, np.flatnonzero(run.active[:, view.agent])[-1] + 1)
@@ -501,7 +340,7 @@ def _fig_controls(run: Run, view: _ControlsView) -> Figure:
     return fig
 
 
-def _fig5_distances(run: Run) -> Figure:
+def _fig5_distances(run: SavedRun) -> Figure:
     fig = _figure(figsize=(9.0, 5.5))
     ax = fig.subplots()
     d = np.maximum(np.linalg.norm(run.positions - run.target, axis=-1), DISTANCE_FLOOR)
@@ -536,7 +375,7 @@ def _fig5_distances(run: Run) -> Figure:
     return fig
 
 
-def _fig7_joining(run: Run) -> Figure:
+def _fig7_joining(run: SavedRun) -> Figure:
     joining = run.agents_in_mode("INCOMING")
     fig, ax = _plane_figure(run, agents=joining)
     _title(fig, run, "Fig. 7", "joining agents entering W and converging to their cells")
@@ -583,7 +422,7 @@ def save_figures(run_dir: Path | str, agent: int | None = None) -> list[Path]:
     list of Path
         The files written.
     """
-    run = Run.load(run_dir)
+    run = SavedRun.load(run_dir)
     out = Path(run_dir)
     paths = [_save(_fig2_trajectories(run), out / "fig2_trajectories.png")]
     for view in _controls_views(run, agent):
@@ -595,7 +434,9 @@ def save_figures(run_dir: Path | str, agent: int | None = None) -> list[Path]:
 
 
 # --- the animation -----------------------------------------------------------------------
-def _formation(run: Run, k: int, paths: Corridors | None) -> tuple[np.ndarray, list[np.ndarray]]:
+def _formation(
+    run: SavedRun, k: int, paths: Corridors | None
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """Agents in formation at sample ``k`` (inside W, with a cell center) and the vertices of
     their cells: the Voronoi cells, or the safety regions around ``paths``."""
     agents = _inside(run, k)
@@ -611,7 +452,7 @@ def _formation(run: Run, k: int, paths: Corridors | None) -> tuple[np.ndarray, l
 class _SwarmFrames:
     """The animation figure: static parts drawn once, moving artists blitted per frame."""
 
-    def __init__(self, run: Run) -> None:
+    def __init__(self, run: SavedRun) -> None:
         self.run = run
         self.fig, ax = _plane_figure(run, dpi=ANIMATION_DPI, min_width=5.5)
         self.fig.suptitle(f"Swarm, scenario {run.scenario}\n(cf. the videos of Chevet et al. 2018)")
@@ -726,7 +567,7 @@ def save_animation(run_dir: Path | str, fps: int = 10, max_frames: int = 300) ->
     """
     if fps <= 0 or max_frames < 1:
         raise ValueError(f"need fps > 0 and max_frames >= 1, got {fps} and {max_frames}")
-    run = Run.load(run_dir)
+    run = SavedRun.load(run_dir)
     swarm = _SwarmFrames(run)
     frames = (swarm.render(int(k)) for k in _frame_samples(len(run.t), max_frames))
     gif = Path(run_dir) / "swarm.gif"

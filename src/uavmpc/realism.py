@@ -64,7 +64,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavmpc.geometry import COINCIDENT_TOL, Tessellation, Workspace, clip_cells
+from uavmpc.geometry import COINCIDENT_TOL, Tessellation, Workspace, clip_cells, is_finite_real
 from uavmpc.model import NX, QuadrotorParams
 
 #: Rotor time constant of the enabled option [s]: the Qball-X4's 1/15 s (``tau_m``).
@@ -83,30 +83,28 @@ STREAMS = {"sensors": 1, "network": 2, "wind": 3}
 COINCIDENT_FACTOR = 10.0
 
 
-def _real(v: object) -> bool:
-    real = isinstance(v, int | float | np.integer | np.floating)
-    return real and not isinstance(v, bool | np.bool_) and bool(np.isfinite(v))
-
-
 def _pair(v: object) -> bool:
     ok = isinstance(v, tuple | list | np.ndarray) and np.ndim(v) == 1 and len(v) == 2
-    return ok and all(map(_real, v))
+    return ok and all(map(is_finite_real, v))
 
 
 #: Allowed values of the :class:`Realism` fields: name -> (test, description).
 REALISM_RULES = {
     "rotor_tau": (
-        lambda v: _real(v) and (v == 0 or ROTOR_TAU_MIN <= v <= 1.0),
+        lambda v: is_finite_real(v) and (v == 0 or ROTOR_TAU_MIN <= v <= 1.0),
         f"0 (no rotor lag) or a number in [{ROTOR_TAU_MIN:g}, 1] [s] (true: the Qball-X4's "
         f"{ROTOR_TAU:.4g} s)",
     ),
-    "position_noise": (lambda v: _real(v) and v >= 0, "a number >= 0 [m] (0: exact)"),
-    "velocity_noise": (lambda v: _real(v) and v >= 0, "a number >= 0 [m/s] (0: exact)"),
-    "delay": (lambda v: _real(v) and v >= 0, "a number >= 0 [s], rounded to a multiple of Ts"),
-    "packet_loss": (lambda v: _real(v) and 0 <= v < 1, "a probability in [0, 1)"),
+    "position_noise": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m] (0: exact)"),
+    "velocity_noise": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m/s] (0: exact)"),
+    "delay": (
+        lambda v: is_finite_real(v) and v >= 0,
+        "a number >= 0 [s], rounded to a multiple of Ts",
+    ),
+    "packet_loss": (lambda v: is_finite_real(v) and 0 <= v < 1, "a probability in [0, 1)"),
     "wind_mean": (_pair, "[ax, ay], two numbers [m/s^2]"),
-    "wind_gust": (lambda v: _real(v) and v >= 0, "a number >= 0 [m/s^2] (0: no gusts)"),
-    "wind_tau": (lambda v: _real(v) and v > 0, "a number > 0 [s]"),
+    "wind_gust": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m/s^2] (0: no gusts)"),
+    "wind_tau": (lambda v: is_finite_real(v) and v > 0, "a number > 0 [s]"),
 }
 
 

@@ -132,7 +132,7 @@ from typing import Any
 import numpy as np
 
 from uavmpc.controllers import DESIGNS, SETTING_RULES, ControllerSettings
-from uavmpc.geometry import Workspace, WorkspaceSchedule
+from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
 from uavmpc.solvers import load_library
 
@@ -521,12 +521,6 @@ def _workspace_dict(W: Workspace, schedule: WorkspaceSchedule | None) -> dict[st
     return {"keyframes": frames}
 
 
-def _finite(value: Any) -> bool:
-    """A real, finite number (not a bool, a string or None)."""
-    real = isinstance(value, int | float | np.integer | np.floating)
-    return real and not isinstance(value, bool | np.bool_) and bool(np.isfinite(value))
-
-
 def _index(value: Any) -> bool:
     return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 
@@ -534,7 +528,7 @@ def _index(value: Any) -> bool:
 def _check_altitude(sc: Scenario, src: str) -> None:
     steps = sc.altitude
     ok = isinstance(steps, tuple) and all(
-        isinstance(p, tuple) and len(p) == 2 and all(_finite(v) for v in p) for p in steps
+        isinstance(p, tuple) and len(p) == 2 and all(is_finite_real(v) for v in p) for p in steps
     )
     times = [p[0] for p in steps] if ok else []
     if not ok or any(not 0 <= t < sc.duration for t in times) or times != sorted(set(times)):
@@ -562,14 +556,14 @@ def _check_values(sc: Scenario, src: str) -> None:
             f"W has {edges} edges but the generated solver allows at most {limit}; run "
             f"`uavmpc-codegen --max-workspace-edges {edges}` first",
         )
-    if not _finite(sc.duration):
+    if not is_finite_real(sc.duration):
         raise ScenarioError(src, "duration", f"got {sc.duration!r}; allowed: a finite number > 0")
     if not (_index(sc.seed) and sc.seed >= 0):
         raise ScenarioError(src, "seed", f"got {sc.seed!r}; allowed: an integer >= 0")
     rules = {n: allowed for n, (_, allowed) in SETTING_RULES.items() if n not in _STRING_SETTINGS}
     rules["safety_distance"] = "a finite number > 0"
     for name, allowed in rules.items():
-        if not _finite(getattr(sc, name)):
+        if not is_finite_real(getattr(sc, name)):
             raise ScenarioError(
                 src, f"controller.{name}", f"got {getattr(sc, name)!r}; allowed: {allowed}"
             )
@@ -585,9 +579,9 @@ def _check_values(sc: Scenario, src: str) -> None:
         for name in ("position", "velocity"):
             v = getattr(a, name)
             ok = isinstance(v, tuple | list | np.ndarray) and np.ndim(v) == 1 and len(v) == 2
-            if not (ok and all(map(_finite, v))):
+            if not (ok and all(map(is_finite_real, v))):
                 raise ScenarioError(src, f"{key}.{name}", f"got {v!r}; allowed: {pair}")
-        if not _finite(a.join_time):
+        if not is_finite_real(a.join_time):
             raise ScenarioError(
                 src, f"{key}.join_time", f"got {a.join_time!r}; allowed: [0, duration)"
             )
@@ -601,13 +595,13 @@ def _check_values(sc: Scenario, src: str) -> None:
                     src, f"{key}.{name}", f"got {getattr(f, name)!r}; allowed: {allowed}"
                 )
         for name, allowed in (("effectiveness", "(0, 1)"), ("time", "a finite number >= 0")):
-            if not _finite(getattr(f, name)):
+            if not is_finite_real(getattr(f, name)):
                 raise ScenarioError(
                     src, f"{key}.{name}", f"got {getattr(f, name)!r}; allowed: {allowed}"
                 )
         t = f.exit_target
         ok = isinstance(t, tuple | list) and len(t) == 2
-        if not (ok and all(c is None or _finite(c) for c in t) and list(t).count(None) < 2):
+        if not (ok and all(c is None or is_finite_real(c) for c in t) and list(t).count(None) < 2):
             raise ScenarioError(
                 src,
                 f"{key}.exit_target",

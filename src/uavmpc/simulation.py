@@ -38,16 +38,12 @@ the same positions). With every option off the run is the paper's, bit for bit.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from uavmpc.controllers import (
-    MODE_NAMES,
     SLACK_NAMES,
     AgentController,
     Command,
@@ -60,8 +56,8 @@ from uavmpc.controllers import (
     uses_cell,
 )
 from uavmpc.geometry import Tessellation, Workspace, tessellate
-from uavmpc.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED, summarize
-from uavmpc.model import NU, NX, QuadrotorParams, hover_state
+from uavmpc.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
+from uavmpc.model import NU, NX, hover_state
 from uavmpc.plant import Plant
 from uavmpc.realism import (
     Network,
@@ -82,43 +78,11 @@ from uavmpc.solvers import (
     chebyshev_centers,
     load_library,
 )
-
-EVENT_KINDS = ("join", "fault", "mode", "enter_w", "exit_w", "qp_failure", "lp_failure")
+from uavmpc.trajectory import Event, RecordedInstances, Trajectory
 
 
 class SimulationError(RuntimeError):
     """The simulation cannot go on (e.g. a state diverged)."""
-
-
-@dataclass(frozen=True)
-class Event:
-    """An entry of the event log.
-
-    Attributes
-    ----------
-    time : float
-        Sample time [s].
-    agent : int
-        Agent index (0-based, as in the arrays).
-    kind : str
-        One of ``EVENT_KINDS``.
-    detail : str
-        Human-readable detail (e.g. ``"DEPLOY -> AVOID"``).
-    """
-
-    time: float
-    agent: int
-    kind: str
-    detail: str
-
-    def to_dict(self) -> dict:
-        """JSON form, with the paper's 1-based agent number."""
-        return {
-            "time": self.time,
-            "agent": self.agent + 1,
-            "kind": self.kind,
-            "detail": self.detail,
-        }
 
 
 def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
@@ -130,157 +94,6 @@ def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
     d = np.linalg.norm(positions[i] - positions[j], axis=-1)
     m = int(np.argmin(d))
     return float(d[m]), int(i[m]), int(j[m])
-
-
-@dataclass(frozen=True)
-class RecordedInstances:
-    """Every QP (23) and Chebyshev LP (21) a run solved, in order, to replay them (e.g. in
-    ``bench/``) with the generated solvers or others (``MpcSolver.qp_data``).
-
-    Attributes
-    ----------
-    qp_params : (M, nparams) array
-        Parameter vectors of the generated QP, as written by ``MpcSolver.fill``.
-    qp_agent, qp_step : (M,) int arrays
-        Agent (0-based) and sample index of each QP; an agent's QPs come in time order.
-    qp_mode : (M,) int array
-        ``Mode`` of the agent.
-    qp_effectiveness : (M, 4) array
-        Rotor effectiveness the QP was built for.
-    lp_H, lp_theta, lp_nfaces : arrays (L, max_faces, 2), (L, max_faces), (L,)
-        The cells whose Chebyshev centers were computed (padded as in ``Tessellation``).
-    """
-
-    qp_params: np.ndarray
-    qp_agent: np.ndarray
-    qp_step: np.ndarray
-    qp_mode: np.ndarray
-    qp_effectiveness: np.ndarray
-    lp_H: np.ndarray
-    lp_theta: np.ndarray
-    lp_nfaces: np.ndarray
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """The result of a run: sampled arrays (rows of absent agents are NaN), the event log
-    and the solver statistics.
-
-    Attributes
-    ----------
-    scenario : Scenario
-    params : QuadrotorParams
-        Model of the plant and of the generated solver.
-    input_bound : float
-        Nominal bound on ``|u_tilde|`` of the generated solver.
-    state_bounds : (6,) array
-        Bounds on phi, theta, psi, vx, vy, vz (16)-(17).
-    t : (T,) array
-        Sample times ``k Ts``.
-    x : (T, N, 12) array
-        Absolute states.
-    u : (T, N, 4) array
-        Absolute rotor inputs applied from ``t[k]`` to ``t[k+1]``.
-    u_bar : (T, N, 4) array
-        Hover input in effect (``m g / (4 K eta)``, changes for a faulty agent).
-    target : (T, N, 2) array
-        Position of each agent's QP objective.
-    cell_center : (T, N, 2) array
-        Chebyshev center of the agent's cell; NaN when it owns no cell.
-    mode : (T, N) int8 array
-        ``Mode`` values; -1 while absent.
-    active : (T, N) bool array
-        Agent present.
-    events : tuple of Event
-    qp_times, lp_times : arrays
-        Seconds per QP solve (the C solver's timer) and per LP solve (wall time around the
-        ctypes call: the LP reports no timer).
-    qp_failures : (N,) int array
-        QP solves that did not return OPTIMAL.
-    fallbacks : (N, 2) int array
-        Steps applying the shifted plan / hovering (``Fallback``).
-    slack_counts : (N, 3) int array
-        Solves that relaxed each soft constraint (``SLACK_NAMES``).
-    lp_failures : int
-    closest : (float, float, (int, int))
-        Closest approach of two present agents over the run, checked at every RK4 sub-step
-        and sample: distance [m], time [s] and the pair (0-based).
-    peak : (N, 12) array
-        Largest ``|x|`` of each agent over the RK4 sub-steps, i.e. between the samples too.
-    phase_times : dict
-        Wall seconds spent in each part of the loop.
-    wall_time : float
-        Wall seconds of the whole run.
-    recorded : RecordedInstances or None
-        The solved instances, with ``simulate(..., record=True)``.
-    realism : RealismRecord or None
-        What the scenario's realism options did (measurements, rotor inputs, wind, the
-        positions each agent used); None when they are all off.
-    """
-
-    scenario: Scenario
-    params: QuadrotorParams
-    input_bound: float
-    state_bounds: np.ndarray
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    u_bar: np.ndarray
-    target: np.ndarray
-    cell_center: np.ndarray
-    mode: np.ndarray
-    active: np.ndarray
-    events: tuple[Event, ...]
-    qp_times: np.ndarray
-    lp_times: np.ndarray
-    qp_failures: np.ndarray
-    fallbacks: np.ndarray
-    slack_counts: np.ndarray
-    lp_failures: int
-    closest: tuple[float, float, tuple[int, int]]
-    peak: np.ndarray
-    phase_times: dict[str, float] = field(default_factory=dict)
-    wall_time: float = 0.0
-    recorded: RecordedInstances | None = None
-    realism: RealismRecord | None = None
-
-    @property
-    def u_tilde(self) -> np.ndarray:
-        """(T, N, 4) rotor input deviations ``u - u_bar``."""
-        return self.u - self.u_bar
-
-    @property
-    def u_limit(self) -> np.ndarray:
-        """(T, N, 4) bound on ``|u_tilde|`` in effect: ``input_bound / eta``."""
-        return self.input_bound * self.u_bar / self.params.hover_input()
-
-    def save(self, run_dir: str | Path, failures: list[str] | None = None) -> tuple[Path, Path]:
-        """Write ``trajectory.npz`` and ``summary.json`` (:func:`uavmpc.metrics.summarize`,
-        plus the failed success criteria if given) into ``run_dir`` (created)."""
-        run_dir = Path(run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        npz = run_dir / "trajectory.npz"
-        np.savez_compressed(
-            npz,
-            t=self.t,
-            x=self.x,
-            u=self.u,
-            u_bar=self.u_bar,
-            target=self.target,
-            cell_center=self.cell_center,
-            mode=self.mode,
-            mode_names=np.array(MODE_NAMES),
-            active=self.active,
-            workspace=self.scenario.workspace_at(float(self.t[-1])).vertices,  # final W
-            workspace_start=self.scenario.workspace.vertices,
-            safety_distance=np.float64(self.scenario.safety_distance),
-        )
-        summary = run_dir / "summary.json"
-        data = summarize(self)
-        if failures is not None:
-            data["success"] = {"passed": not failures, "failures": failures}
-        summary.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
-        return npz, summary
 
 
 class _Run:
@@ -878,14 +691,3 @@ def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:
     """Number of samples a run of ``scenario`` records (for a progress bar)."""
     Ts = _library(scenario, library).design.params.Ts
     return int(np.ceil(scenario.duration / Ts - 1e-9)) + 1
-
-
-def _json_safe(value):
-    """NaN and infinities become null (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if np.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value

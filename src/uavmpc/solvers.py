@@ -230,7 +230,7 @@ class ChebyshevResult:
         return self.status == LpStatus.OPTIMAL
 
 
-def _real(name: str, value) -> np.ndarray:
+def _float_array(name: str, value) -> np.ndarray:
     """``value`` as a float array; non-numeric and complex input are refused by name."""
     if type(value) is np.ndarray and value.dtype == np.float64:  # the common case, fast
         return value
@@ -250,7 +250,7 @@ def _pair(name: str, value, what: str) -> tuple:
 
 def _polygon_shape(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: str):
     """``(H, theta)`` as float arrays of shapes (m, 2) and (m,) with m <= ``limit``."""
-    H, theta = _real(f"{what}: H", H), _real(f"{what}: theta", theta)
+    H, theta = _float_array(f"{what}: H", H), _float_array(f"{what}: theta", theta)
     if H.ndim != 2 or H.shape[1] != 2 or theta.shape != (H.shape[0],):
         raise ValueError(
             f"{what}: H must have shape (m, 2) and theta shape (m,), "
@@ -448,7 +448,7 @@ def _vector(name: str, value, n: int, default: float | None = None) -> np.ndarra
     """``value`` as n finite floats (``default`` everywhere when None and a default exists)."""
     if value is None and default is not None:
         return np.full(n, default)
-    arr = _real(name, value)
+    arr = _float_array(name, value)
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be {n} finite numbers, got {value!r}")
     return arr
@@ -458,7 +458,7 @@ def _bounds(name: str, pair, bound: np.ndarray, finite: bool = False):
     """``(lo, hi)`` of the shape of ``bound`` with lo <= hi (default ``(-bound, bound)``)."""
     if pair is None:
         return -bound, bound
-    lo, hi = (_real(name, b) for b in _pair(name, pair, "(lo, hi)"))
+    lo, hi = (_float_array(name, b) for b in _pair(name, pair, "(lo, hi)"))
     ok = (
         lo.shape == bound.shape
         and hi.shape == bound.shape

@@ -90,7 +90,8 @@ from uavmpc.scenarios import (
     load_realism,
     random_positions,
 )
-from uavmpc.simulation import Trajectory, simulate
+from uavmpc.simulation import simulate
+from uavmpc.trajectory import Trajectory, json_safe
 
 PROG = "uavmpc-sweep"
 KINDS = ("deploy", "outgoing", "incoming")
@@ -778,17 +779,6 @@ def save_figures(df: pd.DataFrame, summary: dict, out: Path) -> list[Path]:
     return paths
 
 
-def _json_safe(value: Any) -> Any:
-    """NaN and infinities become null (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 # --- the command line ------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(
@@ -941,7 +931,7 @@ def main(argv: list[str] | None = None) -> int:
     summary["agents"] = [lo, hi]
     summary["seeds"] = {"range": [seeds[0], seeds[-1]], **summary["seeds"]}
     summary["new_trials"] = len(specs)
-    (args.out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    (args.out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
     save_figures(df, summary, args.out)
     if not args.quiet:
         print(format_summary(summary))
