@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from uavmpc import _build
-from uavmpc.solvers import QpData
+from uavmpc.forms import QpData
 
 HERE = Path(__file__).resolve().parent
 DAQP_VERSION = "0.11.0"

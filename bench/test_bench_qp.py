@@ -13,7 +13,7 @@ from instances import inputs_and_slacks, scenario_qps
 from reference import PiqpSession, solve_piqp
 
 from uavmpc import MpcSolver
-from uavmpc.solvers import QpBatch
+from uavmpc.native import QpBatch
 
 #: PIQP runs on every PIQP_STRIDE-th instance (an interior-point method has no warm start
 #: to lose by skipping); the generated solver replays them all.

@@ -6,7 +6,7 @@ import numpy as np
 import piqp
 import scipy.sparse as sp
 
-from uavmpc.solvers import QpData
+from uavmpc.forms import QpData
 
 
 def piqp_problem(data: QpData, keep_disabled: bool = False) -> dict[str, object]:

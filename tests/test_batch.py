@@ -11,11 +11,13 @@ from polygon_cases import bounded_cases, infeasible_cases, unbounded_cases
 from qp_cases import FAMILIES, instance
 
 from uavmpc import LpStatus, MpcSolver, QpStatus, load_library, solve_chebyshev
-from uavmpc.geometry import Tessellation, Workspace, tessellate, voronoi_cells
+from uavmpc.agent.cells import tessellate
+from uavmpc.geometry import Tessellation, Workspace, voronoi_cells
 from uavmpc.model import hover_state
+from uavmpc.native import QpBatch
 from uavmpc.plant import Plant
 from uavmpc.simulation import closest_pair
-from uavmpc.solvers import QpBatch, chebyshev_centers
+from uavmpc.solvers import chebyshev_centers
 
 
 def _swarm(n: int, seed: int) -> tuple[np.ndarray, Workspace]:

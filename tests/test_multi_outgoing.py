@@ -17,11 +17,11 @@ from uavmpc import plots
 from uavmpc.controllers import Mode
 from uavmpc.geometry import Workspace, voronoi_cells
 from uavmpc.metrics import check_success, summarize
+from uavmpc.native import load_library
 from uavmpc.realism import Realism
 from uavmpc.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
 from uavmpc.simulation import simulate
-from uavmpc.solvers import load_library
 from uavmpc.trajectory import SavedRun
 
 D = 1.5

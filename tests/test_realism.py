@@ -9,21 +9,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uavmpc.geometry import Workspace, tessellate
+from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
+from uavmpc.geometry import Workspace
 from uavmpc.metrics import check_success, convergence_time
 from uavmpc.model import QuadrotorParams, hover_state
+from uavmpc.native import load_library
 from uavmpc.plant import Plant
-from uavmpc.realism import (
-    ROTOR_TAU,
-    Realism,
-    Wind,
-    coincident,
-    receiver_sites,
-    tessellate_views,
-)
+from uavmpc.realism import ROTOR_TAU, Realism, Wind
 from uavmpc.scenarios import NOISY, AgentSpec, Scenario, ScenarioError, builtin
 from uavmpc.simulation import simulate
-from uavmpc.solvers import load_library
 
 P = QuadrotorParams()
 
@@ -201,7 +195,7 @@ def test_packet_loss_rate_and_the_receiver_keeps_the_last_position() -> None:
 
 
 def test_ideal_network_through_the_per_agent_path_equals_the_shared_tessellation() -> None:
-    """The per-agent cells (one view per agent, realism.tessellate_views) with nothing lost
+    """The per-agent cells (one view per agent, agent.cells.tessellate_views) with nothing lost
     reproduce the shared tessellation, the outgoing agent's broadcast included."""
     ideal = simulate(builtin("outgoing"))
     per_agent = simulate(_with("outgoing", packet_loss=1e-15))

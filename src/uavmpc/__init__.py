@@ -2,18 +2,16 @@
 with generated, self-contained C solvers."""
 
 from uavmpc.design import MpcDesign
+from uavmpc.forms import QpData
 from uavmpc.model import QuadrotorParams
+from uavmpc.native import SolverError, StaleSolverError, load_library
 from uavmpc.solvers import (
     ChebyshevResult,
     LpStatus,
     MpcSolution,
     MpcSolver,
-    QpData,
     QpStatus,
-    SolverError,
-    StaleSolverError,
     chebyshev_center,
-    load_library,
     solve_chebyshev,
 )
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from uavmpc.model import NU, NX
-from uavmpc.solvers import SolverLibrary, _iptr, _ptr, load_library
+from uavmpc.native import SolverLibrary, call, load_library
 
 
 class Plant:
@@ -23,7 +23,6 @@ class Plant:
     def __init__(self, library: SolverLibrary | None = None) -> None:
         self.library = library or load_library()
         self.params = self.library.design.params
-        self._fn = self.library.lib.uavmpc_plant_rk4_batch
 
     def advance(
         self,
@@ -85,31 +84,35 @@ class Plant:
         order = np.empty(n, dtype=np.intc)
         if rotor is not None or accel is not None:
             rotor, accel = self._disturbance(n, u, rotor, accel, rotor_tau)
-            bad = self.library.lib.uavmpc_plant_advance_disturbed(
+            bad = call(
+                self.library,
+                "plant_advance_disturbed",
                 n,
-                _ptr(x),
-                _ptr(rotor),
-                _ptr(u),
-                _ptr(eta),
-                _ptr(accel),
+                x,
+                rotor,
+                u,
+                eta,
+                accel,
                 float(rotor_tau),
                 float(h),
                 int(substeps),
-                _ptr(peak),
-                _ptr(closest),
-                _iptr(order),
+                peak,
+                closest,
+                order,
             )
             return bad - 1
-        bad = self.library.lib.uavmpc_plant_advance(
+        bad = call(
+            self.library,
+            "plant_advance",
             n,
-            _ptr(x),
-            _ptr(u),
-            _ptr(eta),
+            x,
+            u,
+            eta,
             float(h),
             int(substeps),
-            _ptr(peak),
-            _ptr(closest),
-            _iptr(order),
+            peak,
+            closest,
+            order,
         )
         return bad - 1
 
@@ -184,18 +187,20 @@ class Plant:
                 rotor = np.ascontiguousarray(rotor, dtype=float)
             rotor, accel = self._disturbance(n, u, rotor, accel, rotor_tau)
             r_out = np.empty_like(rotor)
-            self.library.lib.uavmpc_plant_rk4_disturbed_batch(
-                _ptr(x),
-                _ptr(rotor),
-                _ptr(u),
-                _ptr(eta),
-                _ptr(accel),
+            call(
+                self.library,
+                "plant_rk4_disturbed_batch",
+                x,
+                rotor,
+                u,
+                eta,
+                accel,
                 float(h),
                 float(rotor_tau),
                 n,
-                _ptr(out),
-                _ptr(r_out),
+                out,
+                r_out,
             )
             return out, r_out
-        self._fn(_ptr(x), _ptr(u), _ptr(eta), float(h), n, _ptr(out))
+        call(self.library, "plant_rk4_batch", x, u, eta, float(h), n, out)
         return out

@@ -82,6 +82,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uavmpc.agent.cells import tessellate
 from uavmpc.geometry import (
     EDGE_TOL,
     ON_LINE_TOL,
@@ -96,8 +97,8 @@ from uavmpc.geometry import (
     _points,
     _signed_area,
     contract_cell,
-    tessellate,
 )
+from uavmpc.native import load_library
 
 #: The side of a path an agent keeps to: ``s >= d`` (left), ``s <= -d`` (right), ``t <= -d``.
 LEFT, RIGHT, BEHIND = 0, 1, 2
@@ -253,18 +254,16 @@ def safety_regions(
 ) -> SafetyRegions:
     """The safety regions of the cooperating agents at ``positions`` (n, 2), inside W.
 
-    One tessellation (19) of W in the generated C (:func:`~uavmpc.geometry.tessellate`),
+    One tessellation (19) of W in the generated C (:func:`~uavmpc.agent.cells.tessellate`),
     then each cell cut by its agent's working region.
 
     Raises
     ------
     ValueError
-        As :func:`~uavmpc.geometry.tessellate` (coincident agents, a cell beyond the
+        As :func:`~uavmpc.agent.cells.tessellate` (coincident agents, a cell beyond the
         generated ``max_faces``, naming ``uavmpc-codegen --max-faces``), or an agent on a
         side with no interior (a path along W's border).
     """
-    from uavmpc.solvers import load_library
-
     lib = library or load_library()
     m, E = lib.dims["max_faces"], len(workspace.theta)
     x = _points(positions, "safety_regions: positions").reshape(-1, 2)

@@ -133,8 +133,8 @@ import numpy as np
 
 from uavmpc.controllers import DESIGNS, SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
+from uavmpc.native import generated_design
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
-from uavmpc.solvers import load_library
 
 #: Minimum centre-to-centre distance between two agents [m]. A Qball-X4 spans about
 #: 2 (l + propeller radius) = 2 (0.2 + 0.127) ~ 0.65 m (10-inch propellers), so two touch
@@ -548,7 +548,7 @@ def _check_values(sc: Scenario, src: str) -> None:
         raise ScenarioError(
             src, "workspace", f"got {type(sc.workspace).__name__}; allowed: a Workspace"
         )
-    edges, limit = len(sc.workspace.theta), load_library().design.max_workspace_edges
+    edges, limit = len(sc.workspace.theta), generated_design().max_workspace_edges
     if edges > limit:
         raise ScenarioError(
             src,
@@ -869,7 +869,7 @@ class _Reader:
             self.fail("workspace.keyframes", "empty; allowed: at least one keyframe table")
         try:
             schedule = WorkspaceSchedule(
-                tuple(frames), max_edges=load_library().design.max_workspace_edges
+                tuple(frames), max_edges=generated_design().max_workspace_edges
             )
         except ValueError as err:
             self.fail("workspace.keyframes", str(err))
@@ -897,7 +897,7 @@ class _Reader:
             W = make(*args)
         except ValueError as err:
             self.fail(key, str(err))
-        limit = load_library().design.max_workspace_edges
+        limit = generated_design().max_workspace_edges
         if len(W.theta) > limit:
             self.fail(
                 key,
@@ -1018,7 +1018,7 @@ def load_realism(path: Path) -> Realism:
 
 def generated_settings(design: str = "paper") -> dict[str, Any]:
     """Ts, horizon and weights of a design's generated solver, under their TOML keys."""
-    design = load_library(design=design).design
+    design = generated_design(design)
     return {
         "ts": design.params.Ts,
         "horizon": design.horizon,

@@ -24,7 +24,7 @@ The tessellation is computed once for all agents, which gives every agent the ce
 would compute from its neighbours' positions. A formation agent that its soft W
 constraint let drift a little outside W takes part with its projection onto W; if two such
 projections coincide (two agents pushed beyond one corner), each of the two computes its
-cell without the other (``realism.receiver_sites``) instead of the run stopping (agents
+cell without the other (``agent.cells.receiver_sites``) instead of the run stopping (agents
 that do coincide still stop it).
 
 ``Scenario.realism`` (``uavmpc.realism``, all off by default) adds: first-order rotors and
@@ -43,6 +43,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
 from uavmpc.controllers import (
     SLACK_NAMES,
     AgentController,
@@ -55,29 +56,15 @@ from uavmpc.controllers import (
     slack_activations,
     uses_cell,
 )
-from uavmpc.geometry import Tessellation, Workspace, tessellate
+from uavmpc.geometry import Tessellation, Workspace
 from uavmpc.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
 from uavmpc.model import NU, NX, hover_state
+from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.plant import Plant
-from uavmpc.realism import (
-    Network,
-    RealismRecord,
-    Sensors,
-    Wind,
-    coincident,
-    receiver_sites,
-    tessellate_views,
-)
+from uavmpc.realism import Network, RealismRecord, Sensors, Wind
 from uavmpc.regions import Corridors, safety_regions
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
-from uavmpc.solvers import (
-    LpStatus,
-    MpcSolver,
-    QpBatch,
-    SolverLibrary,
-    chebyshev_centers,
-    load_library,
-)
+from uavmpc.solvers import LpStatus, MpcSolver, chebyshev_centers
 from uavmpc.trajectory import Event, RecordedInstances, Trajectory
 
 
@@ -305,8 +292,8 @@ class _Run:
         """Each member's cell in the tessellation of its own view of the others: ``view(i)``
         gives the agents i takes for members and their positions, ``leaving_position(i, j)``
         where i takes the leaving agent j to be if it is not among them. The sites are made
-        safe by ``realism.receiver_sites``; all the tessellations are one call of the
-        generated code (``realism.tessellate_views``), all the LPs another."""
+        safe by ``agent.cells.receiver_sites``; all the tessellations are one call of the
+        generated code (``agent.cells.tessellate_views``), all the LPs another."""
         t0 = time.perf_counter()
         senders, received = zip(*(view(i) for i in members), strict=True)
         local = receiver_sites(members, self.xm[members, :2], senders, received, self.W)

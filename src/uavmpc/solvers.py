@@ -1,40 +1,29 @@
-"""Python access to the generated solvers (ctypes): the MPC QP of eq. (23) and the
-Chebyshev LP of eq. (21).
-
-The library is compiled from ``generated/`` on first use (see ``uavmpc._build``) and its
-manifest is checked against the model and design the caller expects.
+"""The generated solvers from Python: the MPC QP of eq. (23) (:class:`MpcSolver`) and the
+Chebyshev LP of eq. (21) (:func:`solve_chebyshev`, :func:`chebyshev_centers`), with
+their argument checks and results; the calls themselves go through ``uavmpc.native``.
 """
 
 from __future__ import annotations
 
-import ctypes
-import json
-import os
 import reprlib
-import threading
 from dataclasses import dataclass
 from enum import IntEnum
-from functools import cache, cached_property
-from pathlib import Path
 
 import numpy as np
 
-from uavmpc import _build
-from uavmpc.design import MpcDesign
-from uavmpc.forms import FORMS, QpData, StandardForms
+from uavmpc.forms import FORMS, QpData
 from uavmpc.model import NU
 from uavmpc.model import QuadrotorParams as _Params
-
-_dbl_p = ctypes.POINTER(ctypes.c_double)
-_int_p = ctypes.POINTER(ctypes.c_int)
-
-
-class SolverError(RuntimeError):
-    """A generated solver could not be loaded or did not solve."""
-
-
-class StaleSolverError(SolverError):
-    """The generated solver was built for another model, design or code version."""
+from uavmpc.native import (
+    QpBatch,
+    QpInfo,
+    SolverError,
+    SolverLibrary,
+    call,
+    load_library,
+    lp_buffers,
+    qp_solve_call,
+)
 
 
 class QpStatus(IntEnum):
@@ -50,158 +39,6 @@ class LpStatus(IntEnum):
     INFEASIBLE = 1
     UNBOUNDED = 2
     INVALID = 3
-
-
-class _QpInfo(ctypes.Structure):
-    _fields_ = [
-        ("status", ctypes.c_int),
-        ("iterations", ctypes.c_int),
-        ("n_active", ctypes.c_int),
-        ("solve_time_s", ctypes.c_double),
-    ]
-
-
-def _ptr(a: np.ndarray) -> ctypes._Pointer:
-    return a.ctypes.data_as(_dbl_p)
-
-
-def _iptr(a: np.ndarray) -> ctypes._Pointer:
-    return a.ctypes.data_as(_int_p)
-
-
-# --- the library ---------------------------------------------------------------------------
-class SolverLibrary:
-    """A compiled copy of ``generated/`` and its manifest. Use :func:`load_library`."""
-
-    def __init__(self, src: Path) -> None:
-        manifest_path = src / "manifest.json"
-        if not manifest_path.exists():
-            raise StaleSolverError(f"{manifest_path} is missing; run `uavmpc-codegen`")
-        self.manifest = json.loads(manifest_path.read_text())
-        self.src = src
-        self.path = _build.build_library(src)
-        self.lib = ctypes.CDLL(str(self.path))
-        self._declare()
-        digest = self.lib.uavmpc_design_digest().decode()
-        if digest != self.manifest["design_digest"]:
-            raise StaleSolverError(
-                f"{self.path} was built for design {digest[:12]} but {manifest_path} "
-                f"describes {self.manifest['design_digest'][:12]}; run `uavmpc-codegen`"
-            )
-        self.design = _design_from_manifest(self.manifest)
-        if self.design.digest() != self.manifest["design_digest"]:
-            raise StaleSolverError(
-                f"{manifest_path} was written by another version of uavmpc (its design "
-                "hashes differently here); run `uavmpc-codegen`"
-            )
-        self.params = {p["name"]: p for p in self.manifest["params"]}
-        self.dims = self.manifest["dims"]
-
-    def _declare(self) -> None:
-        lib = self.lib
-        lib.uavmpc_design_digest.restype = ctypes.c_char_p
-        lib.uavmpc_qp_work_size.restype = ctypes.c_size_t
-        lib.uavmpc_qp_init.argtypes = [ctypes.c_void_p]
-        lib.uavmpc_qp_reset.argtypes = [ctypes.c_void_p]
-        lib.uavmpc_qp_solve.argtypes = [
-            ctypes.c_void_p,
-            _dbl_p,
-            _dbl_p,
-            _dbl_p,
-            ctypes.POINTER(_QpInfo),
-        ]
-        lib.uavmpc_qp_solve.restype = ctypes.c_int
-        lib.uavmpc_qp_rows.argtypes = [ctypes.c_void_p] + [_dbl_p] * 4
-        lib.uavmpc_qp_rows.restype = ctypes.c_int
-        lib.uavmpc_chebyshev_center.argtypes = [
-            _dbl_p,
-            _dbl_p,
-            ctypes.c_int,
-            _dbl_p,
-            _dbl_p,
-            _int_p,
-        ]
-        lib.uavmpc_chebyshev_center.restype = ctypes.c_int
-        lib.uavmpc_plant_rk4_batch.argtypes = [_dbl_p] * 3 + [ctypes.c_double, ctypes.c_int, _dbl_p]
-        lib.uavmpc_plant_rk4_batch.restype = ctypes.c_int
-        lib.uavmpc_voronoi_cells.argtypes = (
-            [ctypes.c_int]
-            + [_dbl_p] * 4
-            + [ctypes.c_int, _int_p, _int_p, ctypes.c_double]
-            + [_dbl_p] * 3
-            + [_int_p] * 2
-        )
-        lib.uavmpc_chebyshev_batch.argtypes = [ctypes.c_int, _dbl_p, _dbl_p, _int_p]
-        lib.uavmpc_chebyshev_batch.argtypes += [_dbl_p, _dbl_p, _int_p]
-        lib.uavmpc_qp_solve_batch.argtypes = [ctypes.c_int, ctypes.c_void_p, _int_p]
-        lib.uavmpc_qp_solve_batch.argtypes += [_dbl_p] * 3 + [ctypes.POINTER(_QpInfo)]
-        lib.uavmpc_plant_advance.argtypes = [ctypes.c_int] + [_dbl_p] * 3
-        lib.uavmpc_plant_advance.argtypes += [ctypes.c_double, ctypes.c_int, _dbl_p, _dbl_p, _int_p]
-        lib.uavmpc_plant_advance_disturbed.argtypes = [ctypes.c_int] + [_dbl_p] * 5
-        lib.uavmpc_plant_advance_disturbed.argtypes += [ctypes.c_double] * 2 + [ctypes.c_int]
-        lib.uavmpc_plant_advance_disturbed.argtypes += [_dbl_p, _dbl_p, _int_p]
-        lib.uavmpc_plant_rk4_disturbed_batch.argtypes = [_dbl_p] * 5 + [ctypes.c_double] * 2
-        lib.uavmpc_plant_rk4_disturbed_batch.argtypes += [ctypes.c_int, _dbl_p, _dbl_p]
-        lib.uavmpc_plant_rk4_disturbed_batch.restype = ctypes.c_int
-        batched = ("voronoi_cells", "chebyshev_batch", "qp_solve_batch", "plant_advance")
-        for name in (*batched, "plant_advance_disturbed"):
-            getattr(lib, f"uavmpc_{name}").restype = ctypes.c_int
-
-    @cached_property
-    def forms(self) -> StandardForms:
-        """The tables of the standard forms (``uavmpc_forms.json``), read on first use."""
-        path = self.src / "uavmpc_forms.json"
-        if not path.exists():
-            raise StaleSolverError(f"{path} is missing; run `uavmpc-codegen`")
-        forms = StandardForms(path)
-        if forms.design_digest != self.manifest["design_digest"]:
-            raise StaleSolverError(
-                f"{path} describes design {forms.design_digest[:12]}, not the manifest's "
-                f"{self.manifest['design_digest'][:12]}; run `uavmpc-codegen`"
-            )
-        return forms
-
-    @cached_property
-    def discrete_model(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(F, G)`` of the prediction (eq. 22, or the flight design's augmented model)."""
-        return self.design.prediction_model()
-
-    def check_model(self, params: _Params) -> None:
-        """Refuse a library generated for other quadrotor parameters than ``params``."""
-        if params.digest() != self.manifest["model_digest"]:
-            built = self.manifest["design"]["params"]
-            diff = {k: (built[k], v) for k, v in params.to_dict().items() if built.get(k) != v}
-            detail = ", ".join(f"{k}: built {a}, wanted {b}" for k, (a, b) in diff.items())
-            raise StaleSolverError(
-                f"the generated solver in {self.src} was built for another model ({detail}); "
-                "run `uavmpc-codegen` with the wanted parameters"
-            )
-
-
-def _design_from_manifest(manifest: dict) -> MpcDesign:
-    d = dict(manifest["design"])
-    d["params"] = _Params(**d["params"])
-    return MpcDesign(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-
-@cache
-def _load(src: str) -> SolverLibrary:
-    # cached for the life of the process: unloading a ctypes library is unsafe
-    return SolverLibrary(Path(src))
-
-
-@cache
-def _load_default(env: str | None, design: str) -> SolverLibrary:
-    # keyed on $UAVMPC_GENERATED_DIR: finding the packaged directory costs ~15 us per call
-    return _load(str(_build.generated_dir(design)))
-
-
-def load_library(src: Path | str | None = None, design: str = "paper") -> SolverLibrary:
-    """The compiled solvers of ``src`` (default: the packaged generated tree of ``design``,
-    ``"paper"`` or ``"flight"``, or the one in ``$UAVMPC_GENERATED_DIR``)."""
-    if src is None:
-        return _load_default(os.environ.get("UAVMPC_GENERATED_DIR"), design)
-    return _load(str(Path(src)))
 
 
 # --- the Chebyshev LP ----------------------------------------------------------------------
@@ -275,50 +112,6 @@ def _polygon(H: np.ndarray, theta: np.ndarray, limit: int, option: str, what: st
     return np.ascontiguousarray(H), np.ascontiguousarray(theta)
 
 
-class _LpBuffers(threading.local):
-    """One thread's input and output arrays for the LP calls, with their ctypes pointers
-    made once: making a pointer to a numpy array costs more than the LP itself (~0.3 us),
-    and so does validating values that the C code checks anyway. The functions are called
-    through their own pointers without ``argtypes`` (every argument is already a ctypes
-    object or an int), which saves ctypes ~1 us of conversions per call."""
-
-    def __init__(self, library: SolverLibrary) -> None:
-        m = library.dims["max_faces"]
-        self.fn = library.lib["uavmpc_chebyshev_center"]  # a new pointer: restype int
-        self.batch_fn = library.lib["uavmpc_chebyshev_batch"]
-        self.H, self.theta, self.out = np.zeros((m, 2)), np.zeros(m), np.zeros(3)
-        self.iters = ctypes.c_int()
-        self.args = (_ptr(self.H), _ptr(self.theta))
-        radius = ctypes.cast(self.out.ctypes.data + 2 * self.out.itemsize, _dbl_p)
-        self.out_args = (_ptr(self.out), radius, ctypes.byref(self.iters))
-        self.capacity = 0
-        self.max_faces = m
-
-    def grow(self, n: int) -> None:
-        """Make the batch arrays hold at least n polygons."""
-        if n <= self.capacity:
-            return
-        cap, m = max(n, 2 * self.capacity, 16), self.max_faces
-        self.bH, self.btheta = np.zeros((cap, m, 2)), np.zeros((cap, m))
-        self.bnfaces = np.zeros(cap, dtype=np.intc)
-        self.bcenter, self.bradius = np.zeros((cap, 2)), np.zeros(cap)
-        self.bstatus = np.zeros(cap, dtype=np.intc)
-        self.batch_args = (
-            _ptr(self.bH),
-            _ptr(self.btheta),
-            _iptr(self.bnfaces),
-            _ptr(self.bcenter),
-            _ptr(self.bradius),
-            _iptr(self.bstatus),
-        )
-        self.capacity = cap
-
-
-@cache
-def _lp_buffers(library: SolverLibrary) -> _LpBuffers:
-    return _LpBuffers(library)
-
-
 _LP_STATUSES = tuple(LpStatus)
 
 
@@ -328,7 +121,7 @@ def solve_chebyshev(
     """Solve eq. (21) for the polygon ``{w : H w <= theta}`` and report the status."""
     lib = library or load_library()
     H, theta = _polygon_shape(H, theta, lib.dims["max_faces"], "--max-faces", "the polygon")
-    io, m = _lp_buffers(lib), H.shape[0]
+    io, m = lp_buffers(lib), H.shape[0]
     io.H[:m], io.theta[:m] = H, theta
     status = io.fn(*io.args, m, *io.out_args)
     if status == LpStatus.INVALID:  # the C code rejects NaN and inf: name the culprit
@@ -381,7 +174,7 @@ def chebyshev_centers(
     H, theta = np.asarray(H, dtype=float), np.asarray(theta, dtype=float)
     if H.shape != (n, m, 2) or theta.shape != (n, m):
         _batch_error(H, theta, nfaces, m)
-    io = _lp_buffers(lib)
+    io = lp_buffers(lib)
     io.grow(n)
     io.bH[:n], io.btheta[:n], io.bnfaces[:n] = H, theta, nfaces
     if io.batch_fn(n, *io.batch_args) and np.any(io.bstatus[:n] == LpStatus.INVALID):
@@ -472,57 +265,6 @@ def _bounds(name: str, pair, bound: np.ndarray, finite: bool = False):
     return lo, hi
 
 
-class QpBatch:
-    """The QP workspaces and parameter rows of up to ``capacity`` agents, solved in one
-    foreign call (:meth:`solve`).
-
-    Every agent keeps its own workspace, hence its own warm start: each agent's QP is still
-    its own (decentralized); the batch only saves the ctypes call per agent. Agents get
-    their :class:`MpcSolver` with ``MpcSolver(batch=batch, slot=i)``.
-    """
-
-    def __init__(self, capacity: int, library: SolverLibrary | None = None) -> None:
-        if not (isinstance(capacity, int | np.integer) and capacity >= 1):
-            raise ValueError(f"QpBatch capacity must be an integer >= 1, got {capacity!r}")
-        self.library = lib = library or load_library()
-        self.capacity = int(capacity)
-        self._size = lib.lib.uavmpc_qp_work_size()
-        self._works = ctypes.create_string_buffer(self._size * self.capacity)
-        for slot in range(self.capacity):
-            lib.lib.uavmpc_qp_init(self.work(slot))
-        d = lib.dims
-        self.params = np.zeros((self.capacity, d["nparams"]))
-        self.z = np.zeros((self.capacity, d["nz"]))
-        self.y = np.zeros((self.capacity, d["nbasis"]))
-        self.info = (_QpInfo * self.capacity)()
-
-    def work(self, slot: int) -> ctypes.c_void_p:
-        """Address of the workspace of ``slot``."""
-        return ctypes.c_void_p(ctypes.addressof(self._works) + slot * self._size)
-
-    def solve(self, slots: np.ndarray) -> np.ndarray:
-        """Solve the QPs of ``slots`` from their parameter rows (no validation: fill them with
-        :meth:`MpcSolver.pack` or :meth:`MpcSolver.fill`); returns their ``QpStatus`` codes.
-
-        Results are in row ``j`` of :attr:`z`, :attr:`y` and :attr:`info` for ``slots[j]``.
-        """
-        slots = np.ascontiguousarray(slots, dtype=np.intc)
-        n = len(slots)
-        if n and (slots.min() < 0 or slots.max() >= self.capacity):
-            raise ValueError(f"slots must lie in [0, {self.capacity}), got {slots.tolist()}")
-        p = np.ascontiguousarray(self.params[slots])
-        self.library.lib.uavmpc_qp_solve_batch(
-            n,
-            ctypes.addressof(self._works),
-            _iptr(slots),
-            _ptr(p),
-            _ptr(self.z),
-            _ptr(self.y),
-            self.info,
-        )
-        return np.array([self.info[j].status for j in range(n)])
-
-
 class MpcSolver:
     """The generated MPC QP (23) for one agent, with its own warm-start memory.
 
@@ -569,17 +311,9 @@ class MpcSolver:
         self._batch, self._work, self._p = batch, batch.work(slot), batch.params[slot]
         self._z = np.zeros(lib.dims["nz"])
         self._y = np.zeros(lib.dims["nbasis"])
-        self._info = _QpInfo()
         self._p_in = np.zeros_like(self._p)
-        # the solve's arguments made once, called through a pointer without argtypes: making
-        # them per call cost ~10 us, three times the solve itself (as for the LP)
-        self._solve_fn = lib.lib["uavmpc_qp_solve"]
-        self._solve_args = (
-            self._work,
-            _ptr(self._p_in),
-            _ptr(self._z),
-            _ptr(self._y),
-            ctypes.byref(self._info),
+        self._solve_fn, self._solve_args, self._info = qp_solve_call(
+            batch, slot, self._p_in, self._z, self._y
         )
         self._eta = np.ones(NU)
         self._views = {
@@ -590,7 +324,7 @@ class MpcSolver:
 
     def reset(self) -> None:
         """Forget the warm-start working set."""
-        self.library.lib.uavmpc_qp_reset(self._work)
+        call(self.library, "qp_reset", self._work)
 
     # --- parameters ----------------------------------------------------------------------
     def _fill_polygon(self, name: str, polygon: tuple[np.ndarray, np.ndarray] | None) -> None:
@@ -755,7 +489,7 @@ class MpcSolver:
         status: int,
         z: np.ndarray,
         y: np.ndarray,
-        info: _QpInfo,
+        info: QpInfo,
         effectiveness: np.ndarray | None = None,
     ) -> MpcSolution:
         """The :class:`MpcSolution` of a solve's raw outputs (e.g. a row of a
@@ -806,6 +540,6 @@ class MpcSolver:
         dims = self.library.dims
         coef = np.empty(dims["nrows"] * self.library.forms.row_basis.shape[1])
         lo, hi = np.empty(dims["nrows"]), np.empty(dims["nrows"])
-        if self.library.lib.uavmpc_qp_rows(self._work, _ptr(p), _ptr(coef), _ptr(lo), _ptr(hi)):
+        if call(self.library, "qp_rows", self._work, p, coef, lo, hi):
             raise SolverError("the generated row kernel failed")
         return self.library.forms.assemble(form, p, coef, lo, hi)

@@ -949,7 +949,7 @@ def _run(specs: list[TrialSpec], args: argparse.Namespace, client: Any, table: T
         if client is not None:
             run_dask(specs, client, progress)
         else:
-            from uavmpc.solvers import load_library
+            from uavmpc.native import load_library
 
             load_library(design=args.design)  # compile the C once, before the workers need it
             run_local(specs, args.workers or os.cpu_count() or 1, progress)
