@@ -9,11 +9,11 @@ from functools import cache
 import numpy as np
 
 from uavmpc import load_library
-from uavmpc.controllers import Mode
+from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, NX
 from uavmpc.scenarios import AgentSpec, Scenario, builtin, random_positions
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 SCENARIOS = ("deploy", "outgoing", "incoming")
 #: What the agent was doing when it solved the QP (Section IV).

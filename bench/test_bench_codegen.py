@@ -12,10 +12,10 @@ from uavmpc_codegen.emit import generate
 
 from uavmpc import _build, load_library
 from uavmpc.design import MpcDesign
-from uavmpc.metrics import check_success, summarize
 from uavmpc.model import QuadrotorParams
 from uavmpc.scenarios import builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import check_success, summarize
+from uavmpc.sim.simulator import simulate
 
 #: (Np, Ts, M): the horizon stays 2 s long, as a retune to a faster rate would keep it
 CASES = [(10, 0.2, 16), (20, 0.1, 16), (40, 0.05, 16), (10, 0.2, 32), (20, 0.1, 32), (40, 0.05, 32)]

@@ -12,7 +12,7 @@ import pytest
 
 from uavmpc import MpcSolver, load_library
 from uavmpc.scenarios import QBALL, builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 RUNS = {"paper": builtin("deploy"), "flight": builtin("qball")}
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from instances import large_swarm
 
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 SIZES = (10, 30, 100, 300, 1000)
 #: Simulated seconds per run: the first 4 s of deployment (20 steps), its busiest part.

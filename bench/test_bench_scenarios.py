@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from uavmpc.scenarios import builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 
 @pytest.mark.parametrize("name", ["deploy", "outgoing", "incoming"])

@@ -23,17 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-from uavmpc.metrics import (
+from uavmpc.plots import realism_figure
+from uavmpc.realism import ROTOR_TAU, Realism
+from uavmpc.scenarios import builtin
+from uavmpc.sim.metrics import (
     bound_excess,
     check_success,
     convergence_time,
     distance_to_centers,
     rest_window,
 )
-from uavmpc.plots import realism_figure
-from uavmpc.realism import ROTOR_TAU, Realism
-from uavmpc.scenarios import builtin
-from uavmpc.simulation import SimulationError, simulate
+from uavmpc.sim.simulator import SimulationError, simulate
 
 SCENARIO, DURATION, SEEDS = "deploy", 60.0, (0, 1, 2, 3)
 DESIGNS = ("paper", "flight")

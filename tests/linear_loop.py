@@ -8,8 +8,8 @@ import dataclasses
 
 import numpy as np
 
+from uavmpc.agent.estimation import EstimatorSettings, kalman_gain
 from uavmpc.design import MpcDesign
-from uavmpc.estimation import EstimatorSettings, kalman_gain
 from uavmpc.model import NU, NX, augmented_linearization, zoh
 
 

@@ -9,9 +9,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uavmpc.metrics import SPEED_TOL, check_success
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import SPEED_TOL, check_success
+from uavmpc.sim.simulator import simulate
 
 STEPS = ((10.0, 2.0), (40.0, 1.5))  # up 1 m at 10 s, down 0.5 m at 40 s
 

@@ -37,7 +37,7 @@ from uavmpc.scenarios import (
     builtin,
     load_scenario,
 )
-from uavmpc.simulation import SimulationError, simulate
+from uavmpc.sim.simulator import SimulationError, simulate
 
 W = Workspace.square(20.0)
 SQUARE = (W.H, W.theta)

@@ -15,8 +15,8 @@ from uavmpc.agent.cells import tessellate
 from uavmpc.geometry import Tessellation, Workspace, voronoi_cells
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch
-from uavmpc.plant import Plant
-from uavmpc.simulation import closest_pair
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.recording import closest_pair
 from uavmpc.solvers import chebyshev_centers
 
 

@@ -12,14 +12,15 @@ import pytest
 from linear_loop import spectral_radius, steady_offset
 
 from uavmpc import MpcSolver, load_library
+from uavmpc.agent.estimation import KalmanEstimator
 from uavmpc.design import MpcDesign
-from uavmpc.estimation import KalmanEstimator
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import check_success
 from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
-from uavmpc.realism import ROTOR_TAU, Network, Realism
+from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism
-from uavmpc.simulation import simulate
+from uavmpc.sim.disturbances import Network
+from uavmpc.sim.metrics import check_success
+from uavmpc.sim.simulator import simulate
 
 FLIGHT = MpcDesign.flight()
 

@@ -9,11 +9,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uavmpc.controllers import Mode
+from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import check_success
 from uavmpc.scenarios import AgentSpec, Scenario, ScenarioError
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import check_success
+from uavmpc.sim.simulator import simulate
 
 W = Workspace.square(20.0)
 #: Three deploying agents; agents 4 and 5 start symmetric about W's diagonal, outside the

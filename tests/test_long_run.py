@@ -28,9 +28,10 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from uavmpc.controllers import Mode
+from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import (
+from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario, random_positions
+from uavmpc.sim.metrics import (
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
@@ -41,8 +42,7 @@ from uavmpc.metrics import (
     convergence_time,
     distance_to_centers,
 )
-from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario, random_positions
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 from uavmpc.trajectory import Trajectory
 
 DURATION = 600.0

@@ -1,5 +1,5 @@
 """Several agents leaving at once: the working regions and safety regions of
-``uavmpc.regions`` (Chevet et al., J. Intell. Robot. Syst. 2020) against shapely, the
+``uavmpc.agent.regions`` (Chevet et al., J. Intell. Robot. Syst. 2020) against shapely, the
 ``"regions"`` avoidance in closed loop (the ``multi-outgoing`` built-in, and the paper's
 single outgoing agent where the barycenter rule of IV-B fails) and its scenario schema."""
 
@@ -14,14 +14,14 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from uavmpc import plots
-from uavmpc.controllers import Mode
+from uavmpc.agent.controller import Mode
+from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.metrics import check_success, summarize
 from uavmpc.native import load_library
 from uavmpc.realism import Realism
-from uavmpc.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import check_success, summarize
+from uavmpc.sim.simulator import simulate
 from uavmpc.trajectory import SavedRun
 
 D = 1.5

@@ -11,13 +11,14 @@ import pytest
 
 from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import check_success, convergence_time
 from uavmpc.model import QuadrotorParams, hover_state
 from uavmpc.native import load_library
-from uavmpc.plant import Plant
-from uavmpc.realism import ROTOR_TAU, Realism, Wind
+from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import NOISY, AgentSpec, Scenario, ScenarioError, builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.disturbances import Wind
+from uavmpc.sim.metrics import check_success, convergence_time
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.simulator import simulate
 
 P = QuadrotorParams()
 
@@ -286,7 +287,7 @@ def test_noisy_builtin_meets_its_success_criteria(noisy) -> None:
 def test_the_criteria_see_the_noise_only_through_documented_adaptations(noisy) -> None:
     """Without the rest window the noisy run fails "at rest" at the last sample; the safety
     distance still counts in full."""
-    from uavmpc import metrics
+    from uavmpc.sim import metrics
 
     assert metrics.rest_window(noisy) == metrics.REST_WINDOW
     assert metrics.rest_window(simulate(_with("deploy", 2.0, delay=0.2))) == 0.0
@@ -374,7 +375,7 @@ def test_realism_figure_draws_every_option(tmp_path) -> None:
 def test_shared_tessellation_survives_two_agents_beyond_one_corner() -> None:
     """Two formation agents pushed out beyond the same corner of W project onto it: each
     then gets its cell without the other instead of the run stopping."""
-    from uavmpc.simulation import _Run
+    from uavmpc.sim.simulator import _Run
 
     W = Workspace.square(20.0)
     sc = Scenario(
@@ -383,7 +384,7 @@ def test_shared_tessellation_survives_two_agents_beyond_one_corner() -> None:
     run = _Run(sc, load_library(), False)
     run.apply_events(0)
     run.x[0, :2], run.x[1, :2] = (11.0, 10.5), (10.5, 11.0)  # both beyond the corner (10, 10)
-    run.update_modes(0)
+    run.update_modes()
     run.sense(0)
     with pytest.raises(ValueError, match="coincide"):
         tessellate(W.closest_point(run.x[:, :2]), W)

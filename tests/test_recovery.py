@@ -22,7 +22,7 @@ import pytest
 from reference import assert_matches, solve_piqp
 
 from uavmpc import MpcSolver, QpStatus, chebyshev_center
-from uavmpc.controllers import (
+from uavmpc.agent.controller import (
     SLACK_NAMES,
     SLACK_TOL,
     AgentController,
@@ -30,17 +30,17 @@ from uavmpc.controllers import (
     Mode,
 )
 from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.metrics import (
+from uavmpc.model import NX, hover_state
+from uavmpc.scenarios import AgentSpec, Scenario
+from uavmpc.sim.metrics import (
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
     SPEED_TOL,
     distance_to_centers,
 )
-from uavmpc.model import NX, hover_state
-from uavmpc.plant import Plant
-from uavmpc.scenarios import AgentSpec, Scenario
-from uavmpc.simulation import simulate
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.simulator import simulate
 
 W = Workspace.square(20.0)
 WORKSPACE = (W.H, W.theta)

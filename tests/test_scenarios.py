@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from uavmpc import cli
-from uavmpc.metrics import check_success
 from uavmpc.scenarios import (
     DEFAULT_SEED,
     Scenario,
@@ -19,7 +18,8 @@ from uavmpc.scenarios import (
     load_scenario,
     random_positions,
 )
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import check_success
+from uavmpc.sim.simulator import simulate
 
 SQUARE = "[[-10, -10], [10, -10], [10, 10], [-10, 10]]"
 NONAGON = np.round(12 * np.exp(2j * np.pi * np.arange(9) / 9), 6)

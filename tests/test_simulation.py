@@ -12,9 +12,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
-from uavmpc.controllers import AgentController, ControllerSettings, Fallback, Mode
+from uavmpc.agent.controller import AgentController, ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import (
+from uavmpc.model import QuadrotorParams, dynamics, hover_state
+from uavmpc.scenarios import AgentSpec, Scenario, builtin
+from uavmpc.sim.metrics import (
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
@@ -23,10 +25,8 @@ from uavmpc.metrics import (
     convergence_time,
     summarize,
 )
-from uavmpc.model import QuadrotorParams, dynamics, hover_state
-from uavmpc.plant import Plant
-from uavmpc.scenarios import AgentSpec, Scenario, builtin
-from uavmpc.simulation import SimulationError, simulate
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.simulator import SimulationError, simulate
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 
 PI12 = np.pi / 12

@@ -17,9 +17,9 @@ import pandas as pd
 import pytest
 
 from uavmpc import sweep
-from uavmpc.metrics import check_success, convergence_time
 from uavmpc.scenarios import Scenario
-from uavmpc.simulation import SimulationError, simulate
+from uavmpc.sim.metrics import check_success, convergence_time
+from uavmpc.sim.simulator import SimulationError, simulate
 
 #: Short runs: each lasts just past the last possible event of its kind.
 DURATION = {"deploy": 8.0, "outgoing": 26.0, "incoming": 12.0}

@@ -14,10 +14,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from uavmpc.controllers import DESIGNS
-from uavmpc.metrics import check_success, summarize
+from uavmpc.agent.controller import DESIGNS
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
-from uavmpc.simulation import SimulationError, n_samples, simulate
+from uavmpc.sim.metrics import check_success, summarize
+from uavmpc.sim.simulator import SimulationError, n_samples, simulate
 from uavmpc.trajectory import Trajectory
 
 #: The paper's entry time of the incoming agents into W (Section V-B).

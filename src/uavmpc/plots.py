@@ -27,8 +27,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from PIL import Image
 
+from uavmpc.agent.regions import Corridors, safety_regions
 from uavmpc.geometry import voronoi_cells
-from uavmpc.regions import Corridors, safety_regions
 from uavmpc.trajectory import SavedRun
 
 #: Resolution of the PNG figures.
@@ -548,8 +548,8 @@ def save_animation(run_dir: Path | str, fps: int = 10, max_frames: int = 300) ->
     Each frame shows W, the Voronoi cells of the agents in formation (recomputed with
     :func:`~uavmpc.geometry.voronoi_cells`; under the ``"regions"`` avoidance, while agents
     leave, the corridors around their paths and the others' safety regions, recomputed
-    with :func:`~uavmpc.regions.safety_regions`), their Chebyshev centers, every agent's target,
-    trails of the last ``TRAIL_SECONDS`` and the agents coloured by mode.
+    with :func:`~uavmpc.agent.regions.safety_regions`), their Chebyshev centers, every
+    agent's target, trails of the last ``TRAIL_SECONDS`` and the agents coloured by mode.
 
     Parameters
     ----------

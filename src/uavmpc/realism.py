@@ -30,17 +30,18 @@ Sensor noise (``position_noise``, ``velocity_noise``)
     controls from, and broadcasts, what it measured. Its mode switches (entering W, reaching
     an exit target) stay on the true position: they are discrete decisions a real agent
     would debounce.
-Delay and packet loss (``delay``, ``packet_loss``; :class:`Network`)
+Delay and packet loss (``delay``, ``packet_loss``; :class:`uavmpc.sim.disturbances.Network`)
     Lift Assumption 6. Every present agent broadcasts, at every sample, its (measured)
     position and whether it takes part in the tessellation. A broadcast arrives
     ``delay_steps = round(delay / Ts)`` samples later (half up), and each (sender, receiver)
     link loses it independently with probability ``packet_loss``; a receiver keeps the
     last position it received from each sender, and knows nothing of an agent it never
     heard from. Every agent then computes its own cell from what it received
-    (:func:`receiver_sites`), instead of the one shared tessellation of the ideal network.
+    (:func:`uavmpc.agent.cells.receiver_sites`), instead of the one shared tessellation of
+    the ideal network.
     The fault alarm of IV-B (who leaves, and its exit target) is taken as delivered
     reliably, like the modes; the leaving agent's position is the last one received.
-Wind (``wind_mean``, ``wind_gust``, ``wind_tau``; :class:`Wind`)
+Wind (``wind_mean``, ``wind_gust``, ``wind_tau``; :class:`uavmpc.sim.disturbances.Wind`)
     A horizontal acceleration on every agent, ``a = wind_mean + g``, entering the plant only
     (``model.state_rates``' ``accel``): the mean is common, the gust ``g`` is an
     Ornstein-Uhlenbeck process per agent and axis, ``dg = -g / tau dt + sigma sqrt(2 / tau)
@@ -59,13 +60,12 @@ a run reproduces exactly and switching one option on does not change another's d
 from __future__ import annotations
 
 import dataclasses
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from uavmpc.geometry import is_finite_real
-from uavmpc.model import NX, QuadrotorParams
+from uavmpc.model import QuadrotorParams
 
 #: Rotor time constant of the enabled option [s]: the Qball-X4's 1/15 s (``tau_m``).
 ROTOR_TAU = QuadrotorParams.tau_m
@@ -76,8 +76,6 @@ ROTOR_TAU_MIN = 1e-3
 ROTOR_SUBSTEP = 1.0
 #: Default correlation time of the wind gusts [s] (module docstring).
 WIND_TAU = 2.0
-#: The random streams, one per model: ``default_rng([seed, STREAMS[model]])``.
-STREAMS = {"sensors": 1, "network": 2, "wind": 3}
 
 
 def _pair(v: object) -> bool:
@@ -194,185 +192,3 @@ def rotor_inputs(r0, u_cmd, decay):
     ``du/dt = (u_cmd - u) / tau`` from ``r0`` after a time s with ``decay = exp(-s / tau)``
     (0 without lag). Numpy arrays or CasADi symbols (the generated plant uses this one)."""
     return u_cmd + (r0 - u_cmd) * decay
-
-
-# --- the sensors ----------------------------------------------------------------------------
-class Sensors:
-    """Each agent's measurement of its own state: the truth plus Gaussian white noise on the
-    position and the velocity (module docstring).
-
-    Parameters
-    ----------
-    realism : Realism
-    seed : int
-        The scenario's seed.
-    """
-
-    def __init__(self, realism: Realism, seed: int) -> None:
-        self.std = np.zeros(NX)
-        self.std[0:3] = realism.position_noise
-        self.std[6:9] = realism.velocity_noise
-        self.rng = np.random.default_rng([seed, STREAMS["sensors"]])
-
-    def measure(self, x: np.ndarray) -> np.ndarray:
-        """Measured states (N, 12) of the true states ``x`` (N, 12); NaN rows stay NaN."""
-        return x + self.std * self.rng.standard_normal(x.shape)
-
-
-# --- the network ----------------------------------------------------------------------------
-class Network:
-    """What every agent last received from every other one (module docstring).
-
-    Parameters
-    ----------
-    n : int
-        Number of agents of the scenario.
-    delay_steps : int
-        Samples between a broadcast and its arrival.
-    packet_loss : float
-        Probability that one receiver misses one broadcast.
-    seed : int
-        The scenario's seed.
-
-    Attributes
-    ----------
-    known : (n, n) bool array
-        ``known[r, s]``: receiver r got at least one broadcast from s.
-    position, velocity : (n, n, 2) arrays
-        Last position and velocity r received from s (NaN if none).
-    stamp : (n, n) array
-        When s sent that broadcast [s] (its time stamp).
-    member : (n, n) bool array
-        Whether s was in the tessellation when it sent that broadcast.
-    """
-
-    def __init__(self, n: int, delay_steps: int, packet_loss: float, seed: int) -> None:
-        self.n, self.delay_steps, self.packet_loss = n, delay_steps, packet_loss
-        self.rng = np.random.default_rng([seed, STREAMS["network"]])
-        self.known = np.zeros((n, n), dtype=bool)
-        self.position = np.full((n, n, 2), np.nan)
-        self.velocity = np.full((n, n, 2), np.nan)
-        self.stamp = np.full((n, n), np.nan)
-        self.member = np.zeros((n, n), dtype=bool)
-        self._in_flight: deque[tuple[np.ndarray, ...]] = deque()
-
-    def exchange(
-        self,
-        positions: np.ndarray,
-        member: np.ndarray,
-        sent: np.ndarray,
-        listening: np.ndarray,
-        velocities: np.ndarray | None = None,
-        time: float = np.nan,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """One sample: send this sample's broadcasts, deliver those sent ``delay_steps`` ago.
-
-        Parameters
-        ----------
-        positions : (n, 2) array
-            What each agent broadcasts, with its ``velocities`` (n, 2) and the ``time``.
-        member : (n,) bool array
-            Whether each sender is in the tessellation.
-        sent : (n,) bool array
-            Which agents broadcast (the present ones).
-        listening : (n,) bool array
-            Which agents receive (the present ones).
-
-        Returns
-        -------
-        attempted, delivered : (n, n) bool arrays
-            ``[r, s]``: a broadcast of s reached r's antenna / was received (not lost).
-        """
-        n = self.n
-        v = np.full_like(positions, np.nan) if velocities is None else velocities
-        self._in_flight.append((positions.copy(), v.copy(), time, member.copy(), sent.copy()))
-        lost = self.rng.random((n, n)) < self.packet_loss  # drawn at every sample
-        attempted = np.zeros((n, n), dtype=bool)
-        if len(self._in_flight) <= self.delay_steps:
-            return attempted, attempted.copy()
-        pos, vel, when, mem, snt = self._in_flight.popleft()
-        attempted = listening[:, None] & snt[None, :] & ~np.eye(n, dtype=bool)
-        delivered = attempted & ~lost
-        self.position = np.where(delivered[..., None], pos[None], self.position)
-        self.velocity = np.where(delivered[..., None], vel[None], self.velocity)
-        self.stamp = np.where(delivered, when, self.stamp)
-        self.member = np.where(delivered, mem[None], self.member)
-        self.known |= delivered
-        return attempted, delivered
-
-    def predicted(self, receiver: int, senders: np.ndarray, now: float) -> np.ndarray:
-        """Where ``receiver`` takes ``senders`` to be at ``now``: each last broadcast moved
-        on at its velocity for its age (the flight design's stale-information rule)."""
-        age = now - self.stamp[receiver, senders]
-        return self.position[receiver, senders] + self.velocity[receiver, senders] * age[:, None]
-
-    def neighbours(self, receiver: int) -> np.ndarray:
-        """Agents ``receiver`` believes to be in the tessellation (sorted)."""
-        return np.flatnonzero(self.known[receiver] & self.member[receiver])
-
-
-# --- the wind -------------------------------------------------------------------------------
-class Wind:
-    """Horizontal disturbance accelerations: a common mean plus an Ornstein-Uhlenbeck gust
-    per agent and axis, sampled exactly at ``Ts`` (module docstring).
-
-    Parameters
-    ----------
-    realism : Realism
-    n : int
-        Number of agents of the scenario.
-    Ts : float
-        Sampling time [s].
-    seed : int
-        The scenario's seed.
-    """
-
-    def __init__(self, realism: Realism, n: int, Ts: float, seed: int) -> None:
-        self.mean = np.asarray(realism.wind_mean, dtype=float)
-        self.sigma = realism.wind_gust
-        self.decay = float(np.exp(-Ts / realism.wind_tau))
-        self.rng = np.random.default_rng([seed, STREAMS["wind"]])
-        self.gust = self.sigma * self.rng.standard_normal((n, 2))  # stationary start
-
-    def sample(self) -> np.ndarray:
-        """(n, 2) accelerations for the coming period [m/s^2]; advances the gusts by Ts."""
-        accel = self.mean + self.gust
-        innovation = self.rng.standard_normal(self.gust.shape)
-        self.gust = self.decay * self.gust + self.sigma * np.sqrt(1 - self.decay**2) * innovation
-        return accel
-
-
-# --- what a run recorded --------------------------------------------------------------------
-@dataclass(frozen=True)
-class RealismRecord:
-    """What the realism options did during a run (``Trajectory.realism``); None for an
-    option that was off. Arrays are sampled like the trajectory's (T samples, N agents).
-
-    Attributes
-    ----------
-    measured : (T, N, 12) array or None
-        The states each agent measured (sensor noise).
-    rotor : (T, N, 4) array or None
-        The applied rotor inputs at the samples (rotor lag or wind: the disturbed plant).
-    wind : (T, N, 2) array or None
-        The wind acceleration held from ``t[k]`` to ``t[k+1]``.
-    seen : (T, N, N, 2) array or None
-        ``seen[k, r, s]``: the position of agent s in receiver r's tessellation at sample k
-        (its own for s = r), NaN if s was not in it (delay or loss).
-    attempted, delivered : (T, N, N) bool arrays or None
-        Broadcasts of s that reached / were received by r at sample k.
-    """
-
-    measured: np.ndarray | None = None
-    rotor: np.ndarray | None = None
-    wind: np.ndarray | None = None
-    seen: np.ndarray | None = None
-    attempted: np.ndarray | None = None
-    delivered: np.ndarray | None = None
-
-    @property
-    def loss_rate(self) -> float:
-        """Fraction of the broadcasts that reached a receiver and were lost (NaN if none)."""
-        if self.attempted is None or not self.attempted.any():
-            return float("nan")
-        return 1.0 - float(self.delivered.sum()) / float(self.attempted.sum())

@@ -3,7 +3,7 @@
 A :class:`Scenario` fixes everything a run depends on: the workspace, the agents (initial
 positions and velocities, join times), the rotor faults, the duration and the controller
 settings. The simulation is deterministic, so a scenario reproduces its run exactly. Whether
-a run met the scenario's success criteria is :func:`uavmpc.metrics.check_success`.
+a run met the scenario's success criteria is :func:`uavmpc.sim.metrics.check_success`.
 
 Numbering: the dataclasses hold 0-based agent and rotor indices (as the trajectory
 arrays); the TOML / dict schema, the summary and the printed table use the paper's
@@ -34,7 +34,7 @@ Beyond the paper (any convex W, and the time-varying W of its conclusion):
     ``deploy``, then at t = 20 s three rotor faults at once (``MULTI_FAULTS``): agent 1
     loses 40 % of rotor 1 and leaves along +x, agent 2 30 % of rotor 3 along -x, agent 4
     40 % of rotor 2 along +y; the other four avoid them all with the working regions of
-    Chevet et al. 2020 (``avoidance = "regions"``, ``uavmpc.regions``), then redeploy.
+    Chevet et al. 2020 (``avoidance = "regions"``, ``uavmpc.agent.regions``), then redeploy.
 ``noisy`` (60 s)
     ``deploy`` with every option of ``uavmpc.realism`` on, at the levels of an indoor
     motion-capture testbed (``NOISY``): 2 ms rotor lag, 1 cm / 2 cm/s sensor noise, 0.2 s
@@ -106,7 +106,7 @@ Documented choices
 ------------------
 * ``lam = 0.9``: see ``ControllerSettings``; ``safety_distance = 1.0 m``: see
   ``DEFAULT_SAFETY_DISTANCE``; the tolerances of the success criteria: see
-  ``uavmpc.metrics.ANGLE_TOL``.
+  ``uavmpc.sim.metrics.ANGLE_TOL``.
 * Random starts: uniform in W at least ``margin`` = 1 m from its border and at least
   ``min_separation`` = 2 m apart (rejection sampling, ``numpy.random.default_rng(seed)``);
   with a time-varying W, in W(0).
@@ -131,7 +131,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.controllers import DESIGNS, SETTING_RULES, ControllerSettings
+from uavmpc.agent.controller import DESIGNS, SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
 from uavmpc.native import generated_design
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
@@ -218,7 +218,7 @@ PAPER_EXIT_X = 40.0
 #: the rotor faults at ``PAPER_FAULT["time"]`` (0-based numbers, as ``FaultSpec``). With
 #: seed 5 the three are at (6.8, 6.8), (-2.0, -1.8) and (3.4, 1.5) when they fail: two paths
 #: run 8 m across W and their corridors cross, while the paths themselves do not (the
-#: method does not keep two outgoing agents apart, ``uavmpc.regions``).
+#: method does not keep two outgoing agents apart, ``uavmpc.agent.regions``).
 MULTI_FAULTS = (
     (0, 0, 0.6, (PAPER_EXIT_X, None)),
     (1, 2, 0.7, (-PAPER_EXIT_X, None)),
@@ -307,7 +307,7 @@ class Scenario:
     seed : int
         Seed of the random starts (recorded even when every start is explicit).
     lam, w, kappa, exit_radius, corridor : float
-        Controller settings (:class:`~uavmpc.controllers.ControllerSettings`).
+        Controller settings (:class:`~uavmpc.agent.controller.ControllerSettings`).
     avoidance : str
         ``"barycenter"`` (IV-B) or ``"regions"`` (``ControllerSettings.avoidance``).
     joining : str

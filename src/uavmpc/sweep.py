@@ -75,11 +75,10 @@ import pandas as pd
 from scipy.stats import binomtest
 from tqdm import tqdm
 
+from uavmpc.agent.controller import AVOIDANCE, DESIGNS, SLACK_NAMES, Fallback
+from uavmpc.agent.controller import JOINING as JOINING_RULES
 from uavmpc.cli import UserError, _Parser, fresh_directory
-from uavmpc.controllers import AVOIDANCE, DESIGNS, SLACK_NAMES, Fallback
-from uavmpc.controllers import JOINING as JOINING_RULES
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import ANGLE_TOL, INPUT_TOL, SPEED_TOL, check_success, summarize
 from uavmpc.realism import Realism
 from uavmpc.scenarios import (
     DEFAULT_SAFETY_DISTANCE,
@@ -90,7 +89,8 @@ from uavmpc.scenarios import (
     load_realism,
     random_positions,
 )
-from uavmpc.simulation import simulate
+from uavmpc.sim.metrics import ANGLE_TOL, INPUT_TOL, SPEED_TOL, check_success, summarize
+from uavmpc.sim.simulator import simulate
 from uavmpc.trajectory import Trajectory, json_safe
 
 PROG = "uavmpc-sweep"
@@ -345,8 +345,8 @@ def describe(scenario: Scenario) -> dict[str, Any]:
 
 
 def measure(traj: Trajectory) -> dict[str, Any]:
-    """The measurement columns of a run, from :func:`~uavmpc.metrics.summarize` and
-    :func:`~uavmpc.metrics.check_success`."""
+    """The measurement columns of a run, from :func:`~uavmpc.sim.metrics.summarize` and
+    :func:`~uavmpc.sim.metrics.check_success`."""
     summary = summarize(traj)
     swarm = summary["swarm"]
     failures = check_success(traj)

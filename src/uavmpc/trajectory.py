@@ -18,12 +18,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from uavmpc.controllers import MODE_NAMES
+from uavmpc.agent.controller import MODE_NAMES
 from uavmpc.geometry import Workspace
 
 if TYPE_CHECKING:
     from uavmpc.model import QuadrotorParams
-    from uavmpc.realism import RealismRecord
     from uavmpc.scenarios import Scenario
 
 EVENT_KINDS = ("join", "fault", "mode", "enter_w", "exit_w", "qp_failure", "lp_failure")
@@ -209,6 +208,41 @@ class Trajectory:
         return npz, path
 
 
+@dataclass(frozen=True)
+class RealismRecord:
+    """What the realism options did during a run (``Trajectory.realism``); None for an
+    option that was off. Arrays are sampled like the trajectory's (T samples, N agents).
+
+    Attributes
+    ----------
+    measured : (T, N, 12) array or None
+        The states each agent measured (sensor noise).
+    rotor : (T, N, 4) array or None
+        The applied rotor inputs at the samples (rotor lag or wind: the disturbed plant).
+    wind : (T, N, 2) array or None
+        The wind acceleration held from ``t[k]`` to ``t[k+1]``.
+    seen : (T, N, N, 2) array or None
+        ``seen[k, r, s]``: the position of agent s in receiver r's tessellation at sample k
+        (its own for s = r), NaN if s was not in it (delay or loss).
+    attempted, delivered : (T, N, N) bool arrays or None
+        Broadcasts of s that reached / were received by r at sample k.
+    """
+
+    measured: np.ndarray | None = None
+    rotor: np.ndarray | None = None
+    wind: np.ndarray | None = None
+    seen: np.ndarray | None = None
+    attempted: np.ndarray | None = None
+    delivered: np.ndarray | None = None
+
+    @property
+    def loss_rate(self) -> float:
+        """Fraction of the broadcasts that reached a receiver and were lost (NaN if none)."""
+        if self.attempted is None or not self.attempted.any():
+            return float("nan")
+        return 1.0 - float(self.delivered.sum()) / float(self.attempted.sum())
+
+
 def json_safe(value: Any) -> Any:
     """NaN and infinities become null (JSON has no NaN)."""
     if isinstance(value, float):
@@ -261,7 +295,7 @@ class SavedRun:
     safety_distance : float
     corridor : float or None
         Half-width of the corridors around the outgoing agents' paths with the ``"regions"``
-        avoidance (``uavmpc.regions``); None with the barycenter rule.
+        avoidance (``uavmpc.agent.regions``); None with the barycenter rule.
     workspace_start : Workspace or None
         W at t = 0 when it differs from ``workspace`` (a time-varying W), else None.
     """

@@ -15,7 +15,7 @@ Modes (:class:`Mode`, small integers in a stable order):
     With ``avoidance = "barycenter"`` (the paper's rule): target: the weighted barycenter of
     the neighbours (``geometry.barycenter_target``); terminal set and W as in ``DEPLOY``.
     With ``avoidance = "regions"`` (Chevet et al. 2020, for several outgoing agents,
-    ``uavmpc.regions``): target: the point of its contracted safety region (its cell cut by
+    ``uavmpc.agent.regions``): target: the point of its contracted safety region (its cell cut by
     its working region, clear of the corridors around the outgoing agents' paths) closest
     to it; terminal set: that safety region contracted; (23d) with its working region.
 ``OUTGOING`` (IV-B, the faulty agent)
@@ -41,7 +41,7 @@ Documented choices
   rule avoids them all: a corridor of half-width ``corridor`` around the path of every
   outgoing agent inside W, from just behind it towards its exit target, is left free, the
   rest of W splits into convex working regions, and each cooperating agent keeps to the
-  part of its Voronoi cell in its region (the module docstring of ``uavmpc.regions`` lists
+  part of its Voronoi cell in its region (the module docstring of ``uavmpc.agent.regions`` lists
   the choices: half-strips rather than lines, the region of an agent in a corridor, its
   objective, crossing paths, polygons beyond the generated limits). The outgoing agents are
   then in no tessellation; once all are outside W everybody deploys in W again.
@@ -50,7 +50,7 @@ Documented choices
   compensation) while ``u_tilde`` stays continuous: ``u_prev`` is the last deviation. The
   previous plan is dropped, since it was computed for the healthy model.
 * The flight design (``ControllerSettings.design = "flight"``) acts on its Kalman
-  estimate (``uavmpc.estimation``), tracks the steady state that cancels the estimated
+  estimate (``uavmpc.agent.estimation``), tracks the steady state that cancels the estimated
   wind, and moves its objective towards the mode's target at ``OBJECTIVE_SPEED`` at most
   (except a faulty agent on its way out).
 * A QP that does not return ``OPTIMAL`` is a failure: the agent applies its previous plan
@@ -64,8 +64,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from uavmpc.agent.estimation import KalmanEstimator
 from uavmpc.design import SLACK_GROUPS
-from uavmpc.estimation import KalmanEstimator
 from uavmpc.geometry import Tessellation, VoronoiCell, Workspace, barycenter_target
 from uavmpc.model import NU, NX
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
@@ -123,7 +123,7 @@ class ControllerSettings:
     avoidance : str
         How the cooperating agents avoid outgoing agents (IV-B): ``"barycenter"``, the
         paper's weighted barycenter of the neighbours, or ``"regions"``, the working regions
-        of Chevet et al. 2020 (``uavmpc.regions``).
+        of Chevet et al. 2020 (``uavmpc.agent.regions``).
     joining : str
         How joining agents outside W approach it (IV-C): ``"direct"``, the paper's, or
         ``"cells"``: each ends its prediction (23f) in its own cell of the Voronoi
@@ -134,7 +134,7 @@ class ControllerSettings:
     design : str
         The controller design: ``"paper"`` (the paper's model, eq. 15, acting on the
         measurement) or ``"flight"`` (``MpcDesign.flight``: the motor lag and a disturbance
-        in the model, acting on a Kalman estimate, ``uavmpc.estimation``; neighbours'
+        in the model, acting on a Kalman estimate, ``uavmpc.agent.estimation``; neighbours'
         broadcasts predicted to the present from their time stamp and velocity). Each has
         its own generated solver (``generated/`` and ``generated/flight``).
     corridor : float
@@ -276,6 +276,11 @@ class Command:
 def uses_cell(mode: Mode) -> bool:
     """Whether ``mode`` tracks a target in its own cell with the terminal set (23f)."""
     return mode in (Mode.DEPLOY, Mode.AVOID)
+
+
+def uses_neighbourhood(mode: Mode) -> bool:
+    """Whether ``mode`` reads a :class:`Neighbourhood`: its own cell, or a joining agent's."""
+    return uses_cell(mode) or mode == Mode.INCOMING
 
 
 def in_tessellation(mode: Mode, inside: bool) -> bool:

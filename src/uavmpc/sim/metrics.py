@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from uavmpc.controllers import MODE_NAMES, SLACK_NAMES, Fallback, Mode
+from uavmpc.agent.controller import MODE_NAMES, SLACK_NAMES, Fallback, Mode
 
 if TYPE_CHECKING:
     from uavmpc.trajectory import Trajectory

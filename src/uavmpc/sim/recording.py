@@ -1,0 +1,201 @@
+"""What a simulation records while it runs (:class:`Recorder`): the sampled arrays, the event
+log, the solver statistics, the wall time of each phase of the loop and, on request, every
+QP and LP it solved; at the end, the :class:`~uavmpc.trajectory.Trajectory`."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from uavmpc.agent.controller import (
+    SLACK_NAMES,
+    AgentController,
+    Command,
+    Fallback,
+    Mode,
+    slack_activations,
+    uses_cell,
+)
+from uavmpc.agent.neighbourhood import Probe
+from uavmpc.geometry import Tessellation
+from uavmpc.model import NU, NX
+from uavmpc.solvers import LpStatus
+from uavmpc.trajectory import Event, RecordedInstances
+
+#: The parts of the loop whose wall time ``Trajectory.phase_times`` reports.
+PHASES = ("events_modes", "geometry", "lp", "qp", "integrate")
+
+
+class Recorder(Probe):
+    """The records of one run of ``n`` agents at the sample times ``t``; also the
+    :class:`~uavmpc.agent.neighbourhood.Probe` of the agents' cells and LPs.
+
+    Parameters
+    ----------
+    t : (T,) array
+        Sample times.
+    n : int
+        Agents of the scenario.
+    record : bool
+        Keep every QP and LP instance (``Trajectory.recorded``).
+    max_faces : int
+        The generated ``max_faces`` (the shape of an empty LP record).
+    seen : (T, n, n, 2) array, optional
+        Where to write each agent's sites of its own tessellation (``RealismRecord.seen``).
+    """
+
+    def __init__(
+        self, t: np.ndarray, n: int, record: bool, max_faces: int, seen: np.ndarray | None
+    ) -> None:
+        self.t = t
+        T, full = len(t), np.full
+        self.rec = {
+            "x": full((T, n, NX), np.nan),
+            "u": full((T, n, NU), np.nan),
+            "u_bar": full((T, n, NU), np.nan),
+            "target": full((T, n, 2), np.nan),
+            "cell_center": full((T, n, 2), np.nan),
+            "mode": full((T, n), -1, dtype=np.int8),
+        }
+        self.k = 0  # the sample being computed, for the event log
+        self.events: list[Event] = []
+        self.qp_times: list[float] = []
+        self.lp_times: list[float] = []
+        self.qp_failures = np.zeros(n, dtype=int)
+        self.fallbacks = np.zeros((n, len(Fallback)), dtype=int)
+        self.slack_counts = np.zeros((n, len(SLACK_NAMES)), dtype=int)
+        self.lp_failures = 0
+        self.closest: tuple[float, float, tuple[int, int]] = (np.inf, np.nan, (-1, -1))
+        self.peak = full((n, NX), np.nan)
+        self.phase = dict.fromkeys(PHASES, 0.0)
+        self.max_faces = max_faces
+        self.seen = seen
+        self.recording: dict[str, list] | None = (
+            {f.name: [] for f in dataclasses.fields(RecordedInstances)} if record else None
+        )
+
+    def log(self, agent: int, kind: str, detail: str) -> None:
+        """An entry of the event log at the current sample."""
+        self.events.append(Event(float(self.t[self.k]), agent, kind, detail))
+
+    # --- the probe of the agents' cells ----------------------------------------------------
+    def geometry(self, seconds: float) -> None:
+        self.phase["geometry"] += seconds
+
+    def lp(self, members: Sequence[int], cells: Tessellation, status: np.ndarray) -> None:
+        if self.recording is not None:
+            self.remember(lp_H=cells.H, lp_theta=cells.theta, lp_nfaces=cells.nfaces)
+        for n in np.flatnonzero(status != LpStatus.OPTIMAL):
+            self.lp_failures += 1
+            detail = f"{LpStatus(status[n]).name}; using the mean of the cell's vertices"
+            self.log(members[n], "lp_failure", detail)
+
+    def lp_time(self, members: Sequence[int], seconds: float) -> None:
+        self.phase["lp"] += seconds
+        self.lp_times.extend([seconds / len(members)] * len(members))
+
+    def sites(self, members: Sequence[int], local: list) -> None:
+        if self.seen is not None:
+            for i, (agents, sites, _) in zip(members, local, strict=True):
+                self.seen[self.k, i, agents] = sites
+
+    # --- the control -----------------------------------------------------------------------
+    def controls(
+        self,
+        present: list[int],
+        controllers: list[AgentController],
+        commands: list[Command],
+        centers: dict[int, np.ndarray],
+        x: np.ndarray,
+    ) -> None:
+        """Sample k of the present agents: their commands (and failures), hover inputs,
+        objectives, modes, the Chebyshev centers of the agents with a cell, the states."""
+        k, rec = self.k, self.rec
+        for i, cmd in zip(present, commands, strict=True):
+            self.account(i, cmd)
+        u_bar = np.array([c.hover_input for c in controllers])
+        rec["u_bar"][k, present] = u_bar
+        rec["u"][k, present] = u_bar + np.array([cmd.u_tilde for cmd in commands])
+        rec["target"][k, present] = np.array([cmd.target for cmd in commands])
+        rec["mode"][k, present] = [c.mode for c in controllers]
+        for i, center in centers.items():
+            rec["cell_center"][k, i] = center
+        rec["x"][k, present] = x[present]
+
+    def account(self, i: int, cmd: Command) -> None:
+        self.qp_times.append(cmd.solve_time)
+        self.slack_counts[i] += slack_activations(cmd)
+        if cmd.fallback is not None:
+            self.qp_failures[i] += 1
+            self.fallbacks[i, cmd.fallback] += 1
+            detail = f"QP {cmd.status.name}; applied {cmd.fallback.name.lower()}"
+            self.log(i, "qp_failure", detail)
+
+    def qps(self, qp_params: np.ndarray, present: list[int], controllers) -> None:
+        """The QPs of sample k, with ``record=True``."""
+        if self.recording is not None:
+            self.remember(
+                qp_params=qp_params,
+                qp_agent=present,
+                qp_step=[self.k] * len(present),
+                qp_mode=[c.mode for c in controllers],
+                qp_effectiveness=[c.effectiveness for c in controllers],
+            )
+
+    def remember(self, **arrays) -> None:
+        for name, a in arrays.items():
+            self.recording[name].append(np.array(a))
+
+    def recorded(self) -> RecordedInstances | None:
+        if self.recording is None:
+            return None
+        m = self.max_faces
+        empty = {"lp_H": (0, m, 2), "lp_theta": (0, m), "lp_nfaces": (0,)}
+        return RecordedInstances(
+            **{
+                name: np.concatenate(parts) if parts else np.zeros(empty.get(name, (0,)))
+                for name, parts in self.recording.items()
+            }
+        )
+
+    # --- the plant -------------------------------------------------------------------------
+    def watch(self, t: float, agents: list[int], positions: np.ndarray) -> None:
+        """Keep the closest approach of two present agents seen so far."""
+        d, a, b = closest_pair(positions)
+        if d < self.closest[0]:
+            self.closest = (d, float(t), (agents[a], agents[b]))
+
+    def truncate(self, T: int) -> None:
+        """Keep the first T samples (a run stopped early)."""
+        self.t = self.t[:T]
+        self.rec = {name: a[:T] for name, a in self.rec.items()}
+
+    def at_rest(self, k: int, tol: float, speed: float) -> bool:
+        """Every present agent at sample k is LEFT or in DEPLOY within ``tol`` of its
+        Chebyshev center and slower than ``speed``."""
+        mode = self.rec["mode"][k]
+        deploy = mode == Mode.DEPLOY
+        if np.any((mode >= 0) & ~deploy & (mode != Mode.LEFT)):
+            return False
+        x = self.rec["x"][k, deploy]
+        gap = np.linalg.norm(x[:, :2] - self.rec["cell_center"][k, deploy], axis=1)
+        v = np.linalg.norm(x[:, 6:9], axis=1)
+        return bool(np.all(gap <= tol) and np.all(v <= speed))
+
+
+def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
+    """Smallest distance between two of ``positions`` (n, 2) and the pair; inf if n < 2."""
+    n = len(positions)
+    if n < 2:
+        return np.inf, -1, -1
+    i, j = np.triu_indices(n, 1)
+    d = np.linalg.norm(positions[i] - positions[j], axis=-1)
+    m = int(np.argmin(d))
+    return float(d[m]), int(i[m]), int(j[m])
+
+
+def cell_centers(views: dict, controllers: list) -> dict[int, np.ndarray]:
+    """The Chebyshev centers of the agents whose mode uses their cell."""
+    return {i: v.center for i, v in views.items() if uses_cell(controllers[i].mode)}

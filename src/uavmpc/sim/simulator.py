@@ -1,0 +1,375 @@
+"""The swarm simulator of Section V.
+
+The plant is the nonlinear model of eqs. (3)-(14), integrated with fixed-step RK4,
+``substeps`` steps per sampling period ``Ts``, for all present agents at once in generated
+C (``uavmpc.sim.plant.Plant``, built from the formula of ``uavmpc.model.dynamics``). The
+inputs are held over ``Ts`` (zero-order hold). At every sample ``t_k = k Ts``, in this order:
+
+0. a time-varying workspace (``Scenario.workspace_schedule``) takes its shape ``W(t_k)``,
+   used by every agent until the next sample (the QP assumes it constant over its horizon);
+1. scheduled events: agents join (present from then on), rotor faults hit the plant and
+   the faulty agent's controller at once (perfect diagnosis, as in the paper); an event
+   time that is not a sample instant takes effect at the next sample (and the run covers
+   ``ceil(duration / Ts)`` periods);
+2. every agent updates its mode (``AgentController.update_mode``);
+3. the Voronoi cells (19) of the agents in the tessellation, and one Chebyshev LP (21)
+   per cell, all in one call of the generated code each (with the ``"regions"`` avoidance
+   while faulty agents are inside W: the cooperating agents' cells cut by their working
+   regions, ``uavmpc.agent.regions``);
+4. one QP (23) per present agent (``AgentController.prepare``), all solved in one call of
+   the generated code (each agent keeps its own solver workspace and warm start);
+5. the plant moves to ``t_{k+1}`` (except after the last sample).
+
+The tessellation is computed once for all agents, which gives every agent the cell it
+would compute from its neighbours' positions. A formation agent that its soft W
+constraint let drift a little outside W takes part with its projection onto W; if two such
+projections coincide (two agents pushed beyond one corner), each of the two computes its
+cell without the other (``agent.cells.receiver_sites``) instead of the run stopping (agents
+that do coincide still stop it).
+
+``Scenario.realism`` (``uavmpc.realism``, all off by default) adds: first-order rotors and
+wind in the plant (step 5, the generated ``uavmpc_plant_advance_disturbed``); sensor noise
+on what every agent measures, controls from and broadcasts (drawn after step 2); delayed
+and lost broadcasts, with which every agent computes its own cell from what it received
+(step 3, instead of the one shared tessellation, which is exact only when all agents see
+the same positions). With every option off the run is the paper's, bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from uavmpc.agent.controller import (
+    AgentController,
+    Mode,
+    Neighbourhood,
+    in_tessellation,
+    uses_neighbourhood,
+)
+from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents
+from uavmpc.model import hover_state
+from uavmpc.native import QpBatch, SolverLibrary, load_library
+from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
+from uavmpc.sim.disturbances import Disturbances
+from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.recording import Recorder, cell_centers
+from uavmpc.solvers import MpcSolver
+from uavmpc.trajectory import RealismRecord, Trajectory
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (e.g. a state diverged)."""
+
+
+class _Run:
+    """One simulation while it runs: the loop of Section V (:meth:`step`, the module
+    docstring), over the agents' controllers and cells (``uavmpc.agent``), the plant, the
+    realism models and the records."""
+
+    def __init__(self, scenario: Scenario, library: SolverLibrary, record: bool) -> None:
+        self.scenario = sc = scenario
+        self.library = library
+        self.params = p = library.design.params
+        self.plant = Plant(library)
+        self.qp = QpBatch(len(scenario.agents), library)
+        self.W = sc.workspace
+        self.settings = sc.controller_settings
+        n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
+        t = np.round(np.arange(n_steps + 1) * p.Ts, 9)
+        N = len(sc.agents)
+        self.x = np.full((N, 12), np.nan)
+        self.xm = self.x  # what the agents measure: the truth (the same array) without noise
+        self.eta = np.ones((N, 4))
+        self.controllers: list[AgentController | None] = [None] * N
+        self.inside = np.zeros(N, dtype=bool)
+        self.fault_order: list[int] = []
+        self.join_step = [self._step_of(a.join_time) for a in sc.agents]
+        self.fault_step = [self._step_of(f.time) for f in sc.faults]
+        self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
+        self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
+        seen = self.realism.rec.get("seen")
+        self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
+        self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
+
+    def _step_of(self, when: float) -> int:
+        return int(np.ceil(when / self.params.Ts - 1e-9))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.rec.t
+
+    @property
+    def present(self) -> list[int]:
+        return [i for i, c in enumerate(self.controllers) if c is not None]
+
+    def step(self, k: int) -> None:
+        """Sample k up to the commands (Section V; the module docstring's steps 0-4)."""
+        t0 = time.perf_counter()
+        self.rec.k = k
+        self.move_workspace(k)
+        if self.apply_events(k):  # otherwise the last sub-step saw these positions
+            self.rec.watch(self.t[k], self.present, self.x[self.present, :2])
+        self.update_modes()
+        self.sense(k)
+        self.rec.phase["events_modes"] += time.perf_counter() - t0
+        try:
+            self.control(self.neighbourhoods(k) | self.joining_neighbourhoods())
+        except ValueError as err:  # e.g. agents at one point, a cell beyond max_faces
+            raise SimulationError(f"at t = {self.t[k]:g} s: {err}") from err
+
+    # --- 0. the workspace, 1. events, 2. modes ---------------------------------------------
+    def move_workspace(self, k: int) -> None:
+        """W(t_k) of a time-varying workspace and the flight altitude at t_k, for every
+        agent from sample k on."""
+        W = self.scenario.workspace_at(float(self.t[k]))
+        z = self.scenario.altitude_at(float(self.t[k]))
+        for c in self.controllers:
+            if c is not None:
+                c.workspace, c.altitude = W, z
+        self.W = W
+
+    def apply_events(self, k: int) -> bool:
+        """Joins and faults of sample k; returns whether an agent joined."""
+        joined = False
+        for i, spec in enumerate(self.scenario.agents):
+            if self.join_step[i] == k:
+                self.join(k, i, spec)
+                joined = True
+        for f, fault in enumerate(self.scenario.faults):
+            if self.fault_step[f] == k:
+                self.inject(fault)
+        return joined
+
+    def join(self, k: int, i: int, spec: AgentSpec) -> None:
+        self.x[i] = hover_state(np.asarray(spec.position), self.params)
+        self.x[i, 6:8] = spec.velocity
+        self.inside[i] = bool(self.W.contains(self.x[i, :2], tol=0.0))
+        mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
+        solver = MpcSolver(batch=self.qp, slot=i)
+        self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+        self.controllers[i].altitude = self.scenario.altitude_at(float(self.t[k]))
+        where = "inside" if self.inside[i] else "outside"
+        self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
+
+    def inject(self, fault: FaultSpec) -> None:
+        i = fault.agent  # present: Scenario checks that a fault comes after the join
+        self.eta[i, fault.rotor] = fault.effectiveness
+        target = [self.x[i, a] if c is None else c for a, c in enumerate(fault.exit_target)]
+        self.controllers[i].fail(self.eta[i].copy(), np.asarray(target))
+        self.fault_order.append(i)
+        detail = (
+            f"rotor {fault.rotor + 1} effectiveness {fault.effectiveness:g}; "
+            f"exit target ({target[0]:.2f}, {target[1]:.2f})"
+        )
+        self.rec.log(i, "fault", detail)
+
+    def update_modes(self) -> None:
+        present = self.present
+        inside = self.W.contains(self.x[present, :2], tol=0.0)
+        for i, now in zip(present, inside, strict=True):
+            if now != self.inside[i]:
+                self.rec.log(i, "enter_w" if now else "exit_w", "")
+            self.inside[i] = now
+        avoiding = bool(self.leaving_agents())
+        for i in present:
+            c = self.controllers[i]
+            before = c.mode
+            if c.update_mode(self.x[i, :2], bool(self.inside[i]), avoiding) != before:
+                self.rec.log(i, "mode", f"{before.name} -> {c.mode.name}")
+
+    def leaving_agents(self) -> list[int]:
+        """The faulty agents inside W, in the order they failed."""
+        return [
+            i
+            for i in self.fault_order
+            if self.controllers[i].mode == Mode.OUTGOING and self.inside[i]
+        ]
+
+    def sense(self, k: int) -> None:
+        """What every agent measures at sample k (sensor noise)."""
+        self.xm = self.realism.measure(k, self.x)
+
+    # --- 3. the cells ----------------------------------------------------------------------
+    def neighbourhoods(self, k: int) -> dict[int, Neighbourhood]:
+        """What each agent with a cell knows (``Neighbourhoods``): from what it received
+        with a realistic network, else from the one shared tessellation."""
+        leaving = self.leaving_agents()
+        targets = {j: self.controllers[j].exit_target for j in leaving}
+        if self.realism.network is not None:
+            members = [i for i in self.present if in_tessellation(self.mode(i), self.inside[i])]
+            present = np.zeros(len(self.x), dtype=bool)
+            present[self.present] = True
+            member = np.zeros(len(self.x), dtype=bool)
+            member[members] = True
+            now = float(self.t[k])
+            self.realism.exchange(k, self.xm, member, present, now)
+            first = leaving[0] if leaving else None
+            return self.cells.received(
+                members, self.xm, self.W, self.realism.network, now, first, targets
+            )
+        regions = self.settings.avoidance == "regions" and bool(leaving)
+        members = [
+            i for i in self.present if in_tessellation(self.mode(i), self.inside[i] and not regions)
+        ]
+        return self.cells.shared(members, self.xm, self.W, leaving, targets, regions)
+
+    def joining_neighbourhoods(self) -> dict[int, Neighbourhood]:
+        """The joining agents' cells (``ControllerSettings.joining``)."""
+        joining, others = joining_agents({i: self.mode(i) for i in self.present})
+        return self.cells.joining(joining, others, self.xm, self.W)
+
+    def mode(self, i: int) -> Mode:
+        return self.controllers[i].mode
+
+    # --- 4. control, 5. plant --------------------------------------------------------------
+    def control(self, views: dict[int, Neighbourhood]) -> None:
+        """Every present agent's QP (23), all solved in one call of the generated code."""
+        t0 = time.perf_counter()
+        present = self.present
+        controllers = [self.controllers[i] for i in present]
+        for i, c in zip(present, controllers, strict=True):
+            view = views.get(i) if uses_neighbourhood(c.mode) else None
+            c.prepare(self.xm[i], view)
+        qp = self.qp
+        status = qp.solve(np.asarray(present))
+        self.rec.qps(qp.params[present], present, controllers)
+        commands = [
+            c.finish(c.solver.solution(status[j], qp.z[j], qp.y[j], qp.info[j]))
+            for j, c in enumerate(controllers)
+        ]
+        centers = cell_centers(views, self.controllers)
+        self.rec.controls(present, controllers, commands, centers, self.x)
+        self.rec.phase["qp"] += time.perf_counter() - t0
+
+    def integrate(self, k: int) -> None:
+        """Move the plant to ``t_{k+1}`` in one call of the generated code, which watches the
+        closest approach and the largest ``|state|`` at every sub-step."""
+        t0 = time.perf_counter()
+        present, rec = self.present, self.rec
+        x, peak = self.x[present], rec.peak[present]  # fancy indexing: contiguous copies
+        h = self.params.Ts / self.substeps
+        closest = np.array([rec.closest[0], 0.0, -1.0, -1.0])
+        disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
+        u = rec.rec["u"][k, present]
+        bad = self.plant.advance(
+            x, u, self.eta[present], h, self.substeps, peak, closest, **disturbance
+        )
+        self.realism.plant_moved(k, present, disturbance)
+        if bad >= 0:
+            raise SimulationError(
+                f"the state of agent {present[bad] + 1} diverged between t = {self.t[k]:g} s "
+                f"and {self.t[k + 1]:g} s"
+            )
+        self.x[present], rec.peak[present] = x, peak
+        if closest[2] >= 0:
+            a, b = int(closest[2]), int(closest[3])
+            t = float(self.t[k] + closest[1] * h)
+            rec.closest = (float(closest[0]), t, (present[a], present[b]))
+        rec.phase["integrate"] += time.perf_counter() - t0
+
+    def settled(self, k: int) -> bool:
+        """Every scheduled event is past and every present agent is LEFT or in DEPLOY at
+        rest on its Chebyshev center (the tolerances of ``uavmpc.sim.metrics``)."""
+        if k < max(self.join_step + self.fault_step, default=0):
+            return False
+        return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED)
+
+    def run(self, progress: Callable[[int], None] | None, settle: float | None) -> Trajectory:
+        start = time.perf_counter()
+        last, streak = len(self.t) - 1, 0
+        for k in range(len(self.t)):
+            self.step(k)
+            streak = streak + 1 if settle is not None and self.settled(k) else 0
+            if settle is not None and (streak - 1) * self.params.Ts >= settle - 1e-9:
+                self.rec.truncate(k + 1)
+                if self.scenario.realism.enabled:
+                    self.realism.truncate(k + 1)
+                break
+            if k < last:
+                self.integrate(k)
+            if progress is not None:
+                progress(1)
+        return self.trajectory(time.perf_counter() - start)
+
+    def trajectory(self, wall_time: float) -> Trajectory:
+        d, rec = self.library.design, self.rec
+        realism = RealismRecord(**self.realism.rec) if self.scenario.realism.enabled else None
+        return Trajectory(
+            scenario=self.scenario,
+            params=self.params,
+            input_bound=d.input_bound,
+            state_bounds=np.asarray(d.state_bounds, dtype=float),
+            t=rec.t,
+            active=rec.rec["mode"] >= 0,
+            events=tuple(rec.events),
+            qp_times=np.asarray(rec.qp_times),
+            lp_times=np.asarray(rec.lp_times),
+            qp_failures=rec.qp_failures,
+            fallbacks=rec.fallbacks,
+            slack_counts=rec.slack_counts,
+            lp_failures=rec.lp_failures,
+            closest=rec.closest,
+            peak=rec.peak,
+            phase_times=dict(rec.phase),
+            wall_time=wall_time,
+            recorded=rec.recorded(),
+            realism=realism,
+            **rec.rec,
+        )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    progress: Callable[[int], None] | None = None,
+    library: SolverLibrary | None = None,
+    record: bool = False,
+    settle: float | None = None,
+) -> Trajectory:
+    """Run ``scenario`` (Section V).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    progress : callable, optional
+        Called with 1 after every sample (e.g. ``tqdm.update``).
+    library : SolverLibrary, optional
+        Generated solvers; default the packaged ones. Its model is the plant's.
+    record : bool
+        Keep every QP and LP instance solved (``Trajectory.recorded``).
+    settle : float, optional
+        Stop early once the swarm has been settled for ``settle`` seconds: every event past,
+        every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center
+        (for campaigns; a late re-organisation after that is not seen).
+
+    Returns
+    -------
+    Trajectory
+    """
+    if settle is not None and not settle >= 0:
+        raise ValueError(f"settle must be a number of seconds >= 0, got {settle!r}")
+    return _Run(scenario, _library(scenario, library), record).run(progress, settle)
+
+
+def _library(scenario: Scenario, library: SolverLibrary | None) -> SolverLibrary:
+    """The generated solvers of the scenario's controller design (or ``library``, which
+    must be of that design)."""
+    design = scenario.controller_settings.design
+    if library is None:
+        return load_library(design=design)
+    if library.design.name != design:
+        raise ValueError(
+            f"the scenario's controller design is {design!r} but the library in "
+            f"{library.src} was generated for the {library.design.name!r} design"
+        )
+    return library
+
+
+def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:
+    """Number of samples a run of ``scenario`` records (for a progress bar)."""
+    Ts = _library(scenario, library).design.params.Ts
+    return int(np.ceil(scenario.duration / Ts - 1e-9)) + 1
