@@ -15,13 +15,13 @@ from uavmpc import cli
 from uavmpc.geometry import ANGLE_TOL, Workspace, WorkspaceSchedule
 from uavmpc.scenarios import (
     DEFAULT_SEED,
-    HEXAGON_RADIUS,
     AgentSpec,
     FaultSpec,
     Scenario,
     ScenarioError,
     builtin,
 )
+from uavmpc.scenarios.builtins import HEXAGON_RADIUS
 
 SIDE_1 = 20.0 / np.sqrt(2.0)
 SHRINK = WorkspaceSchedule(((5.0, Workspace.square(20.0)), (35.0, Workspace.square(SIDE_1))))
