@@ -77,7 +77,7 @@ from tqdm import tqdm
 
 from uavmpc.agent.controller import AVOIDANCE, DESIGNS, SLACK_NAMES, Fallback
 from uavmpc.agent.controller import JOINING as JOINING_RULES
-from uavmpc.cli import UserError, _Parser, fresh_directory
+from uavmpc.cli.common import Parser, UserError, fresh_directory
 from uavmpc.geometry import Workspace
 from uavmpc.realism import Realism
 from uavmpc.scenarios import (
@@ -781,7 +781,7 @@ def save_figures(df: pd.DataFrame, summary: dict, out: Path) -> list[Path]:
 
 # --- the command line ------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(
+    ap = Parser(
         prog=PROG,
         description="Monte Carlo campaign of random trials of a Section V scenario.",
     )

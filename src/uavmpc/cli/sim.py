@@ -9,12 +9,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from datetime import datetime
 from pathlib import Path
 
 from tqdm import tqdm
 
 from uavmpc.agent.controller import DESIGNS
+from uavmpc.cli.common import Parser, UserError, fresh_directory
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
 from uavmpc.sim.metrics import check_success, summarize
 from uavmpc.sim.simulator import SimulationError, n_samples, simulate
@@ -24,17 +24,8 @@ from uavmpc.trajectory import Trajectory
 PAPER_ENTRY_TIME = 3.4
 
 
-class UserError(Exception):
-    """Bad command-line input: reported on one line, exit code 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage dump
-        raise UserError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(
+    ap = Parser(
         prog="uavmpc-sim",
         description="Simulate a Voronoi-based MPC swarm scenario (Chevet et al., ICUAS 2018).",
     )
@@ -85,16 +76,6 @@ def _run_dir(args: argparse.Namespace, scenario: Scenario) -> Path:
             raise UserError(f"--out: cannot create {args.out}: {problem}")
         return args.out
     return fresh_directory(f"uavmpc-run-{scenario.name}")
-
-
-def fresh_directory(prefix: str) -> Path:
-    """``./PREFIX-TIME`` (with ``-2``, ``-3``, ... if that exists): a run's default folder."""
-    stem = f"{prefix}-{datetime.now():%Y%m%d-%H%M%S}"
-    out, n = Path.cwd() / stem, 1
-    while out.exists():
-        n += 1
-        out = Path.cwd() / f"{stem}-{n}"
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -196,7 +177,3 @@ def format_summary(traj: Trajectory) -> str:
     summary = summarize(traj)
     name = traj.scenario.name
     return "\n".join([f"scenario {name!r}", *_agent_rows(summary), "", *_swarm_rows(summary, name)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
