@@ -20,6 +20,8 @@ from uavmpc import sweep
 from uavmpc.scenarios import Scenario
 from uavmpc.sim.metrics import check_success, convergence_time
 from uavmpc.sim.simulator import SimulationError, simulate
+from uavmpc.sweep import table as trial_table
+from uavmpc.sweep import trials
 
 #: Short runs: each lasts just past the last possible event of its kind.
 DURATION = {"deploy": 8.0, "outgoing": 26.0, "incoming": 12.0}
@@ -33,13 +35,13 @@ def campaign(out: Path, kind: str, trials: int, *extra: str, quiet: bool = True)
 
 
 def read_rows(out: Path, fmt: str = "csv") -> pd.DataFrame:
-    return sweep.TrialTable(out / f"trials.{fmt}").read()
+    return trial_table.TrialTable(out / f"trials.{fmt}").read()
 
 
 def independent_trial(kind: str, seed: int, lo: int = 3, hi: int = 5):
     """Simulate a trial in this process, from numpy's generator and the simulator alone."""
     n = int(np.random.default_rng(seed).integers(lo, hi + 1))
-    scenario = sweep.trial_scenario(kind, n, seed).with_overrides(duration=DURATION[kind])
+    scenario = trials.trial_scenario(kind, n, seed).with_overrides(duration=DURATION[kind])
     return n, simulate(scenario)
 
 
@@ -56,24 +58,24 @@ def _separations(points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[i] - points[j], axis=1)
 
 
-@pytest.mark.parametrize("kind", sweep.KINDS)
+@pytest.mark.parametrize("kind", trials.KINDS)
 def test_trial_scenario_is_reproducible_and_valid(kind):
-    W_half = sweep.SIDE / 2
+    W_half = trials.SIDE / 2
     seen = set()
     for seed in range(25):
         n = 3 + seed % 28  # 3..30
-        sc = sweep.trial_scenario(kind, n, seed)
-        again = sweep.trial_scenario(kind, n, seed)
+        sc = trials.trial_scenario(kind, n, seed)
+        again = trials.trial_scenario(kind, n, seed)
         assert sc.to_dict() == again.to_dict()
         # valid for the scenario schema too: the dict reads back to the same scenario
         assert Scenario.from_dict(sc.to_dict()).to_dict() == sc.to_dict()
         assert len(sc.agents) == n and sc.seed == seed
-        assert sc.duration == sweep.trial_duration(kind, n)
+        assert sc.duration == trials.trial_duration(kind, n)
         assert np.allclose(sc.workspace.vertices, [[-10, -10], [10, -10], [10, 10], [-10, 10]])
         pos = np.array([a.position for a in sc.agents])
-        inside = np.all(np.abs(pos) <= W_half - sweep.MARGIN, axis=1)
+        inside = np.all(np.abs(pos) <= W_half - trials.MARGIN, axis=1)
         formation, joining = pos[inside], pos[~inside]
-        assert _separations(formation).min(initial=np.inf) >= sweep.MIN_SEPARATION
+        assert _separations(formation).min(initial=np.inf) >= trials.MIN_SEPARATION
         assert all(a.velocity == (0.0, 0.0) for a in sc.agents)
         if kind == "incoming":
             assert 1 <= len(joining) <= min(3, n - 1)
@@ -84,8 +86,8 @@ def test_trial_scenario_is_reproducible_and_valid(kind):
             out = np.abs(joining[:, axis]) - W_half
             assert np.all((out >= 5) & (out <= 15))
             lateral = joining[:, 1 - axis]
-            assert np.all(np.abs(lateral) <= sweep.JOIN_LATERAL)
-            assert _separations(lateral[:, None]).min(initial=np.inf) >= sweep.JOIN_SEPARATION
+            assert np.all(np.abs(lateral) <= trials.JOIN_LATERAL)
+            assert _separations(lateral[:, None]).min(initial=np.inf) >= trials.JOIN_SEPARATION
             joins = [a.join_time for a, k in zip(sc.agents, inside, strict=True) if not k]
             assert all(0 <= t <= 10 for t in joins)
             assert all(a.join_time == 0 for a, k in zip(sc.agents, inside, strict=True) if k)
@@ -105,17 +107,17 @@ def test_trial_scenario_is_reproducible_and_valid(kind):
 
 def test_trials_vary_over_seeds():
     """The draws cover their ranges: all four sides, all rotors, 1-3 joining agents."""
-    faults = [sweep.trial_scenario("outgoing", 10, s).faults[0] for s in range(200)]
+    faults = [trials.trial_scenario("outgoing", 10, s).faults[0] for s in range(200)]
     sides = {
-        sweep.describe(sweep.trial_scenario("outgoing", 10, s))["exit_side"] for s in range(200)
+        trials.describe(trials.trial_scenario("outgoing", 10, s))["exit_side"] for s in range(200)
     }
-    assert sides == set(sweep.SIDE_NAMES)
+    assert sides == set(trials.SIDE_NAMES)
     assert {f.rotor for f in faults} == {0, 1, 2, 3}
     assert {f.agent for f in faults} == set(range(10))
     eta = np.array([f.effectiveness for f in faults])
     assert eta.min() < 0.45 and eta.max() > 0.75
     joining = {
-        sweep.describe(sweep.trial_scenario("incoming", 10, s))["n_joining"] for s in range(100)
+        trials.describe(trials.trial_scenario("incoming", 10, s))["n_joining"] for s in range(100)
     }
     assert joining == {1, 2, 3}
 
@@ -123,22 +125,22 @@ def test_trials_vary_over_seeds():
 def test_n_agents_is_the_seeds_first_draw():
     for seed in range(50):
         expected = np.random.default_rng(seed).integers(5, 31)
-        assert sweep.n_agents_of(seed, 5, 30) == expected
-    assert {sweep.n_agents_of(s, 5, 30) for s in range(2000)} == set(range(5, 31))
+        assert trials.n_agents_of(seed, 5, 30) == expected
+    assert {trials.n_agents_of(s, 5, 30) for s in range(2000)} == set(range(5, 31))
 
 
 def test_thirty_agents_fit():
     for seed in range(20):
-        sc = sweep.trial_scenario("deploy", 30, seed)
+        sc = trials.trial_scenario("deploy", 30, seed)
         pos = np.array([a.position for a in sc.agents])
         assert _separations(pos).min() >= 2.0 and np.abs(pos).max() <= 9.0
 
 
 def test_trial_scenario_rejects_bad_arguments():
     with pytest.raises(ValueError, match="unknown scenario kind"):
-        sweep.trial_scenario("sideways", 5, 0)
+        trials.trial_scenario("sideways", 5, 0)
     with pytest.raises(ValueError, match="at least 2 agents"):
-        sweep.trial_scenario("outgoing", 1, 0)
+        trials.trial_scenario("outgoing", 1, 0)
 
 
 # --- a campaign on the process pool ----------------------------------------------------------
@@ -213,12 +215,12 @@ def test_crashed_trial_is_recorded(tmp_path, monkeypatch):
             raise SimulationError("the state of agent 2 diverged\nbetween t = 1 and 2")
         return simulate(scenario, **kwargs)
 
-    monkeypatch.setattr(sweep, "simulate", simulate_or_crash)
+    monkeypatch.setattr(trials, "simulate", simulate_or_crash)
     assert sweep.main(campaign(tmp_path, "deploy", 3, "--workers", "1")) == 0
     df = read_rows(tmp_path).set_index("seed")
     bad = df.loc[1]
     assert bad["error"] == "SimulationError: the state of agent 2 diverged between t = 1 and 2"
-    assert bad["n_agents"] == sweep.n_agents_of(1, 3, 5) and bad["scenario"] == "deploy"
+    assert bad["n_agents"] == trials.n_agents_of(1, 3, 5) and bad["scenario"] == "deploy"
     assert bad["duration"] == DURATION["deploy"]  # what the trial was is kept
     for col in ("min_separation", "convergence_time", "success", "collision", "qp_failures"):
         assert pd.isna(bad[col]), col
@@ -230,23 +232,23 @@ def test_crashed_trial_is_recorded(tmp_path, monkeypatch):
 
 
 def test_trial_that_cannot_be_built_returns_an_error_row():
-    row = sweep.run_trial(sweep.TrialSpec("deploy", 7, 200))
+    row = trials.run_trial(trials.TrialSpec("deploy", 7, 200))
     assert row["seed"] == 7 and row["n_agents"] == 200
     assert row["error"].startswith("ValueError: cannot place 200 agents")
     assert row["min_separation"] is None and row["success"] is None
 
 
-def fake_trial(spec: sweep.TrialSpec) -> dict:
+def fake_trial(spec: trials.TrialSpec) -> dict:
     """A trial for the worker-death test: seed 2 kills its process."""
     if spec.seed == 2:
         os._exit(3)
-    return {**sweep.error_row(spec, "x"), "error": "", "min_separation": float(spec.seed)}
+    return {**trials.error_row(spec, "x"), "error": "", "min_separation": float(spec.seed)}
 
 
 def test_worker_death_is_recorded_and_others_survive():
     rows = []
-    specs = [sweep.TrialSpec("deploy", s, 3) for s in range(5)]
-    sweep.run_local(specs, 2, rows.append, fn=fake_trial)
+    specs = [trials.TrialSpec("deploy", s, 3) for s in range(5)]
+    trials.run_local(specs, 2, rows.append, fn=fake_trial)
     by_seed = {r["seed"]: r for r in rows}
     assert sorted(by_seed) == [0, 1, 2, 3, 4] and len(rows) == 5
     assert "worker process died" in by_seed[2]["error"]
@@ -256,13 +258,13 @@ def test_worker_death_is_recorded_and_others_survive():
 # --- the table: incremental, resumable, two formats ------------------------------------------
 def test_resume_runs_only_the_missing_seeds(tmp_path, monkeypatch):
     ran = []
-    real = sweep.run_trial
+    real = trials.run_trial
 
     def counting(spec):
         ran.append(spec.seed)
         return real(spec)
 
-    monkeypatch.setattr(sweep, "run_trial", counting)
+    monkeypatch.setattr(trials, "run_trial", counting)
     args = campaign(tmp_path, "deploy", 4, "--workers", "1")
     assert sweep.main(args) == 0
     first = read_rows(tmp_path)
@@ -292,19 +294,19 @@ def test_cut_off_csv_line_is_dropped_and_rerun(tmp_path):
 
 
 def test_table_round_trips_in_both_formats(tmp_path):
-    spec = sweep.TrialSpec("outgoing", 3, 4)
+    spec = trials.TrialSpec("outgoing", 3, 4)
     ok = {"error": "", "success": True, "qp_failures": 2, "min_separation": 0.1 + 0.2}
     ok["failures"] = 'agent 1, agent 2; a "quoted" one'
     rows = [
-        {**sweep.error_row(spec, "x"), **ok},
-        sweep.error_row(sweep.TrialSpec("outgoing", 4, 5), "ValueError: bad, really"),
+        {**trials.error_row(spec, "x"), **ok},
+        trials.error_row(trials.TrialSpec("outgoing", 4, 5), "ValueError: bad, really"),
     ]
-    expected = sweep.as_table(rows)
-    for fmt in sweep.FORMATS:
-        table = sweep.TrialTable(tmp_path / f"t.{fmt}")
+    expected = trial_table.as_table(rows)
+    for fmt in trial_table.FORMATS:
+        table = trial_table.TrialTable(tmp_path / f"t.{fmt}")
         table.append(rows[:1])
         table.append(rows[1:])
-        back = sweep.TrialTable(tmp_path / f"t.{fmt}").read()
+        back = trial_table.TrialTable(tmp_path / f"t.{fmt}").read()
         pd.testing.assert_frame_equal(back, expected)
         assert back.loc[0, "min_separation"] == 0.1 + 0.2
 
@@ -315,7 +317,7 @@ def test_parquet_campaign_equals_csv_campaign(tmp_path):
     assert sweep.main(campaign(pq_dir, "incoming", 2, "--workers", "1", "--format", "parquet")) == 0
     assert not (pq_dir / "trials.csv").exists()
     pq = pd.read_parquet(pq_dir / "trials.parquet")
-    assert list(pq.dtypes.astype(str)) == list(sweep.COLUMNS.values())
+    assert list(pq.dtypes.astype(str)) == list(trial_table.COLUMNS.values())
     csv = read_rows(csv_dir)
     pd.testing.assert_frame_equal(pq.drop(columns=TIMING), csv.drop(columns=TIMING))
     assert (pq["n_joining"] >= 1).all() and (pq["error"] == "").all()
@@ -358,7 +360,7 @@ def test_dask_gives_the_rows_of_the_process_pool(pool_campaign, tmp_path):
     ],
 )
 def test_bad_options_exit_2_with_one_line(tmp_path, capsys, monkeypatch, change, message):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(trials, "CONNECT_TIMEOUT", 1.0)
     out = tmp_path / "out"
     args = campaign(out, "deploy", 2)
     files = {"{missing}": None, "{not a table}": "realism = 3\n"}

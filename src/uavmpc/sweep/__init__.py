@@ -1,0 +1,57 @@
+"""``uavmpc-sweep``: Monte Carlo campaigns of random trials of the Section V scenarios.
+
+A campaign runs ``--trials`` random trials of one scenario kind (``deploy``, ``outgoing``
+or ``incoming``) and writes one row per trial to ``DIR/trials.csv`` (or ``.parquet``), then
+``DIR/summary.json``, a printed summary and two figures::
+
+    uavmpc-sweep --scenario outgoing --trials 1000 --agents 5:30 --out DIR
+
+Trial ``k`` has the seed ``--seed + k``, which fixes everything about it: its number of
+agents N, uniform in ``--agents A:B`` (the first draw of ``numpy.random.default_rng(seed)``,
+:func:`n_agents_of`) and its scenario (:func:`trial_scenario`). The simulation is
+deterministic, so a row is reproduced exactly by its seed, whichever machine runs it.
+
+Execution: a local ``concurrent.futures.ProcessPoolExecutor`` with ``--workers`` processes
+(default: all cores), or the Dask cluster at ``--scheduler ADDRESS`` (its workers need
+``uavmpc`` installed; ``--workers`` is then the cluster's business). Rows are appended as
+the trials finish, so an interrupted campaign keeps its finished rows, and rerunning the
+same command with the same ``--out`` runs only the seeds that are not in the table yet
+(also to extend a campaign with a larger ``--trials``). ``DIR/campaign.json`` records what
+the table holds (kind, ``--agents``, ``--duration``, format); a rerun asking for another
+campaign in the same folder is refused.
+
+A trial that raises (a ``SimulationError``, an impossible placement, ...) gives a row with
+its seed, its ``error`` message and missing values (NaN / NA) for the measurements; a trial
+whose worker process dies (a crash in C) is rerun alone and recorded with an ``error`` if it
+kills its process again. Nothing is lost.
+
+Exit codes: 0 the campaign ran (whatever its success rate: failures are data), 2 a usage
+error (one line ``uavmpc-sweep: error: ...`` on stderr), 130 interrupted (the finished rows
+are kept; rerun to resume).
+
+Documented choices of the random trials
+---------------------------------------
+* W is the paper's 20 m square (``Workspace.square(20.0)``). The formation agents start
+  hovering at rest uniformly in W, at least ``MARGIN`` = 1 m from its border and
+  ``MIN_SEPARATION`` = 2 m apart (:func:`uavmpc.scenarios.random_positions`, the built-ins'
+  values). 30 agents fit easily: an 18 m x 18 m square holds ~56 random 2 m-apart points
+  at jamming; ``random_positions`` placed 30, 40 and 50 agents for each of seeds 0-49 in at
+  most 5 ms. ``MAX_AGENTS`` = 50 is the largest N accepted.
+* ``outgoing``: one random agent; a random rotor keeps a uniform effectiveness in
+  [0.4, 0.8] (a 20-60 % loss; the paper's is 40 %) from a uniform time in [15, 25] s (the
+  paper's is 20 s); it leaves towards a random side of W, ``(+-40, y(t_fault))`` or
+  ``(x(t_fault), +-40)`` (the paper's ``(40, y(20 s))`` on any of the four sides).
+* ``incoming``: N counts the formation and 1-3 joining agents (at most N - 1). These start
+  at rest beyond one random side of W, 5-15 m outside it, at lateral coordinates uniform in
+  [-9, 9] m (so that the closest point of W lies on that side, 1 m from its corners) and at
+  least 2 m apart laterally (so that their straight paths to W keep 2 m apart too); each
+  appears at a uniform time in [0, 10] s, the later ones farther out (so that none appears
+  in the path of one already flying).
+* The draws: ``numpy.random.SeedSequence(seed)`` spawns two child seeds, one for the
+  positions of the formation (``random_positions``), one for the events above, so that the
+  first agents of a seed sit at the same places whatever N is.
+"""
+
+from uavmpc.sweep.cli import main
+
+__all__ = ["main"]

@@ -1,0 +1,237 @@
+"""``uavmpc-sweep``: the command line of a campaign (the package docstring)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from uavmpc.agent.controller import AVOIDANCE, DESIGNS
+from uavmpc.agent.controller import JOINING as JOINING_RULES
+from uavmpc.cli.common import Parser, UserError, fresh_directory
+from uavmpc.realism import Realism
+from uavmpc.scenarios import (
+    ScenarioError,
+    load_realism,
+)
+from uavmpc.sweep.summary import campaign_summary, format_summary, save_figures
+from uavmpc.sweep.table import FORMATS, TABLE, TrialTable
+from uavmpc.sweep.trials import (
+    FAULT_TIME,
+    JOIN_TIME,
+    KINDS,
+    MAX_AGENTS,
+    MIN_AGENTS,
+    N_PAPER,
+    TrialSpec,
+    connect,
+    n_agents_of,
+    run_dask,
+    run_local,
+)
+from uavmpc.trajectory import json_safe
+
+PROG = "uavmpc-sweep"
+
+
+# --- the command line ------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    ap = Parser(
+        prog=PROG,
+        description="Monte Carlo campaign of random trials of a Section V scenario.",
+    )
+    ap.add_argument("--scenario", required=True, choices=KINDS, help="scenario kind")
+    ap.add_argument("--trials", required=True, type=int, help="number of trials")
+    ap.add_argument(
+        "--agents",
+        default=str(N_PAPER),
+        metavar="A:B",
+        help="N uniform in A..B (or N; default: the paper's %(default)s)",
+    )
+    ap.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default: ./uavmpc-sweep-KIND-TIME)"
+    )
+    ap.add_argument("--seed", type=int, default=0, metavar="BASE", help="seed of trial 0")
+    ap.add_argument("--workers", type=int, metavar="K", help="processes (default: all cores)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://h:8786")
+    ap.add_argument("--format", choices=FORMATS, default="csv", help="table format")
+    ap.add_argument("--duration", type=float, metavar="S", help="simulated time of every trial")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    ap.add_argument(
+        "--avoidance", choices=AVOIDANCE, default=AVOIDANCE[0], help="IV-B rule (default: paper)"
+    )
+    ap.add_argument(
+        "--joining",
+        choices=JOINING_RULES,
+        default=JOINING_RULES[0],
+        help="IV-C rule (default: paper)",
+    )
+    ap.add_argument(
+        "--design", choices=DESIGNS, default=DESIGNS[0], help="controller design (default: paper)"
+    )
+    ap.add_argument(
+        "--realism",
+        type=Path,
+        metavar="FILE.toml",
+        help="run every trial with the [realism] table of FILE (uavmpc.realism)",
+    )
+    return ap
+
+
+def parse_agents(text: str, kind: str) -> tuple[int, int]:
+    """``A:B`` (or ``N``) to ``(A, B)``; raises :class:`UserError` unless
+    ``MIN_AGENTS[kind] <= A <= B <= MAX_AGENTS``."""
+    parts = text.split(":")
+    try:
+        if len(parts) > 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[-1])
+    except ValueError:
+        raise UserError(f"--agents: got {text!r}; allowed: A:B with integers A <= B") from None
+    least = MIN_AGENTS[kind]
+    if not least <= lo <= hi <= MAX_AGENTS:
+        raise UserError(
+            f"--agents: got {text!r}; allowed: A:B with {least} <= A <= B <= {MAX_AGENTS} "
+            f"for {kind}"
+        )
+    return lo, hi
+
+
+def _options(args: argparse.Namespace) -> tuple[int, int]:
+    lo, hi = parse_agents(args.agents, args.scenario)
+    if args.out is None:
+        args.out = fresh_directory(f"uavmpc-sweep-{args.scenario}")
+    if args.trials < 1:
+        raise UserError(f"--trials: got {args.trials}; allowed: an integer >= 1")
+    if args.seed < 0:
+        raise UserError(f"--seed: got {args.seed}; allowed: an integer >= 0")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    latest = {"deploy": 0.0, "outgoing": FAULT_TIME[1], "incoming": JOIN_TIME[1]}[args.scenario]
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > latest):
+        raise UserError(
+            f"--duration: got {args.duration:g}; allowed: a number > {latest:g} s for "
+            f"{args.scenario} (its events happen up to then)"
+        )
+    if args.out.exists() and not args.out.is_dir():
+        raise UserError(f"--out: {args.out} exists and is not a directory")
+    return lo, hi
+
+
+def _realism(path: Path) -> Realism:
+    try:
+        return load_realism(path)
+    except ScenarioError as err:
+        raise UserError(f"--realism: {err}") from None
+
+
+def _check_campaign(out: Path, campaign: dict[str, Any]) -> None:
+    """Refuse to mix campaigns in one folder; record this one's identity."""
+    path = out / "campaign.json"
+    if path.exists():
+        try:
+            before = json.loads(path.read_text())
+        except (OSError, ValueError):
+            before = None
+        if before != campaign:
+            raise UserError(
+                f"--out: {out} holds another campaign ({before}); use another folder or "
+                f"the same --scenario, --agents, --duration, --format, --avoidance, "
+                f"--joining, --design and --realism ({campaign})"
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(campaign, indent=2) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run a campaign (module docstring); returns the exit code."""
+    table: TrialTable | None = None
+    try:
+        args = _parser().parse_args(argv)
+        lo, hi = _options(args)
+        client = connect(args.scheduler) if args.scheduler is not None else None
+        try:
+            campaign = {"scenario": args.scenario, "agents": [lo, hi]}
+            campaign |= {"duration": args.duration, "format": args.format}
+            settings = (("avoidance", args.avoidance), ("joining", args.joining))
+            settings += (("design", args.design),)
+            campaign |= dict(settings)
+            if args.realism is not None:
+                realism = _realism(args.realism)
+                settings += (("realism", realism),)
+                campaign["realism"] = realism.to_dict()
+            _check_campaign(args.out, campaign)
+            table = TrialTable(args.out / f"{TABLE}.{args.format}")
+            done = set(table.read()["seed"].dropna().astype(int))
+            seeds = range(args.seed, args.seed + args.trials)
+            specs = [
+                TrialSpec(args.scenario, s, n_agents_of(s, lo, hi), args.duration, settings)
+                for s in seeds
+                if s not in done
+            ]
+            _run(specs, args, client, table)
+        finally:
+            if client is not None:
+                client.close()
+    except UserError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        kept = f"the finished trials are in {table.path}; " if table is not None else ""
+        print(f"{PROG}: interrupted; {kept}rerun the same command to resume", file=sys.stderr)
+        return 130
+    df = table.read()
+    df = df[df["seed"].isin(seeds)].drop_duplicates("seed", keep="last").sort_values("seed")
+    summary = campaign_summary(df)
+    summary["agents"] = [lo, hi]
+    summary["seeds"] = {"range": [seeds[0], seeds[-1]], **summary["seeds"]}
+    summary["new_trials"] = len(specs)
+    (args.out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+    save_figures(df, summary, args.out)
+    if not args.quiet:
+        print(format_summary(summary))
+        print(f"{len(specs)} new trials, {len(df) - len(specs)} already in {table.path}")
+    print(f"outputs in {args.out}")
+    return 0
+
+
+def _run(specs: list[TrialSpec], args: argparse.Namespace, client: Any, table: TrialTable) -> None:
+    """Run the trials not done yet, appending each row to ``table`` as it comes."""
+    if not specs:
+        return
+    progress = _Progress(len(specs), table, args.quiet)
+    try:
+        if client is not None:
+            run_dask(specs, client, progress)
+        else:
+            from uavmpc.native import load_library
+
+            load_library(design=args.design)  # compile the C once, before the workers need it
+            run_local(specs, args.workers or os.cpu_count() or 1, progress)
+    finally:
+        progress.close()
+
+
+class _Progress:
+    """Appends each row to the table and advances the progress bar."""
+
+    def __init__(self, total: int, table: TrialTable, quiet: bool) -> None:
+        self.table = table
+        self.bar = tqdm(total=total, disable=quiet, unit="trial")
+        self.failed = self.errors = 0
+
+    def __call__(self, row: dict[str, Any]) -> None:
+        self.table.append([row])
+        self.errors += bool(row["error"])
+        self.failed += not row["error"] and not row["success"]
+        self.bar.set_postfix(failed=self.failed, errors=self.errors, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
