@@ -13,11 +13,11 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from uavmpc import plots
 from uavmpc.agent.controller import Mode
 from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.geometry import Workspace, voronoi_cells
 from uavmpc.native import load_library
+from uavmpc.plots import animation, figures
 from uavmpc.realism import Realism
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
 from uavmpc.sim.metrics import check_success, summarize
@@ -203,9 +203,9 @@ def test_multi_outgoing_plots_draw_the_corridors(multi) -> None:
     traj, run_dir = multi
     run = SavedRun.load(run_dir)
     assert run.corridor == traj.scenario.corridor
-    legend = plots._fig2_trajectories(run).legends[0]
+    legend = figures._fig2_trajectories(run).legends[0]
     assert "corridors at t = 20.0 s" in [t.get_text() for t in legend.get_texts()]
-    frames = plots._SwarmFrames(run)
+    frames = animation._SwarmFrames(run)
     k = int(np.searchsorted(run.t, 20.4))
     frames.render(k)
     assert len(frames.corridors.get_paths()) == 3

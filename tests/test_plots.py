@@ -18,7 +18,9 @@ import pytest
 from PIL import Image
 
 from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.plots import _controls_views, _frame_samples, save_animation, save_figures
+from uavmpc.plots import save_animation, save_figures
+from uavmpc.plots.animation import _frame_samples
+from uavmpc.plots.figures import _controls_views
 from uavmpc.trajectory import SavedRun
 
 MODES = ("DEPLOY", "AVOID", "OUTGOING", "INCOMING", "LEFT")
