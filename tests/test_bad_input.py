@@ -28,7 +28,7 @@ from uavmpc import (
     load_library,
     solve_chebyshev,
 )
-from uavmpc.geometry import Workspace, barycenter_target, contract_cell, voronoi_cells
+from uavmpc.geometry import Workspace
 from uavmpc.scenarios import (
     AgentSpec,
     FaultSpec,
@@ -38,6 +38,7 @@ from uavmpc.scenarios import (
     load_scenario,
 )
 from uavmpc.sim.simulator import SimulationError, simulate
+from uavmpc.voronoi import barycenter_target, contract_cell, voronoi_cells
 
 W = Workspace.square(20.0)
 SQUARE = (W.H, W.theta)

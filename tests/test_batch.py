@@ -12,12 +12,13 @@ from qp_cases import FAMILIES, instance
 
 from uavmpc import LpStatus, MpcSolver, QpStatus, load_library, solve_chebyshev
 from uavmpc.agent.cells import tessellate
-from uavmpc.geometry import Tessellation, Workspace, voronoi_cells
+from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import closest_pair
 from uavmpc.solvers import chebyshev_centers
+from uavmpc.voronoi import Tessellation, voronoi_cells
 
 
 def _swarm(n: int, seed: int) -> tuple[np.ndarray, Workspace]:

@@ -9,14 +9,8 @@ from scipy.spatial import Delaunay
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
-from uavmpc.geometry import (
-    EDGE_TOL,
-    Workspace,
-    barycenter_target,
-    contract_cell,
-    neighbours,
-    voronoi_cells,
-)
+from uavmpc.geometry import EDGE_TOL, Workspace
+from uavmpc.voronoi import barycenter_target, contract_cell, neighbours, voronoi_cells
 
 TOL = 1e-9
 

@@ -15,7 +15,7 @@ from shapely.geometry import LineString, Point, Polygon
 
 from uavmpc.agent.controller import Mode
 from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
-from uavmpc.geometry import Workspace, voronoi_cells
+from uavmpc.geometry import Workspace
 from uavmpc.native import load_library
 from uavmpc.plots import animation, figures
 from uavmpc.realism import Realism
@@ -23,6 +23,7 @@ from uavmpc.scenarios import Scenario, ScenarioError, builtin
 from uavmpc.sim.metrics import check_success, summarize
 from uavmpc.sim.simulator import simulate
 from uavmpc.trajectory import SavedRun
+from uavmpc.voronoi import voronoi_cells
 
 D = 1.5
 AREA_TOL = 1e-6

@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from uavmpc.geometry import Workspace, voronoi_cells
+from uavmpc.geometry import Workspace
 from uavmpc.plots import save_animation, save_figures
 from uavmpc.plots.animation import _frame_samples
 from uavmpc.plots.figures import _controls_views
 from uavmpc.trajectory import SavedRun
+from uavmpc.voronoi import voronoi_cells
 
 MODES = ("DEPLOY", "AVOID", "OUTGOING", "INCOMING", "LEFT")
 DEPLOY, AVOID, OUTGOING, INCOMING, LEFT = range(len(MODES))

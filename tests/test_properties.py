@@ -30,15 +30,8 @@ from uavmpc import (
     load_library,
     solve_chebyshev,
 )
-from uavmpc.geometry import (
-    COINCIDENT_TOL,
-    EDGE_TOL,
-    Workspace,
-    barycenter_target,
-    contract_cell,
-    neighbours,
-    voronoi_cells,
-)
+from uavmpc.geometry import COINCIDENT_TOL, EDGE_TOL, Workspace
+from uavmpc.voronoi import barycenter_target, contract_cell, neighbours, voronoi_cells
 
 #: point tolerance of the geometry checks, relative to the diameter L of W
 GEO_TOL = 1e-9

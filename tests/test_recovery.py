@@ -29,7 +29,7 @@ from uavmpc.agent.controller import (
     ControllerSettings,
     Mode,
 )
-from uavmpc.geometry import Workspace, voronoi_cells
+from uavmpc.geometry import Workspace
 from uavmpc.model import NX, hover_state
 from uavmpc.scenarios import AgentSpec, Scenario
 from uavmpc.sim.metrics import (
@@ -41,6 +41,7 @@ from uavmpc.sim.metrics import (
 )
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.simulator import simulate
+from uavmpc.voronoi import voronoi_cells
 
 W = Workspace.square(20.0)
 WORKSPACE = (W.H, W.theta)

@@ -23,8 +23,9 @@ import numpy as np
 from uavmpc import _build
 from uavmpc.design import MpcDesign
 from uavmpc.forms import StandardForms
-from uavmpc.geometry import EDGE_TOL, Tessellation, Workspace
+from uavmpc.geometry import EDGE_TOL, Workspace
 from uavmpc.model import QuadrotorParams as _Params
+from uavmpc.voronoi import Tessellation
 
 _dbl_p = ctypes.POINTER(ctypes.c_double)
 _int_p = ctypes.POINTER(ctypes.c_int)

@@ -157,7 +157,7 @@ def chebyshev_centers(
     H : (n, max_faces, 2) array
     theta : (n, max_faces) array
         Polygon i is ``{w : H[i, :k] w <= theta[i, :k]}`` with ``k = nfaces[i]``, as in a
-        :class:`~uavmpc.geometry.Tessellation`.
+        :class:`~uavmpc.voronoi.Tessellation`.
     nfaces : (n,) int array
 
     Returns

@@ -1,8 +1,7 @@
 """An agent's Voronoi cell (19) in the generated C: the shared tessellation
 (:func:`tessellate`, W clipped by the bisectors of each agent's Delaunay neighbours) and the
 tessellations of what each agent received (:func:`receiver_sites`,
-:func:`tessellate_views`). The numpy reference, :func:`uavmpc.geometry.voronoi_cells`,
-stays in ``geometry``.
+:func:`tessellate_views`). The numpy reference is :func:`uavmpc.voronoi.voronoi_cells`.
 """
 
 from __future__ import annotations
@@ -11,16 +10,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import Delaunay, QhullError
 
-from uavmpc.geometry import (
-    COINCIDENT_TOL,
-    Tessellation,
-    Workspace,
-    _check_agents,
-    _check_faces,
-    _check_inside,
-    voronoi_cells,
-)
+from uavmpc.geometry import COINCIDENT_TOL, Workspace
 from uavmpc.native import clip_cells, load_library
+from uavmpc.voronoi import Tessellation, _check_agents, _check_faces, _check_inside, voronoi_cells
 
 #: A received position closer than this many ``COINCIDENT_TOL * L`` to one kept before is
 #: dropped from the receiver's tessellation (:func:`receiver_sites`).

@@ -13,7 +13,7 @@ Modes (:class:`Mode`, small integers in a stable order):
     of the own cell; (23d) with the workspace W.
 ``AVOID`` (IV-B, cooperating agents while a faulty agent is inside W)
     With ``avoidance = "barycenter"`` (the paper's rule): target: the weighted barycenter of
-    the neighbours (``geometry.barycenter_target``); terminal set and W as in ``DEPLOY``.
+    the neighbours (``voronoi.barycenter_target``); terminal set and W as in ``DEPLOY``.
     With ``avoidance = "regions"`` (Chevet et al. 2020, for several outgoing agents,
     ``uavmpc.agent.regions``): target: the point of its contracted safety region (its cell cut by
     its working region, clear of the corridors around the outgoing agents' paths) closest
@@ -66,9 +66,10 @@ import numpy as np
 
 from uavmpc.agent.estimation import KalmanEstimator
 from uavmpc.design import SLACK_GROUPS
-from uavmpc.geometry import Tessellation, VoronoiCell, Workspace, barycenter_target
+from uavmpc.geometry import Workspace
 from uavmpc.model import NU, NX
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
+from uavmpc.voronoi import Tessellation, VoronoiCell, barycenter_target
 
 #: How far inside W a joining agent aims with ``joining = "cells"`` [m].
 JOIN_MARGIN = 0.2

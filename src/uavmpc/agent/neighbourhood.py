@@ -27,9 +27,10 @@ import numpy as np
 from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
 from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood
 from uavmpc.agent.regions import Corridors, safety_regions
-from uavmpc.geometry import Tessellation, Workspace
+from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary
 from uavmpc.solvers import LpStatus, chebyshev_centers
+from uavmpc.voronoi import Tessellation
 
 #: ``view(i)``: the agents i takes for members of the tessellation and their positions.
 View = Callable[[int], tuple[np.ndarray, np.ndarray]]

@@ -88,17 +88,15 @@ from uavmpc.geometry import (
     ON_LINE_TOL,
     FloatArray,
     IntArray,
-    Tessellation,
     Workspace,
-    _check_faces,
     _clip,
     _cyclic,
     _long_edges,
     _points,
     _signed_area,
-    contract_cell,
 )
 from uavmpc.native import load_library
+from uavmpc.voronoi import Tessellation, _check_faces, contract_cell
 
 #: The side of a path an agent keeps to: ``s >= d`` (left), ``s <= -d`` (right), ``t <= -d``.
 LEFT, RIGHT, BEHIND = 0, 1, 2
@@ -212,7 +210,7 @@ class SafetyRegions:
         same sides at margin 0 (clear of the paths themselves).
     cells : Tessellation
         Row ``i``: ``Sigma_i``, or the cell ``V_i`` of a blocked agent. ``face_owner`` as in
-        :class:`~uavmpc.geometry.VoronoiCell`, and ``-(E + 1 + j)`` for a face on the side of
+        :class:`~uavmpc.voronoi.VoronoiCell`, and ``-(E + 1 + j)`` for a face on the side of
         path j, E the edges of W.
     blocked : (n,) ndarray of bool
         ``Sigma_i`` is empty (no part of the cell is in the agent's working region).

@@ -15,7 +15,6 @@ from matplotlib.patches import Patch
 from PIL import Image
 
 from uavmpc.agent.regions import Corridors, safety_regions
-from uavmpc.geometry import voronoi_cells
 from uavmpc.plots.drawing import (
     ANIMATION_DPI,
     CORRIDOR_COLOUR,
@@ -29,6 +28,7 @@ from uavmpc.plots.drawing import (
     _plane_figure,
 )
 from uavmpc.trajectory import SavedRun
+from uavmpc.voronoi import voronoi_cells
 
 
 # --- the animation -----------------------------------------------------------------------
@@ -144,7 +144,7 @@ def save_animation(run_dir: Path | str, fps: int = 10, max_frames: int = 300) ->
     """Write ``swarm.gif`` (and ``swarm.mp4`` when ffmpeg is on PATH) in ``run_dir``.
 
     Each frame shows W, the Voronoi cells of the agents in formation (recomputed with
-    :func:`~uavmpc.geometry.voronoi_cells`; under the ``"regions"`` avoidance, while agents
+    :func:`~uavmpc.voronoi.voronoi_cells`; under the ``"regions"`` avoidance, while agents
     leave, the corridors around their paths and the others' safety regions, recomputed
     with :func:`~uavmpc.agent.regions.safety_regions`), their Chebyshev centers, every
     agent's target, trails of the last ``TRAIL_SECONDS`` and the agents coloured by mode.

@@ -15,8 +15,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from uavmpc.agent.regions import Corridors
-from uavmpc.geometry import voronoi_cells
 from uavmpc.trajectory import SavedRun
+from uavmpc.voronoi import voronoi_cells
 
 #: Resolution of the PNG figures.
 DPI = 150

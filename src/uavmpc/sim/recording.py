@@ -19,10 +19,10 @@ from uavmpc.agent.controller import (
     uses_cell,
 )
 from uavmpc.agent.neighbourhood import Probe
-from uavmpc.geometry import Tessellation
 from uavmpc.model import NU, NX
 from uavmpc.solvers import LpStatus
 from uavmpc.trajectory import Event, RecordedInstances
+from uavmpc.voronoi import Tessellation
 
 #: The parts of the loop whose wall time ``Trajectory.phase_times`` reports.
 PHASES = ("events_modes", "geometry", "lp", "qp", "integrate")
