@@ -279,11 +279,6 @@ def uses_cell(mode: Mode) -> bool:
     return mode in (Mode.DEPLOY, Mode.AVOID)
 
 
-def uses_neighbourhood(mode: Mode) -> bool:
-    """Whether ``mode`` reads a :class:`Neighbourhood`: its own cell, or a joining agent's."""
-    return uses_cell(mode) or mode == Mode.INCOMING
-
-
 def in_tessellation(mode: Mode, inside: bool) -> bool:
     """Whether an agent in ``mode`` owns a Voronoi cell: the formation, and a faulty agent
     while it is still inside W."""

@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
-from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood
+from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood, uses_cell
 from uavmpc.agent.regions import Corridors, safety_regions
 from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary
@@ -274,6 +274,12 @@ class Neighbourhoods:
         return {
             i: Neighbourhood(j, positions, sub, centers[j], None) for j, i in enumerate(joining)
         }
+
+
+def uses_neighbourhood(mode: Mode) -> bool:
+    """Whether an agent in ``mode`` reads a neighbourhood: its own cell (``uses_cell``), or
+    a joining agent's cell (``joining = "cells"``)."""
+    return uses_cell(mode) or mode == Mode.INCOMING
 
 
 def joining_agents(modes: dict[int, Mode]) -> tuple[list[int], list[int]]:

@@ -42,14 +42,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from uavmpc.agent.controller import (
-    AgentController,
-    Mode,
-    Neighbourhood,
-    in_tessellation,
-    uses_neighbourhood,
-)
-from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents
+from uavmpc.agent.controller import AgentController, Mode, Neighbourhood, in_tessellation
+from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents, uses_neighbourhood
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
