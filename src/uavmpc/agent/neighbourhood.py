@@ -9,7 +9,7 @@ once, in one call of the generated code for the cells and one for the LPs:
   (each agent's view when all agents see the same positions), or, with the ``"regions"``
   avoidance while faulty agents are inside W, the safety regions of ``uavmpc.agent.regions``;
 * :meth:`Neighbourhoods.received`: each agent's cell from the positions it received (delay,
-  packet loss: ``uavmpc.sim.realism.Network`` is every agent's inbox);
+  packet loss: ``uavmpc.sim.disturbances.Network`` is every agent's inbox);
 * :meth:`Neighbourhoods.joining`: the cells of the joining agents with
   ``ControllerSettings.joining = "cells"`` (IV-C, not in the paper).
 
@@ -177,7 +177,7 @@ class Neighbourhoods:
         exit_targets: dict[int, np.ndarray],
     ) -> dict[int, Neighbourhood]:
         """Every member's own cell from the positions it received: ``inbox`` (a
-        ``uavmpc.sim.realism.Network`` after its exchange) holds what each agent last
+        ``uavmpc.sim.disturbances.Network`` after its exchange) holds what each agent last
         received of each other; the flight design predicts each broadcast to ``now``, the
         paper's uses it as it is. The fault alarm is reliable; the leaving agent's position
         is the last one received, if any."""
