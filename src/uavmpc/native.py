@@ -1,8 +1,8 @@
 """The one door to the generated C: the compiled library (:class:`SolverLibrary`,
 :func:`load_library`), the ctypes signatures of its functions, and the thin wrappers the
 rest of the package calls them through (:func:`call`, :class:`QpBatch`,
-:func:`qp_solve_call`, :func:`clip_cells`, the LP buffers). No other module of ``uavmpc``
-imports ctypes.
+:func:`qp_solve_call`, :func:`clip_cells`, the LP buffers, the onboard agent's calls). No
+other module of ``uavmpc`` imports ctypes.
 
 The library is compiled from ``generated/`` on first use (see ``uavmpc._build``) and its
 manifest is checked against the model and design the caller expects;
@@ -135,6 +135,14 @@ class SolverLibrary:
         batched = ("voronoi_cells", "chebyshev_batch", "qp_solve_batch", "plant_advance")
         for name in (*batched, "plant_advance_disturbed"):
             getattr(lib, f"uavmpc_{name}").restype = ctypes.c_int
+        if "agent.c" in self.manifest.get("onboard", []):  # the onboard agent (agent.h)
+            lib.uavmpc_agent_init.restype = ctypes.c_int
+            lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
+            lib.uavmpc_agent_broadcast_batch.argtypes = batch
+            lib.uavmpc_agent_step_batch.argtypes = batch
+            lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
+            lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(ctypes.c_double)
 
     @cached_property
     def forms(self) -> StandardForms:
@@ -376,3 +384,19 @@ def qp_solve_call(
     info = QpInfo()
     fn = batch.library.lib["uavmpc_qp_solve"]
     return fn, (batch.work(slot), _ptr(p), _ptr(z), _ptr(y), ctypes.byref(info)), info
+
+
+# --- the onboard agent --------------------------------------------------------------------
+def agent_struct_sizes(library: SolverLibrary) -> list[int]:
+    """``sizeof`` of agent.h's message, config, input and output, and of an agent's
+    workspace, as the C compiler laid them out."""
+    sizes = (ctypes.c_size_t * 5)()
+    library.lib.uavmpc_agent_struct_sizes(sizes)
+    return list(sizes)
+
+
+def agent_qp_params(library: SolverLibrary, work: int, n: int) -> np.ndarray:
+    """A copy of the ``n`` parameters of the last QP of the agent whose workspace is at
+    address ``work``."""
+    p = library.lib.uavmpc_agent_qp_params(ctypes.c_void_p(work))
+    return np.ctypeslib.as_array(p, (n,)).copy()

@@ -8,11 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial import Delaunay, QhullError
 
 from uavmpc.geometry import COINCIDENT_TOL, Workspace
 from uavmpc.native import clip_cells, load_library
-from uavmpc.voronoi import Tessellation, _check_agents, _check_faces, _check_inside, voronoi_cells
+from uavmpc.voronoi import (
+    Tessellation,
+    _check_inside,
+    check_faces,
+    delaunay_neighbours,
+    voronoi_cells,
+)
 
 #: A received position closer than this many ``COINCIDENT_TOL * L`` to one kept before is
 #: dropped from the receiver's tessellation (:func:`receiver_sites`).
@@ -43,19 +48,11 @@ def tessellate(positions: ArrayLike, workspace: Workspace, library=None) -> Tess
     lib = library or load_library()
     m = lib.dims["max_faces"]
     x = np.ascontiguousarray(_check_inside(positions, workspace))
-    try:
-        tri = Delaunay(x) if len(x) > 2 else None
-    except QhullError:
-        tri = None
-    if tri is None or tri.coplanar.size:
+    candidates = delaunay_neighbours(x, workspace)
+    if candidates is None:
         return Tessellation.from_cells(voronoi_cells(x, workspace), m)
-    indptr, nbr = (np.ascontiguousarray(a, dtype=np.intc) for a in tri.vertex_neighbor_vertices)
-    agent = np.repeat(np.arange(len(x)), np.diff(indptr))
-    # the closest two agents are Delaunay neighbours
-    if np.min(np.linalg.norm(x[nbr] - x[agent], axis=1)) <= COINCIDENT_TOL * workspace.diameter:
-        _check_agents(x, workspace)  # raises, naming the pair
-    cells = clip_cells(x, workspace, indptr, nbr, lib)
-    _check_faces(cells.nfaces, m)
+    cells = clip_cells(x, workspace, *candidates, lib)
+    check_faces(cells.nfaces, m)
     return cells
 
 

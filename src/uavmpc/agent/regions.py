@@ -96,7 +96,7 @@ from uavmpc.geometry import (
     _signed_area,
 )
 from uavmpc.native import load_library
-from uavmpc.voronoi import Tessellation, _check_faces, contract_cell
+from uavmpc.voronoi import Tessellation, check_faces, contract_cell
 
 #: The side of a path an agent keeps to: ``s >= d`` (left), ``s <= -d`` (right), ``t <= -d``.
 LEFT, RIGHT, BEHIND = 0, 1, 2
@@ -302,6 +302,6 @@ def safety_regions(
             f = nfaces[i] = len(slot)
             H[i, :f], theta[i, :f] = rows_H[slot], rows_t[slot]
             V[i, :f], owner[i, :f] = vertices, faces[slot]
-    _check_faces(nfaces, m)
+    check_faces(nfaces, m)
     safe = Tessellation(H[:, :m], theta[:, :m], V[:, :m], owner[:, :m], nfaces)
     return SafetyRegions(corridors, sides, tuple(working), tuple(clear), safe, blocked)

@@ -44,11 +44,13 @@ import numpy as np
 
 from uavmpc.agent.controller import AgentController, Mode, Neighbourhood, in_tessellation
 from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents, uses_neighbourhood
+from uavmpc.agent.onboard import OnboardAgent, OnboardSwarm
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
+from uavmpc.sim.onboard import account, ideal_delivery, onboard_scope
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import Recorder, cell_centers
 from uavmpc.solvers import MpcSolver
@@ -64,7 +66,13 @@ class _Run:
     docstring), over the agents' controllers and cells (``uavmpc.agent``), the plant, the
     realism models and the records."""
 
-    def __init__(self, scenario: Scenario, library: SolverLibrary, record: bool) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        library: SolverLibrary,
+        record: bool,
+        onboard: bool | None = None,
+    ) -> None:
         self.scenario = sc = scenario
         self.library = library
         self.params = p = library.design.params
@@ -88,6 +96,11 @@ class _Run:
         seen = self.realism.rec.get("seen")
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
         self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
+        if onboard is None:
+            onboard = onboard_scope(sc, library) is None
+        elif onboard and (reason := onboard_scope(sc, library)) is not None:
+            raise ValueError(f"the onboard C agent cannot run this scenario: {reason}")
+        self.onboard = OnboardSwarm(library, N, self.settings) if onboard else None
 
     def _step_of(self, when: float) -> int:
         return int(np.ceil(when / self.params.Ts - 1e-9))
@@ -111,7 +124,10 @@ class _Run:
         self.sense(k)
         self.rec.phase["events_modes"] += time.perf_counter() - t0
         try:
-            self.control(self.neighbourhoods(k) | self.joining_neighbourhoods())
+            if self.onboard is not None:
+                self.onboard_control(k)
+            else:
+                self.control(self.neighbourhoods(k) | self.joining_neighbourhoods())
         except ValueError as err:  # e.g. agents at one point, a cell beyond max_faces
             raise SimulationError(f"at t = {self.t[k]:g} s: {err}") from err
 
@@ -143,8 +159,12 @@ class _Run:
         self.x[i, 6:8] = spec.velocity
         self.inside[i] = bool(self.W.contains(self.x[i, :2], tol=0.0))
         mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
-        solver = MpcSolver(batch=self.qp, slot=i)
-        self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+        if self.onboard is not None:
+            self.onboard.init(i, mode)
+            self.controllers[i] = OnboardAgent(i, mode, self.params)
+        else:
+            solver = MpcSolver(batch=self.qp, slot=i)
+            self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
         self.controllers[i].altitude = self.scenario.altitude_at(float(self.t[k]))
         where = "inside" if self.inside[i] else "outside"
         self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
@@ -168,6 +188,8 @@ class _Run:
             if now != self.inside[i]:
                 self.rec.log(i, "enter_w" if now else "exit_w", "")
             self.inside[i] = now
+        if self.onboard is not None:  # each C agent switches its own modes
+            return
         avoiding = bool(self.leaving_agents())
         for i in present:
             c = self.controllers[i]
@@ -238,6 +260,17 @@ class _Run:
         centers = cell_centers(views, self.controllers)
         self.rec.controls(present, controllers, commands, centers, self.x)
         self.rec.phase["qp"] += time.perf_counter() - t0
+
+    def onboard_control(self, k: int) -> None:
+        """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
+        t0 = time.perf_counter()
+        present = self.present
+        agents = [self.controllers[i] for i in present]
+        now, xm = float(self.t[k]), self.xm[present]
+        _, outs = self.onboard.sample(now, xm, agents, self.W, ideal_delivery)
+        m = self.library.dims["max_faces"]
+        lp_seconds = account(self.rec, present, agents, outs, self.onboard, self.x, m)
+        self.rec.phase["qp"] += time.perf_counter() - t0 - lp_seconds
 
     def integrate(self, k: int) -> None:
         """Move the plant to ``t_{k+1}`` in one call of the generated code, which watches the
@@ -323,6 +356,7 @@ def simulate(
     library: SolverLibrary | None = None,
     record: bool = False,
     settle: float | None = None,
+    onboard: bool | None = None,
 ) -> Trajectory:
     """Run ``scenario`` (Section V).
 
@@ -339,6 +373,11 @@ def simulate(
         Stop early once the swarm has been settled for ``settle`` seconds: every event past,
         every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center
         (for campaigns; a late re-organisation after that is not seen).
+    onboard : bool, optional
+        Whether the agents are the generated C agent (``uavmpc.agent.onboard``) or the Python
+        one (``uavmpc.agent.controller``); default: the C agent wherever it has the
+        scenario's settings in scope (:func:`~uavmpc.sim.onboard.onboard_scope`). Both fly
+        the same trajectories.
 
     Returns
     -------
@@ -346,7 +385,7 @@ def simulate(
     """
     if settle is not None and not settle >= 0:
         raise ValueError(f"settle must be a number of seconds >= 0, got {settle!r}")
-    return _Run(scenario, _library(scenario, library), record).run(progress, settle)
+    return _Run(scenario, _library(scenario, library), record, onboard).run(progress, settle)
 
 
 def _library(scenario: Scenario, library: SolverLibrary | None) -> SolverLibrary:
