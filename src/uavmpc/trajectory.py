@@ -135,7 +135,10 @@ class Trajectory:
     peak : (N, 12) array
         Largest ``|x|`` of each agent over the RK4 sub-steps, i.e. between the samples too.
     phase_times : dict
-        Wall seconds spent in each part of the loop.
+        Wall seconds spent in each part of the loop: ``events_modes``, ``geometry``,
+        ``lp``, ``qp``, ``integrate``; with the onboard C agents, ``agents`` is the time
+        inside their two calls per sample (cells, LPs, QPs: ``lp`` is part of it) and
+        ``qp`` the harness's time around them.
     wall_time : float
         Wall seconds of the whole run.
     recorded : RecordedInstances or None

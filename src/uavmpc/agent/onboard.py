@@ -1,5 +1,5 @@
 """The onboard agent in generated C (``generated/agent.h``): the C agents of a swarm and the
-harness's handle on each (``uavmpc.sim.onboard`` drives them).
+harness's handle on each (the simulator drives them: ``uavmpc.sim.onboard``).
 
 What one UAV runs at a sample (Section IV: its modes, its cell from the broadcasts it
 received, the Chebyshev LP, its objective, the QP and the fallback) is C code that a flight
@@ -15,24 +15,21 @@ foreign calls go through ``uavmpc.native``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
 
 import numpy as np
 
+from uavmpc.agent.cells import coincident
 from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, QuadrotorParams
 from uavmpc.native import agent_qp_params, agent_struct_sizes, call
+from uavmpc.voronoi import check_agents
 
 #: ``UAVMPC_MSG_*``
 MSG_MEMBER, MSG_LEAVING = 1, 2
 #: ``UAVMPC_AGENT_*`` step flags
-LP_FALLBACK, TOO_MANY_FACES, TOO_MANY_RECEIVED, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8, 16
-
-
-#: Who hears whom: ``deliver(messages, W) -> (pick, start, count)``, agent j receiving
-#: ``messages[pick[start[j]:][:count[j]]]``.
-Delivery = Callable[[np.ndarray, Workspace], tuple[np.ndarray, np.ndarray, np.ndarray]]
+LP_FALLBACK, TOO_MANY_FACES, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8
 
 
 def _record(fields: list[tuple]) -> np.dtype:
@@ -51,6 +48,7 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("stamp", f8),
                 ("position", f8, 2),
                 ("velocity", f8, 2),
+                ("site", f8, 2),
                 ("exit_target", f8, 2),
                 ("fault_time", f8),
             ]
@@ -154,6 +152,8 @@ class OnboardSwarm:
         self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
         self._np = dims["nparams"]
+        #: seconds spent inside the C agents' calls so far
+        self.c_time = 0.0
 
     def work(self, slot: int) -> int:
         """Address of agent ``slot``'s workspace."""
@@ -173,30 +173,19 @@ class OnboardSwarm:
     def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 1 for the agents ``slots``: their messages."""
         msgs = np.zeros(len(slots), self.types["message"])
-        call(
-            self.library,
-            "agent_broadcast_batch",
-            len(slots),
-            self._base,
-            _addr(slots),
-            _addr(inputs),
-            _addr(msgs),
-        )
+        self._call("agent_broadcast_batch", slots, inputs, msgs)
         return msgs
 
     def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 2 for the agents ``slots``: their outputs."""
         outs = np.zeros(len(slots), self.types["output"])
-        call(
-            self.library,
-            "agent_step_batch",
-            len(slots),
-            self._base,
-            _addr(slots),
-            _addr(inputs),
-            _addr(outs),
-        )
+        self._call("agent_step_batch", slots, inputs, outs)
         return outs
+
+    def _call(self, name: str, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        call(self.library, name, len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
+        self.c_time += time.perf_counter() - t0
 
     def qp_params(self, slot: int) -> np.ndarray:
         """A copy of the parameters of agent ``slot``'s last QP."""
@@ -208,31 +197,31 @@ class OnboardSwarm:
         x: np.ndarray,
         agents: list[OnboardAgent],
         workspace: Workspace,
-        deliver: Delivery,
+        altitude: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
-        they broadcast and their outputs, with the broadcasts delivered by ``deliver`` (the
-        network: ``uavmpc.sim.onboard.ideal_delivery``)."""
+        they broadcast and their outputs, on a perfect network (every agent receives every
+        broadcast; each clips its cell with the nearest ones it needs); ``altitude`` [m] to
+        hold, None: ``z_bar``."""
         x = np.ascontiguousarray(x, dtype=float)
         slots = np.array([a.slot for a in agents], dtype=np.intc)
-        Wv, WH, Wt = self.workspace_arrays(workspace)
+        Wv, WH, Wt = self._workspace_arrays(workspace)
         inp = np.zeros(len(agents), self.types["input"])
         inp["t"], inp["x"] = t, _addr(x) + np.arange(len(x), dtype=np.uintp) * x.strides[0]
         inp["W_v"], inp["W_H"], inp["W_theta"] = _addr(Wv), _addr(WH), _addr(Wt)
         inp["m_W"] = len(Wt)
-        inp["altitude"] = [np.nan if a.altitude is None else a.altitude for a in agents]
-        for j, a in enumerate(agents):
-            if a.fault_pending:
-                inp[j]["fault"], a.fault_pending = 1, False
-                inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
+        inp["altitude"] = np.nan if altitude is None else altitude
+        for j in [j for j, a in enumerate(agents) if a.fault_pending]:
+            a = agents[j]
+            a.fault_pending, inp[j]["fault"] = False, 1
+            inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
         msgs = self.broadcast(slots, inp)
-        pick, start, count = deliver(msgs, workspace)
-        inp["inbox"], inp["n"] = _addr(msgs), count
-        inp["pick"] = _addr(pick) + start.astype(np.uintp) * np.uintp(pick.itemsize)
-        return msgs, self.step(slots, inp)
+        inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # a perfect network: all hear all
+        outs = self.step(slots, inp)
+        check_distinct(msgs, outs, workspace)
+        return msgs, outs
 
-    def workspace_arrays(self, W: Workspace) -> tuple[np.ndarray, ...]:
-        """W's vertices, H and theta as C arrays, made again only when W changes."""
+    def _workspace_arrays(self, W: Workspace) -> tuple[np.ndarray, ...]:
         if getattr(self, "_W", None) is not W:  # the same object while W does not change
             self._W = W
             self._W_arrays = tuple(
@@ -278,4 +267,16 @@ class OnboardAgent:
         self.mode, self.fault_pending = Mode.OUTGOING, True
 
 
-__all__ = ["OnboardAgent", "OnboardSwarm", "layouts"]
+def check_distinct(msgs: np.ndarray, outs: np.ndarray, W: Workspace) -> None:
+    """Stop the run as the Python agent's tessellation does when two members are at one
+    point (ValueError naming them); two that only project onto one point of W (pushed beyond
+    one corner) each clip without the other, flagged ``COINCIDENT``."""
+    if not np.any(outs["flags"] & COINCIDENT):
+        return
+    members = np.flatnonzero(msgs["flags"] & MSG_MEMBER)
+    raw = msgs["position"][members]
+    if coincident(raw, W):
+        check_agents(W.closest_point(raw), W)
+
+
+__all__ = ["OnboardAgent", "OnboardSwarm", "check_distinct", "layouts"]

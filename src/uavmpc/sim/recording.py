@@ -25,7 +25,7 @@ from uavmpc.trajectory import Event, RecordedInstances
 from uavmpc.voronoi import Tessellation
 
 #: The parts of the loop whose wall time ``Trajectory.phase_times`` reports.
-PHASES = ("events_modes", "geometry", "lp", "qp", "integrate")
+PHASES = ("events_modes", "geometry", "lp", "qp", "integrate", "agents")
 
 
 class Recorder(Probe):

@@ -50,7 +50,7 @@ from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
-from uavmpc.sim.onboard import account, ideal_delivery, onboard_scope
+from uavmpc.sim.onboard import account, onboard_scope
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import Recorder, cell_centers
 from uavmpc.solvers import MpcSolver
@@ -263,14 +263,16 @@ class _Run:
 
     def onboard_control(self, k: int) -> None:
         """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), self.onboard.c_time
         present = self.present
         agents = [self.controllers[i] for i in present]
-        now, xm = float(self.t[k]), self.xm[present]
-        _, outs = self.onboard.sample(now, xm, agents, self.W, ideal_delivery)
+        z = self.scenario.altitude_at(float(self.t[k]))
+        _, outs = self.onboard.sample(float(self.t[k]), self.xm[present], agents, self.W, z)
         m = self.library.dims["max_faces"]
-        lp_seconds = account(self.rec, present, agents, outs, self.onboard, self.x, m)
-        self.rec.phase["qp"] += time.perf_counter() - t0 - lp_seconds
+        account(self.rec, present, agents, outs, self.onboard, self.eta, self.params, self.x, m)
+        inside = self.onboard.c_time - c0
+        self.rec.phase["agents"] += inside
+        self.rec.phase["qp"] += time.perf_counter() - t0 - inside
 
     def integrate(self, k: int) -> None:
         """Move the plant to ``t_{k+1}`` in one call of the generated code, which watches the
