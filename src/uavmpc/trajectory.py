@@ -8,6 +8,7 @@ A data module: the simulator (``uavmpc.sim``) makes trajectories, the metrics
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import zipfile
@@ -88,10 +89,63 @@ class RecordedInstances:
     lp_nfaces: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """The sampled arrays of a run, T samples of N agents (rows of absent agents are NaN):
+    what a :class:`Trajectory` holds and a :class:`SavedRun` reads back.
+
+    Attributes
+    ----------
+    t : (T,) array
+        Sample times ``k Ts``.
+    x : (T, N, 12) array
+        Absolute states ``[x y z phi theta psi vx vy vz wx wy wz]``.
+    u : (T, N, 4) array
+        Absolute rotor inputs applied from ``t[k]`` to ``t[k+1]``.
+    u_bar : (T, N, 4) array
+        Hover input in effect (``m g / (4 K eta)``, changes for a faulty agent).
+    target : (T, N, 2) array
+        Position of each agent's QP objective.
+    cell_center : (T, N, 2) array
+        Chebyshev center of the agent's cell; NaN when it owns no cell.
+    mode : (T, N) int8 array
+        ``Mode`` values (indices into ``MODE_NAMES``); -1 while absent.
+    active : (T, N) bool array
+        Agent present.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_bar: np.ndarray
+    target: np.ndarray
+    cell_center: np.ndarray
+    mode: np.ndarray
+    active: np.ndarray
+
+    @property
+    def n_agents(self) -> int:
+        return self.x.shape[1]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(T, N, 2) horizontal positions."""
+        return self.x[..., :2]
+
+    @property
+    def u_tilde(self) -> np.ndarray:
+        """(T, N, 4) rotor input deviations ``u - u_bar``."""
+        return self.u - self.u_bar
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The sampled arrays by name (``trajectory.npz`` holds them)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(Samples)}
+
+
 @dataclass(frozen=True)
-class Trajectory:
-    """The result of a run: sampled arrays (rows of absent agents are NaN), the event log
-    and the solver statistics.
+class Trajectory(Samples):
+    """The result of a run: the sampled arrays of :class:`Samples`, the event log and the
+    solver statistics.
 
     Attributes
     ----------
@@ -102,22 +156,8 @@ class Trajectory:
         Nominal bound on ``|u_tilde|`` of the generated solver.
     state_bounds : (6,) array
         Bounds on phi, theta, psi, vx, vy, vz (16)-(17).
-    t : (T,) array
-        Sample times ``k Ts``.
-    x : (T, N, 12) array
-        Absolute states.
-    u : (T, N, 4) array
-        Absolute rotor inputs applied from ``t[k]`` to ``t[k+1]``.
-    u_bar : (T, N, 4) array
-        Hover input in effect (``m g / (4 K eta)``, changes for a faulty agent).
-    target : (T, N, 2) array
-        Position of each agent's QP objective.
-    cell_center : (T, N, 2) array
-        Chebyshev center of the agent's cell; NaN when it owns no cell.
-    mode : (T, N) int8 array
-        ``Mode`` values; -1 while absent.
-    active : (T, N) bool array
-        Agent present.
+    t, x, u, u_bar, target, cell_center, mode, active : arrays
+        As in :class:`Samples`.
     events : tuple of Event
     qp_times, lp_times : arrays
         Seconds per QP solve (the C solver's timer) and per LP solve (wall time around the
@@ -152,14 +192,6 @@ class Trajectory:
     params: QuadrotorParams
     input_bound: float
     state_bounds: np.ndarray
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    u_bar: np.ndarray
-    target: np.ndarray
-    cell_center: np.ndarray
-    mode: np.ndarray
-    active: np.ndarray
     events: tuple[Event, ...]
     qp_times: np.ndarray
     lp_times: np.ndarray
@@ -175,11 +207,6 @@ class Trajectory:
     realism: RealismRecord | None = None
 
     @property
-    def u_tilde(self) -> np.ndarray:
-        """(T, N, 4) rotor input deviations ``u - u_bar``."""
-        return self.u - self.u_bar
-
-    @property
     def u_limit(self) -> np.ndarray:
         """(T, N, 4) bound on ``|u_tilde|`` in effect: ``input_bound / eta``."""
         return self.input_bound * self.u_bar / self.params.hover_input()
@@ -193,15 +220,8 @@ class Trajectory:
         npz = run_dir / "trajectory.npz"
         np.savez_compressed(
             npz,
-            t=self.t,
-            x=self.x,
-            u=self.u,
-            u_bar=self.u_bar,
-            target=self.target,
-            cell_center=self.cell_center,
-            mode=self.mode,
+            **self.arrays(),
             mode_names=np.array(MODE_NAMES),
-            active=self.active,
             workspace=self.scenario.workspace_at(float(self.t[-1])).vertices,  # final W
             workspace_start=self.scenario.workspace.vertices,
             safety_distance=np.float64(self.scenario.safety_distance),
@@ -271,7 +291,7 @@ SAVED_ARRAYS = {  # name -> shape after the time axis; "N" is the number of agen
 
 
 @dataclass(frozen=True, eq=False)
-class SavedRun:
+class SavedRun(Samples):
     """One simulator run as :meth:`Trajectory.save` wrote it to a run directory (what the
     figures and the animation of ``uavmpc.plots`` draw).
 
@@ -280,19 +300,9 @@ class SavedRun:
     run_dir : Path
     scenario : str
         ``summary.json["scenario"]["name"]``.
-    t : (T,) ndarray
-        Sample times [s].
-    x : (T, N, 12) ndarray
-        States ``[x y z phi theta psi vx vy vz wx wy wz]``; NaN rows where absent.
-    u, u_bar : (T, N, 4) ndarray
-        Rotor inputs and the hover input in effect.
-    target, cell_center : (T, N, 2) ndarray
-        Objective point, and Chebyshev center of the Voronoi cell (NaN when not in formation).
-    mode : (T, N) ndarray of int
-        Index into ``mode_names``.
+    t, x, u, u_bar, target, cell_center, mode, active : arrays
+        As in :class:`Samples`; ``mode`` indexes ``mode_names``.
     mode_names : tuple of str
-    active : (T, N) ndarray of bool
-        Agent present.
     workspace : Workspace
         W at the end of the run (the final cells lie in it).
     safety_distance : float
@@ -305,15 +315,7 @@ class SavedRun:
 
     run_dir: Path
     scenario: str
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    u_bar: np.ndarray
-    target: np.ndarray
-    cell_center: np.ndarray
-    mode: np.ndarray
     mode_names: tuple[str, ...]
-    active: np.ndarray
     workspace: Workspace
     safety_distance: float
     corridor: float | None = None
@@ -354,15 +356,6 @@ class SavedRun:
             corridor=float(controller["corridor"]) if regions else None,
             workspace_start=workspace_start,
         )
-
-    @property
-    def n_agents(self) -> int:
-        return self.x.shape[1]
-
-    @property
-    def positions(self) -> np.ndarray:
-        """(T, N, 2) horizontal positions."""
-        return self.x[..., :2]
 
     def in_mode(self, name: str) -> np.ndarray:
         """(T, N) mask of the present agents in mode ``name`` (all False if unknown)."""
