@@ -1,13 +1,13 @@
 """The simulator's side of the onboard C agent (``uavmpc.agent.onboard``): whether it can
-run a scenario (:func:`onboard_scope`) and what a run records of its outputs
-(:func:`account`)."""
+run a scenario (:func:`onboard_scope`, :func:`onboard_swarm`) and what a run records of its
+outputs (:func:`account`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from uavmpc.agent.controller import SLACK_TOL, Fallback, Mode
-from uavmpc.agent.onboard import LP_FALLBACK, TOO_MANY_FACES
+from uavmpc.agent.onboard import LP_FALLBACK, TOO_MANY_FACES, OnboardSwarm
 from uavmpc.native import SolverLibrary
 from uavmpc.scenarios import Scenario
 from uavmpc.sim.recording import Recorder
@@ -25,6 +25,20 @@ def onboard_scope(scenario: Scenario, library: SolverLibrary) -> str | None:
     if scenario.realism.network:
         return "each agent's own view of a delayed, lossy network is the Python agent's"
     return None
+
+
+def onboard_swarm(
+    scenario: Scenario, library: SolverLibrary, onboard: bool | None
+) -> OnboardSwarm | None:
+    """The C agents of a run of ``scenario`` (``simulate(onboard=...)``): with ``onboard``
+    None wherever they have it in scope, with True or an error saying why not, with False
+    none (the Python agents)."""
+    if onboard is None:
+        onboard = onboard_scope(scenario, library) is None
+    elif onboard and (reason := onboard_scope(scenario, library)) is not None:
+        raise ValueError(f"the onboard C agent cannot run this scenario: {reason}")
+    n = len(scenario.agents)
+    return OnboardSwarm(library, n, scenario.controller_settings) if onboard else None
 
 
 def account(

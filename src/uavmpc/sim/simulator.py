@@ -44,13 +44,13 @@ import numpy as np
 
 from uavmpc.agent.controller import AgentController, Mode, Neighbourhood, in_tessellation
 from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents, uses_neighbourhood
-from uavmpc.agent.onboard import OnboardAgent, OnboardSwarm
-from uavmpc.model import hover_state
+from uavmpc.agent.onboard import OnboardAgent
+from uavmpc.model import NU, NX, hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
-from uavmpc.sim.onboard import account, onboard_scope
+from uavmpc.sim.onboard import account, onboard_swarm
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import Recorder, cell_centers
 from uavmpc.solvers import MpcSolver
@@ -83,9 +83,9 @@ class _Run:
         n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
         t = np.round(np.arange(n_steps + 1) * p.Ts, 9)
         N = len(sc.agents)
-        self.x = np.full((N, 12), np.nan)
+        self.x = np.full((N, NX), np.nan)
         self.xm = self.x  # what the agents measure: the truth (the same array) without noise
-        self.eta = np.ones((N, 4))
+        self.eta = np.ones((N, NU))
         self.controllers: list[AgentController | None] = [None] * N
         self.inside = np.zeros(N, dtype=bool)
         self.fault_order: list[int] = []
@@ -96,11 +96,7 @@ class _Run:
         seen = self.realism.rec.get("seen")
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
         self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
-        if onboard is None:
-            onboard = onboard_scope(sc, library) is None
-        elif onboard and (reason := onboard_scope(sc, library)) is not None:
-            raise ValueError(f"the onboard C agent cannot run this scenario: {reason}")
-        self.onboard = OnboardSwarm(library, N, self.settings) if onboard else None
+        self.onboard = onboard_swarm(sc, library, onboard)
 
     def _step_of(self, when: float) -> int:
         return int(np.ceil(when / self.params.Ts - 1e-9))
