@@ -13,6 +13,7 @@ from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import load_library
 from uavmpc.scenarios import builtin
+from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
 from uavmpc.sim.simulator import simulate
 from uavmpc.solvers import QpStatus
@@ -145,3 +146,18 @@ def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third
     assert all(o["has_cell"] and o["qp_status"] == QpStatus.OPTIMAL for o in outs)
     owners = outs[2]["cell_owner"][: outs[2]["nfaces"]]
     assert sorted(owners[owners >= 0].tolist()) == [0]
+
+
+def test_single_precision_agents_deploy_and_meet_the_criteria() -> None:
+    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's deploy: the
+    criteria hold (the QP's rarer float failures are caught by the fallback, logged)."""
+    lib = load_library(precision="single")
+    traj = simulate(builtin("deploy"), library=lib, onboard=True)
+    assert check_success(traj) == []
+    failures = sum(e.kind == "qp_failure" for e in traj.events)
+    assert failures == traj.qp_failures.sum() and failures <= 0.02 * traj.qp_times.size
+
+
+def test_precision_must_be_named() -> None:
+    with pytest.raises(ValueError, match="precision must be one of.*'double', 'single'"):
+        load_library(precision="half")
