@@ -12,7 +12,7 @@ from uavmpc import MpcSolver, chebyshev_center
 from uavmpc._build import compiler, generated_dir
 from uavmpc.geometry import Workspace
 from uavmpc.scenarios import AgentSpec, Scenario
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "c" / "main.c"
 CELL_H = np.array([[1.0, 0], [0, 1], [-1, 0], [0, -1], [0.6, 0.8]])

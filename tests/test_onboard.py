@@ -6,14 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavmpc.controllers import ControllerSettings, Mode
-from uavmpc.geometry import Workspace, tessellate
-from uavmpc.metrics import check_success
+from uavmpc.agent.cells import tessellate
+from uavmpc.agent.controller import ControllerSettings, Mode
+from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
+from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
-from uavmpc.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
+from uavmpc.native import load_library
 from uavmpc.scenarios import builtin
-from uavmpc.simulation import onboard_scope, simulate
-from uavmpc.solvers import QpStatus, load_library
+from uavmpc.sim.metrics import check_success
+from uavmpc.sim.onboard import onboard_scope
+from uavmpc.sim.simulator import simulate
+from uavmpc.solvers import QpStatus
 
 SQUARE = Workspace.from_vertices([[0, 0], [10, 0], [10, 10], [0, 10]])
 

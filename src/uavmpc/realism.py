@@ -30,17 +30,18 @@ Sensor noise (``position_noise``, ``velocity_noise``)
     controls from, and broadcasts, what it measured. Its mode switches (entering W, reaching
     an exit target) stay on the true position: they are discrete decisions a real agent
     would debounce.
-Delay and packet loss (``delay``, ``packet_loss``; :class:`Network`)
+Delay and packet loss (``delay``, ``packet_loss``; :class:`uavmpc.sim.disturbances.Network`)
     Lift Assumption 6. Every present agent broadcasts, at every sample, its (measured)
     position and whether it takes part in the tessellation. A broadcast arrives
     ``delay_steps = round(delay / Ts)`` samples later (half up), and each (sender, receiver)
     link loses it independently with probability ``packet_loss``; a receiver keeps the
     last position it received from each sender, and knows nothing of an agent it never
     heard from. Every agent then computes its own cell from what it received
-    (:func:`receiver_sites`), instead of the one shared tessellation of the ideal network.
+    (:func:`uavmpc.agent.cells.receiver_sites`), instead of the one shared tessellation of
+    the ideal network.
     The fault alarm of IV-B (who leaves, and its exit target) is taken as delivered
     reliably, like the modes; the leaving agent's position is the last one received.
-Wind (``wind_mean``, ``wind_gust``, ``wind_tau``; :class:`Wind`)
+Wind (``wind_mean``, ``wind_gust``, ``wind_tau``; :class:`uavmpc.sim.disturbances.Wind`)
     A horizontal acceleration on every agent, ``a = wind_mean + g``, entering the plant only
     (``model.state_rates``' ``accel``): the mean is common, the gust ``g`` is an
     Ornstein-Uhlenbeck process per agent and axis, ``dg = -g / tau dt + sigma sqrt(2 / tau)
@@ -59,13 +60,12 @@ a run reproduces exactly and switching one option on does not change another's d
 from __future__ import annotations
 
 import dataclasses
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from uavmpc.geometry import COINCIDENT_TOL, Tessellation, Workspace, clip_cells
-from uavmpc.model import NX, QuadrotorParams
+from uavmpc.geometry import is_finite_real
+from uavmpc.model import QuadrotorParams
 
 #: Rotor time constant of the enabled option [s]: the Qball-X4's 1/15 s (``tau_m``).
 ROTOR_TAU = QuadrotorParams.tau_m
@@ -76,37 +76,30 @@ ROTOR_TAU_MIN = 1e-3
 ROTOR_SUBSTEP = 1.0
 #: Default correlation time of the wind gusts [s] (module docstring).
 WIND_TAU = 2.0
-#: The random streams, one per model: ``default_rng([seed, STREAMS[model]])``.
-STREAMS = {"sensors": 1, "network": 2, "wind": 3}
-#: A received position closer than this many ``COINCIDENT_TOL * L`` to one kept before is
-#: dropped from the receiver's tessellation (:func:`receiver_sites`).
-COINCIDENT_FACTOR = 10.0
-
-
-def _real(v: object) -> bool:
-    real = isinstance(v, int | float | np.integer | np.floating)
-    return real and not isinstance(v, bool | np.bool_) and bool(np.isfinite(v))
 
 
 def _pair(v: object) -> bool:
     ok = isinstance(v, tuple | list | np.ndarray) and np.ndim(v) == 1 and len(v) == 2
-    return ok and all(map(_real, v))
+    return ok and all(map(is_finite_real, v))
 
 
 #: Allowed values of the :class:`Realism` fields: name -> (test, description).
 REALISM_RULES = {
     "rotor_tau": (
-        lambda v: _real(v) and (v == 0 or ROTOR_TAU_MIN <= v <= 1.0),
+        lambda v: is_finite_real(v) and (v == 0 or ROTOR_TAU_MIN <= v <= 1.0),
         f"0 (no rotor lag) or a number in [{ROTOR_TAU_MIN:g}, 1] [s] (true: the Qball-X4's "
         f"{ROTOR_TAU:.4g} s)",
     ),
-    "position_noise": (lambda v: _real(v) and v >= 0, "a number >= 0 [m] (0: exact)"),
-    "velocity_noise": (lambda v: _real(v) and v >= 0, "a number >= 0 [m/s] (0: exact)"),
-    "delay": (lambda v: _real(v) and v >= 0, "a number >= 0 [s], rounded to a multiple of Ts"),
-    "packet_loss": (lambda v: _real(v) and 0 <= v < 1, "a probability in [0, 1)"),
+    "position_noise": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m] (0: exact)"),
+    "velocity_noise": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m/s] (0: exact)"),
+    "delay": (
+        lambda v: is_finite_real(v) and v >= 0,
+        "a number >= 0 [s], rounded to a multiple of Ts",
+    ),
+    "packet_loss": (lambda v: is_finite_real(v) and 0 <= v < 1, "a probability in [0, 1)"),
     "wind_mean": (_pair, "[ax, ay], two numbers [m/s^2]"),
-    "wind_gust": (lambda v: _real(v) and v >= 0, "a number >= 0 [m/s^2] (0: no gusts)"),
-    "wind_tau": (lambda v: _real(v) and v > 0, "a number > 0 [s]"),
+    "wind_gust": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m/s^2] (0: no gusts)"),
+    "wind_tau": (lambda v: is_finite_real(v) and v > 0, "a number > 0 [s]"),
 }
 
 
@@ -199,316 +192,3 @@ def rotor_inputs(r0, u_cmd, decay):
     ``du/dt = (u_cmd - u) / tau`` from ``r0`` after a time s with ``decay = exp(-s / tau)``
     (0 without lag). Numpy arrays or CasADi symbols (the generated plant uses this one)."""
     return u_cmd + (r0 - u_cmd) * decay
-
-
-# --- the sensors ----------------------------------------------------------------------------
-class Sensors:
-    """Each agent's measurement of its own state: the truth plus Gaussian white noise on the
-    position and the velocity (module docstring).
-
-    Parameters
-    ----------
-    realism : Realism
-    seed : int
-        The scenario's seed.
-    """
-
-    def __init__(self, realism: Realism, seed: int) -> None:
-        self.std = np.zeros(NX)
-        self.std[0:3] = realism.position_noise
-        self.std[6:9] = realism.velocity_noise
-        self.rng = np.random.default_rng([seed, STREAMS["sensors"]])
-
-    def measure(self, x: np.ndarray) -> np.ndarray:
-        """Measured states (N, 12) of the true states ``x`` (N, 12); NaN rows stay NaN."""
-        return x + self.std * self.rng.standard_normal(x.shape)
-
-
-# --- the network ----------------------------------------------------------------------------
-class Network:
-    """What every agent last received from every other one (module docstring).
-
-    Parameters
-    ----------
-    n : int
-        Number of agents of the scenario.
-    delay_steps : int
-        Samples between a broadcast and its arrival.
-    packet_loss : float
-        Probability that one receiver misses one broadcast.
-    seed : int
-        The scenario's seed.
-
-    Attributes
-    ----------
-    known : (n, n) bool array
-        ``known[r, s]``: receiver r got at least one broadcast from s.
-    position, velocity : (n, n, 2) arrays
-        Last position and velocity r received from s (NaN if none).
-    stamp : (n, n) array
-        When s sent that broadcast [s] (its time stamp).
-    member : (n, n) bool array
-        Whether s was in the tessellation when it sent that broadcast.
-    """
-
-    def __init__(self, n: int, delay_steps: int, packet_loss: float, seed: int) -> None:
-        self.n, self.delay_steps, self.packet_loss = n, delay_steps, packet_loss
-        self.rng = np.random.default_rng([seed, STREAMS["network"]])
-        self.known = np.zeros((n, n), dtype=bool)
-        self.position = np.full((n, n, 2), np.nan)
-        self.velocity = np.full((n, n, 2), np.nan)
-        self.stamp = np.full((n, n), np.nan)
-        self.member = np.zeros((n, n), dtype=bool)
-        self._in_flight: deque[tuple[np.ndarray, ...]] = deque()
-
-    def exchange(
-        self,
-        positions: np.ndarray,
-        member: np.ndarray,
-        sent: np.ndarray,
-        listening: np.ndarray,
-        velocities: np.ndarray | None = None,
-        time: float = np.nan,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """One sample: send this sample's broadcasts, deliver those sent ``delay_steps`` ago.
-
-        Parameters
-        ----------
-        positions : (n, 2) array
-            What each agent broadcasts, with its ``velocities`` (n, 2) and the ``time``.
-        member : (n,) bool array
-            Whether each sender is in the tessellation.
-        sent : (n,) bool array
-            Which agents broadcast (the present ones).
-        listening : (n,) bool array
-            Which agents receive (the present ones).
-
-        Returns
-        -------
-        attempted, delivered : (n, n) bool arrays
-            ``[r, s]``: a broadcast of s reached r's antenna / was received (not lost).
-        """
-        n = self.n
-        v = np.full_like(positions, np.nan) if velocities is None else velocities
-        self._in_flight.append((positions.copy(), v.copy(), time, member.copy(), sent.copy()))
-        lost = self.rng.random((n, n)) < self.packet_loss  # drawn at every sample
-        attempted = np.zeros((n, n), dtype=bool)
-        if len(self._in_flight) <= self.delay_steps:
-            return attempted, attempted.copy()
-        pos, vel, when, mem, snt = self._in_flight.popleft()
-        attempted = listening[:, None] & snt[None, :] & ~np.eye(n, dtype=bool)
-        delivered = attempted & ~lost
-        self.position = np.where(delivered[..., None], pos[None], self.position)
-        self.velocity = np.where(delivered[..., None], vel[None], self.velocity)
-        self.stamp = np.where(delivered, when, self.stamp)
-        self.member = np.where(delivered, mem[None], self.member)
-        self.known |= delivered
-        return attempted, delivered
-
-    def predicted(self, receiver: int, senders: np.ndarray, now: float) -> np.ndarray:
-        """Where ``receiver`` takes ``senders`` to be at ``now``: each last broadcast moved
-        on at its velocity for its age (the flight design's stale-information rule)."""
-        age = now - self.stamp[receiver, senders]
-        return self.position[receiver, senders] + self.velocity[receiver, senders] * age[:, None]
-
-    def neighbours(self, receiver: int) -> np.ndarray:
-        """Agents ``receiver`` believes to be in the tessellation (sorted)."""
-        return np.flatnonzero(self.known[receiver] & self.member[receiver])
-
-
-def coincident(positions: np.ndarray, workspace: Workspace) -> bool:
-    """Whether two of ``positions`` (n, 2) are closer than the tolerance of
-    :func:`receiver_sites` (then the shared tessellation cannot be computed, and each agent
-    computes its own cell without the points that coincide with its own)."""
-    gap = positions[:, None] - positions[None]
-    d2 = np.einsum("ijk,ijk->ij", gap, gap)
-    np.fill_diagonal(d2, np.inf)
-    tol = COINCIDENT_FACTOR * COINCIDENT_TOL * workspace.diameter
-    return bool(d2.min(initial=np.inf) <= tol * tol)
-
-
-def receiver_sites(
-    receivers: list[int],
-    own: np.ndarray,
-    senders: list[np.ndarray],
-    received: list[np.ndarray],
-    workspace: Workspace,
-) -> list[tuple[np.ndarray, np.ndarray, int]]:
-    """The sites of each receiver's tessellation, made safe for
-    :func:`tessellate_views` (or :func:`~uavmpc.geometry.tessellate`).
-
-    * Every position is projected onto W (``Workspace.closest_point``): a broadcast may come
-      from an agent its soft W constraint let drift out, or be noisy; the ideal network
-      does the same with the true positions.
-    * A received position within ``COINCIDENT_FACTOR * COINCIDENT_TOL * L`` of the receiver's
-      own, or of one kept before it (stale data can put two agents at one point, and two
-      agents beyond a corner of W project onto it), is dropped for this sample: its bisector
-      is undefined, and a duplicate adds no face.
-    * The receiver is a site itself, at its own measured position, so it always lies in the
-      cell it computes (a face with a stale neighbour may be misplaced, never the agent
-      outside its own cell); its true position may still be outside it by the noise, which
-      the soft terminal constraint (23f) absorbs.
-
-    Parameters
-    ----------
-    receivers : list of int
-        The receivers' agent indices.
-    own : (m, 2) array
-        Their own (measured) positions.
-    senders : list of m int arrays
-        For each receiver, the agents it believes in the tessellation (without itself).
-    received : list of m (k, 2) arrays
-        Their last received positions.
-    workspace : Workspace
-
-    Returns
-    -------
-    list of (agents, sites, index)
-        Per receiver: the agent indices of its sites, sorted (the receiver among them),
-        their positions in W, and the receiver's row.
-    """
-    counts = [len(a) + 1 for a in senders]
-    rows = np.vstack([np.vstack([r, o[None]]) for r, o in zip(received, own, strict=True)])
-    projected = np.split(workspace.closest_point(rows), np.cumsum(counts)[:-1])
-    tol = COINCIDENT_FACTOR * COINCIDENT_TOL * workspace.diameter
-    out = []
-    for receiver, ids, pts in zip(receivers, senders, projected, strict=True):
-        ids = np.append(ids, receiver)
-        order = np.argsort(ids, kind="stable")
-        agents, sites = ids[order], pts[order]
-        index = int(np.searchsorted(agents, receiver))
-        gap = sites[:, None] - sites[None]
-        close = np.einsum("ijk,ijk->ij", gap, gap) <= tol * tol
-        np.fill_diagonal(close, False)
-        if close.any():
-            keep = np.ones(len(agents), dtype=bool)
-            for j in [index, *(j for j in range(len(agents)) if j != index)]:  # receiver first
-                if keep[j]:
-                    keep[close[j]] = False
-            agents, sites = agents[keep], sites[keep]
-            index = int(np.searchsorted(agents, receiver))
-        out.append((agents, sites, index))
-    return out
-
-
-def tessellate_views(views: list[np.ndarray], workspace: Workspace, library) -> list[Tessellation]:
-    """The Voronoi tessellation (19) of each of several site sets, in one call of the
-    generated code (``uavmpc_voronoi_cells``).
-
-    Every cell is W clipped by the bisectors with all the other sites of its set (exact
-    without a Delaunay triangulation, and cheap for the few agents of a swarm), so the
-    sets need no Qhull call each. The sites must be in W and pairwise distinct, as
-    :func:`receiver_sites` makes them.
-
-    Parameters
-    ----------
-    views : list of (k_v, 2) arrays
-        The site sets.
-    workspace : Workspace
-    library : SolverLibrary
-
-    Returns
-    -------
-    list of Tessellation
-        One per set; ``face_owner`` indexes its own set.
-    """
-    m = library.dims["max_faces"]
-    sizes = np.array([len(v) for v in views])
-    start = np.repeat(np.cumsum(sizes) - sizes, sizes)  # first row of each site's set
-    size = np.repeat(sizes, sizes)
-    x = np.ascontiguousarray(np.vstack(views), dtype=float)
-    n = len(x)
-    # candidates of site r: the other sites of its set, start..start+size without r
-    counts = size - 1
-    indptr = np.ascontiguousarray(np.concatenate([[0], np.cumsum(counts)]), dtype=np.intc)
-    row = np.repeat(np.arange(n), counts)
-    rank = np.arange(len(row)) - np.repeat(indptr[:-1], counts)
-    other = start[row] + rank
-    nbr = np.ascontiguousarray(other + (other >= row), dtype=np.intc)
-    cells = clip_cells(x, workspace, indptr, nbr, library)
-    H, theta, V, owner, nfaces = (
-        cells.H,
-        cells.theta,
-        cells.vertices,
-        cells.face_owner,
-        cells.nfaces,
-    )
-    if np.any(nfaces > m):
-        raise ValueError(
-            f"a received Voronoi cell has {int(nfaces.max())} faces but the generated solvers "
-            f"allow at most {m}; regenerate with `uavmpc-codegen --max-faces`"
-        )
-    owner = np.where(owner >= 0, owner - start[:, None], owner).astype(np.intc)
-    owner[np.arange(m)[None] >= nfaces[:, None]] = 0
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    return [
-        Tessellation(H[a:b], theta[a:b], V[a:b], owner[a:b], nfaces[a:b])
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-    ]
-
-
-# --- the wind -------------------------------------------------------------------------------
-class Wind:
-    """Horizontal disturbance accelerations: a common mean plus an Ornstein-Uhlenbeck gust
-    per agent and axis, sampled exactly at ``Ts`` (module docstring).
-
-    Parameters
-    ----------
-    realism : Realism
-    n : int
-        Number of agents of the scenario.
-    Ts : float
-        Sampling time [s].
-    seed : int
-        The scenario's seed.
-    """
-
-    def __init__(self, realism: Realism, n: int, Ts: float, seed: int) -> None:
-        self.mean = np.asarray(realism.wind_mean, dtype=float)
-        self.sigma = realism.wind_gust
-        self.decay = float(np.exp(-Ts / realism.wind_tau))
-        self.rng = np.random.default_rng([seed, STREAMS["wind"]])
-        self.gust = self.sigma * self.rng.standard_normal((n, 2))  # stationary start
-
-    def sample(self) -> np.ndarray:
-        """(n, 2) accelerations for the coming period [m/s^2]; advances the gusts by Ts."""
-        accel = self.mean + self.gust
-        innovation = self.rng.standard_normal(self.gust.shape)
-        self.gust = self.decay * self.gust + self.sigma * np.sqrt(1 - self.decay**2) * innovation
-        return accel
-
-
-# --- what a run recorded --------------------------------------------------------------------
-@dataclass(frozen=True)
-class RealismRecord:
-    """What the realism options did during a run (``Trajectory.realism``); None for an
-    option that was off. Arrays are sampled like the trajectory's (T samples, N agents).
-
-    Attributes
-    ----------
-    measured : (T, N, 12) array or None
-        The states each agent measured (sensor noise).
-    rotor : (T, N, 4) array or None
-        The applied rotor inputs at the samples (rotor lag or wind: the disturbed plant).
-    wind : (T, N, 2) array or None
-        The wind acceleration held from ``t[k]`` to ``t[k+1]``.
-    seen : (T, N, N, 2) array or None
-        ``seen[k, r, s]``: the position of agent s in receiver r's tessellation at sample k
-        (its own for s = r), NaN if s was not in it (delay or loss).
-    attempted, delivered : (T, N, N) bool arrays or None
-        Broadcasts of s that reached / were received by r at sample k.
-    """
-
-    measured: np.ndarray | None = None
-    rotor: np.ndarray | None = None
-    wind: np.ndarray | None = None
-    seen: np.ndarray | None = None
-    attempted: np.ndarray | None = None
-    delivered: np.ndarray | None = None
-
-    @property
-    def loss_rate(self) -> float:
-        """Fraction of the broadcasts that reached a receiver and were lost (NaN if none)."""
-        if self.attempted is None or not self.attempted.any():
-            return float("nan")
-        return 1.0 - float(self.delivered.sum()) / float(self.attempted.sum())

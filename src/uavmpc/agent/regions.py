@@ -82,22 +82,21 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uavmpc.agent.cells import tessellate
 from uavmpc.geometry import (
     EDGE_TOL,
     ON_LINE_TOL,
     FloatArray,
     IntArray,
-    Tessellation,
     Workspace,
     _clip,
     _cyclic,
     _long_edges,
     _points,
     _signed_area,
-    check_faces,
-    contract_cell,
-    tessellate,
 )
+from uavmpc.native import load_library
+from uavmpc.voronoi import Tessellation, check_faces, contract_cell
 
 #: The side of a path an agent keeps to: ``s >= d`` (left), ``s <= -d`` (right), ``t <= -d``.
 LEFT, RIGHT, BEHIND = 0, 1, 2
@@ -211,7 +210,7 @@ class SafetyRegions:
         same sides at margin 0 (clear of the paths themselves).
     cells : Tessellation
         Row ``i``: ``Sigma_i``, or the cell ``V_i`` of a blocked agent. ``face_owner`` as in
-        :class:`~uavmpc.geometry.VoronoiCell`, and ``-(E + 1 + j)`` for a face on the side of
+        :class:`~uavmpc.voronoi.VoronoiCell`, and ``-(E + 1 + j)`` for a face on the side of
         path j, E the edges of W.
     blocked : (n,) ndarray of bool
         ``Sigma_i`` is empty (no part of the cell is in the agent's working region).
@@ -253,18 +252,16 @@ def safety_regions(
 ) -> SafetyRegions:
     """The safety regions of the cooperating agents at ``positions`` (n, 2), inside W.
 
-    One tessellation (19) of W in the generated C (:func:`~uavmpc.geometry.tessellate`),
+    One tessellation (19) of W in the generated C (:func:`~uavmpc.agent.cells.tessellate`),
     then each cell cut by its agent's working region.
 
     Raises
     ------
     ValueError
-        As :func:`~uavmpc.geometry.tessellate` (coincident agents, a cell beyond the
+        As :func:`~uavmpc.agent.cells.tessellate` (coincident agents, a cell beyond the
         generated ``max_faces``, naming ``uavmpc-codegen --max-faces``), or an agent on a
         side with no interior (a path along W's border).
     """
-    from uavmpc.solvers import load_library
-
     lib = library or load_library()
     m, E = lib.dims["max_faces"], len(workspace.theta)
     x = _points(positions, "safety_regions: positions").reshape(-1, 2)

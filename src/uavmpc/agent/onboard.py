@@ -1,4 +1,5 @@
-"""The onboard agent in generated C (``generated/agent.h``), driven by the simulator.
+"""The onboard agent in generated C (``generated/agent.h``): the C agents of a swarm and the
+harness's handle on each (the simulator drives them: ``uavmpc.sim.onboard``).
 
 What one UAV runs at a sample (Section IV: its modes, its cell from the broadcasts it
 received, the Chebyshev LP, its objective, the QP and the fallback) is C code that a flight
@@ -8,20 +9,22 @@ mode switches), then every agent steps on what it received. The simulator keeps 
 simulation has: the events, the network (who hears whom), the plant and the recording.
 
 The structures below mirror ``agent.h`` as numpy record types (checked against the C
-``sizeof`` at load), so that a whole swarm's inputs are written with array operations.
+``sizeof`` at load), so that a whole swarm's inputs are written with array operations; the
+foreign calls go through ``uavmpc.native``.
 """
 
 from __future__ import annotations
 
-import ctypes
 import time
 
 import numpy as np
 
-from uavmpc.controllers import Mode
-from uavmpc.geometry import Workspace, check_agents
+from uavmpc.agent.cells import coincident
+from uavmpc.agent.controller import Mode
+from uavmpc.geometry import Workspace
 from uavmpc.model import NU, QuadrotorParams
-from uavmpc.realism import coincident
+from uavmpc.native import agent_qp_params, agent_struct_sizes, call
+from uavmpc.voronoi import check_agents
 
 #: ``UAVMPC_MSG_*``
 MSG_MEMBER, MSG_LEAVING = 1, 2
@@ -135,12 +138,11 @@ class OnboardSwarm:
                 "agent is the Python one so far)"
             )
         dims = library.dims
-        self.lib = lib = library.lib
+        self.library = library
         self.real = np.float32 if library.precision == "single" else np.float64
         n_slacks = dims["nz"] - NU * dims["horizon"]
         self.types = t = layouts(dims["max_faces"], n_slacks, self.real)
-        sizes = (ctypes.c_size_t * 5)()
-        lib.uavmpc_agent_struct_sizes(sizes)
+        sizes = agent_struct_sizes(library)
         mine = [t[k].itemsize for k in ("message", "config", "input", "output")]
         if list(sizes)[:4] != mine:
             raise RuntimeError(
@@ -152,14 +154,6 @@ class OnboardSwarm:
         self.limits = (max_iter, time_budget_s)
         self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
-        lib.uavmpc_agent_init.restype = ctypes.c_int
-        lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
-        lib.uavmpc_agent_broadcast_batch.argtypes = batch
-        lib.uavmpc_agent_step_batch.argtypes = batch
-        lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
-        c_real = ctypes.c_float if self.real == np.float32 else ctypes.c_double
-        lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(c_real)
         self._np = dims["nparams"]
         #: seconds spent inside the C agents' calls so far
         self.c_time = 0.0
@@ -173,7 +167,7 @@ class OnboardSwarm:
         s = self.settings
         config = np.zeros(1, self.types["config"])
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
-        if self.lib.uavmpc_agent_init(ctypes.c_void_p(self.work(slot)), _addr(config)) != 0:
+        if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
 
     def inputs(self, n: int) -> np.ndarray:
@@ -182,24 +176,23 @@ class OnboardSwarm:
     def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 1 for the agents ``slots``: their messages."""
         msgs = np.zeros(len(slots), self.types["message"])
-        self._call(self.lib.uavmpc_agent_broadcast_batch, slots, inputs, msgs)
+        self._call("agent_broadcast_batch", slots, inputs, msgs)
         return msgs
 
     def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 2 for the agents ``slots``: their outputs."""
         outs = np.zeros(len(slots), self.types["output"])
-        self._call(self.lib.uavmpc_agent_step_batch, slots, inputs, outs)
+        self._call("agent_step_batch", slots, inputs, outs)
         return outs
 
-    def _call(self, fn, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
+    def _call(self, name: str, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
         t0 = time.perf_counter()
-        fn(len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
+        call(self.library, name, len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
         self.c_time += time.perf_counter() - t0
 
     def qp_params(self, slot: int) -> np.ndarray:
         """A copy of the parameters of agent ``slot``'s last QP."""
-        p = self.lib.uavmpc_agent_qp_params(ctypes.c_void_p(self.work(slot)))
-        return np.ctypeslib.as_array(p, (self._np,)).copy()
+        return agent_qp_params(self.library, self.work(slot), self._np)
 
     def sample(
         self,
