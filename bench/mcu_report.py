@@ -31,7 +31,7 @@ ASSUMPTIONS = [
 
 AGENT_TEXT = [
     "Every sample of every agent of the three scenarios, recorded from the simulator's calls",
-    "into the C agent and replayed by `mcu/agent_replay.c` (`uavmpc.mcu_agent`): one agent",
+    "into the C agent and replayed by `mcu/agent_replay.c` (`uavmpc.mcu.agent`): one agent",
     "workspace (`uavmpc_agent_work`, which holds the QP's), initialised per agent, then per",
     "sample `uavmpc_agent_broadcast` and `uavmpc_agent_step` on the recorded measurement, W,",
     "fault command and received messages; the instructions are those of both calls. The",

@@ -23,7 +23,7 @@ from uavmpc.mcu import (
     missing_tools,
     run,
 )
-from uavmpc.mcu_agent import record_agent_samples, run_agent
+from uavmpc.mcu.agent import record_agent_samples, run_agent
 from uavmpc.scenarios import builtin
 
 #: alternated host rounds per precision (the host is noisy; ratios from the same run)

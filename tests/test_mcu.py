@@ -47,13 +47,13 @@ from uavmpc.mcu import (
     run,
 )
 from uavmpc.scenarios import builtin
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 NU = 4
 #: |u_float - u_double| allowed on the first inputs: 1 % of their bound (0.015, the
 #: deviation of a rotor input from hover), a change of thrust the closed loop does not
 #: notice. Float rounds a parameter to 6e-8 of itself (2e-6 m of a 30 m position); the QP's
-#: conditioning makes that up to 8.4e-5 on these inputs (measured, 0.56 % of the bound).
+#: conditioning makes that up to 1.1e-4 on these inputs (measured, 0.71 % of the bound).
 FLOAT_INPUT_ATOL = 0.01 * 0.015
 #: |c_float - c_double| and |r_float - r_double| [m]: about 10 float ulps at the 20 m scale
 #: of the cells (1.9e-6 m per ulp); measured 1.7e-6 m.
@@ -114,9 +114,7 @@ def test_host_build_runs_every_instance(cc, single, instances, replay) -> None:
     res = replay(HOSTS[(cc, single)])
     assert len(res.qp) == len(instances.qp_stream) >= 100
     assert len(res.lp) == len(instances.lp_nfaces) >= 100
-    assert (res.lp["status"] == 0).all()
-    if not single:  # float: see test_float_build_statuses_match_double
-        assert (res.qp["status"] == 0).all()
+    assert (res.lp["status"] == 0).all() and (res.qp["status"] == 0).all()
     # the replay's own worst-case readings (issue 11 item 5) agree with its records
     assert res.max_qp_iterations == res.qp["iterations"].max()
     assert res.max_lp_iterations == res.lp["iterations"].max()
@@ -163,11 +161,9 @@ def test_qemu_equals_the_host_build_bitwise(target, replay) -> None:
 @needs_mcu
 def test_float_build_inputs_match_double(replay) -> None:
     """The M4F's float solves against the M7's double ones, on the same closed-loop QPs
-    (those both solve) and cells."""
+    and cells."""
     f, d = replay(M4F), replay(M7)
-    both = (f.qp["status"] == 0) & (d.qp["status"] == 0)
-    assert both.sum() >= 0.95 * len(both)
-    du = f.qp["z"][both, :NU] - d.qp["z"][both, :NU]
+    du = f.qp["z"][:, :NU] - d.qp["z"][:, :NU]
     np.testing.assert_allclose(du, 0.0, rtol=0, atol=FLOAT_INPUT_ATOL)
     np.testing.assert_array_equal(f.lp["status"], d.lp["status"])
     np.testing.assert_allclose(f.lp["center"], d.lp["center"], rtol=0, atol=FLOAT_LP_ATOL)
@@ -175,12 +171,6 @@ def test_float_build_inputs_match_double(replay) -> None:
 
 
 @needs_mcu
-@pytest.mark.xfail(
-    strict=True,
-    reason="the float QP solver fails 22 of the 1407 deploy QPs (10 MAX_ITER after 1000 "
-    "iterations, 12 NUMERICAL; steps 0-13 of agents 1-4, cold starts too) that double solves; "
-    "reported to main",
-)
 def test_float_build_statuses_match_double(replay) -> None:
     f, d = replay(M4F), replay(M7)
     np.testing.assert_array_equal(f.qp["status"], d.qp["status"])

@@ -6,9 +6,9 @@ host.
 
 Tolerances, for the reasons given in ``test_mcu.py``: the host replay equals the simulator's
 own answers bitwise, and QEMU equals the host build of its precision bitwise. Float against
-double: equal modes, and inputs within 1 % of their bound where both precisions solved this
-and the previous QP (the previous applied input enters the QP, so a fallback in one
-precision changes the next sample's problem).
+double: equal modes, flags and statuses, rotor input deviations within 1 % of their bound
+and centres within FLOAT_LP_ATOL (``test_mcu.py``; the float agent's own last input, which
+enters its next QP, carries its rounding along: measured 1.1e-4 at most).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 from test_mcu import FLOAT_INPUT_ATOL, FLOAT_LP_ATOL, needs_mcu
 
 from uavmpc.mcu import M4F, M7, MCU_TARGETS, host_target
-from uavmpc.mcu_agent import (
+from uavmpc.mcu.agent import (
     OUTPUT_FIELDS,
     AgentReplay,
     AgentSamples,
@@ -71,17 +71,11 @@ def test_agent_on_qemu_equals_the_host_build_bitwise(target, replay) -> None:
 
 
 @needs_mcu
-def test_float_agent_matches_double(samples, replay) -> None:
+def test_float_agent_matches_double(replay) -> None:
     f, d = replay(M4F).out, replay(M7).out
-    np.testing.assert_array_equal(f["mode"], d["mode"])
-    np.testing.assert_array_equal(f["has_cell"], d["has_cell"])
-    ok = (f["qp_status"] == 0) & (d["qp_status"] == 0)
-    agent = samples.inputs["agent"]
-    clean = ok & np.r_[False, ok[:-1] & (agent[1:] == agent[:-1])]
-    assert clean.sum() >= 0.95 * len(clean)
-    du = f["u_tilde"][clean] - d["u_tilde"][clean]
+    for field in OUTPUT_FIELDS:
+        np.testing.assert_array_equal(f[field], d[field], err_msg=field)
+    du = f["u_tilde"] - d["u_tilde"]
     np.testing.assert_allclose(du, 0.0, rtol=0, atol=FLOAT_INPUT_ATOL)
     cell = d["has_cell"] == 1
     np.testing.assert_allclose(f["center"][cell], d["center"][cell], rtol=0, atol=FLOAT_LP_ATOL)
-    # where the float QP failed, the agent fell back (rest of its plan, then hover)
-    assert (f["fallback"][f["qp_status"] != 0] >= 0).all()

@@ -1,5 +1,5 @@
 """Several agents leaving at once: the working regions and safety regions of
-``uavmpc.regions`` (Chevet et al., J. Intell. Robot. Syst. 2020) against shapely, the
+``uavmpc.agent.regions`` (Chevet et al., J. Intell. Robot. Syst. 2020) against shapely, the
 ``"regions"`` avoidance in closed loop (the ``multi-outgoing`` built-in, and the paper's
 single outgoing agent where the barycenter rule of IV-B fails) and its scenario schema."""
 
@@ -13,15 +13,17 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from uavmpc import plots
-from uavmpc.controllers import Mode
-from uavmpc.geometry import Workspace, voronoi_cells
-from uavmpc.metrics import check_success
+from uavmpc.agent.controller import Mode
+from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
+from uavmpc.geometry import Workspace
+from uavmpc.native import load_library
+from uavmpc.plots import animation, figures
 from uavmpc.realism import Realism
-from uavmpc.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
 from uavmpc.scenarios import Scenario, ScenarioError, builtin
-from uavmpc.simulation import simulate
-from uavmpc.solvers import load_library
+from uavmpc.sim.metrics import check_success, summarize
+from uavmpc.sim.simulator import simulate
+from uavmpc.trajectory import SavedRun
+from uavmpc.voronoi import voronoi_cells
 
 D = 1.5
 AREA_TOL = 1e-6
@@ -180,7 +182,7 @@ def test_a_cut_beyond_max_faces_names_the_codegen_option() -> None:
 def multi(tmp_path_factory):
     traj = simulate(builtin("multi-outgoing"))
     run_dir = tmp_path_factory.mktemp("multi-outgoing")
-    traj.save(run_dir)
+    traj.save(run_dir, summarize(traj))
     return traj, run_dir
 
 
@@ -200,11 +202,11 @@ def test_multi_outgoing_meets_its_criteria(multi) -> None:
 
 def test_multi_outgoing_plots_draw_the_corridors(multi) -> None:
     traj, run_dir = multi
-    run = plots.Run.load(run_dir)
+    run = SavedRun.load(run_dir)
     assert run.corridor == traj.scenario.corridor
-    legend = plots._fig2_trajectories(run).legends[0]
+    legend = figures._fig2_trajectories(run).legends[0]
     assert "corridors at t = 20.0 s" in [t.get_text() for t in legend.get_texts()]
-    frames = plots._SwarmFrames(run)
+    frames = animation._SwarmFrames(run)
     k = int(np.searchsorted(run.t, 20.4))
     frames.render(k)
     assert len(frames.corridors.get_paths()) == 3

@@ -6,13 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavmpc.controllers import ControllerSettings, Mode
-from uavmpc.geometry import Workspace, tessellate
+from uavmpc.agent.cells import tessellate
+from uavmpc.agent.controller import ControllerSettings, Mode
+from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
+from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
-from uavmpc.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
+from uavmpc.native import load_library
 from uavmpc.scenarios import builtin
-from uavmpc.simulation import onboard_scope, simulate
-from uavmpc.solvers import QpStatus, load_library
+from uavmpc.sim.metrics import check_success
+from uavmpc.sim.onboard import onboard_scope
+from uavmpc.sim.simulator import simulate
+from uavmpc.solvers import QpStatus
 
 SQUARE = Workspace.from_vertices([[0, 0], [10, 0], [10, 10], [0, 10]])
 
@@ -142,3 +146,22 @@ def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third
     assert all(o["has_cell"] and o["qp_status"] == QpStatus.OPTIMAL for o in outs)
     owners = outs[2]["cell_owner"][: outs[2]["nfaces"]]
     assert sorted(owners[owners >= 0].tolist()) == [0]
+
+
+@pytest.mark.parametrize("name", ["deploy", "incoming", "outgoing"])
+def test_single_precision_agents_fly_the_paper_and_meet_the_criteria(name: str) -> None:
+    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's scenarios:
+    every criterion holds, no QP fails, and (but for outgoing, where the swarm may take
+    the other way around the faulty agent) the float swarm stays within 0.1 m of the
+    double one (measured: 0.054 and 0.088 m)."""
+    single = simulate(builtin(name), library=load_library(precision="single"), onboard=True)
+    assert check_success(single) == []
+    assert single.qp_failures.sum() == 0
+    if name != "outgoing":
+        double = simulate(builtin(name), onboard=True)
+        assert np.nanmax(np.abs(single.x[..., :2] - double.x[..., :2])) <= 0.1
+
+
+def test_precision_must_be_named() -> None:
+    with pytest.raises(ValueError, match="precision must be one of.*'double', 'single'"):
+        load_library(precision="half")

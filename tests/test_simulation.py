@@ -12,20 +12,21 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
-from uavmpc.controllers import AgentController, ControllerSettings, Fallback, Mode
+from uavmpc.agent.controller import AgentController, ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
-from uavmpc.metrics import (
+from uavmpc.model import QuadrotorParams, dynamics, hover_state
+from uavmpc.scenarios import AgentSpec, Scenario, builtin
+from uavmpc.sim.metrics import (
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
     SPEED_TOL,
     check_success,
     convergence_time,
+    summarize,
 )
-from uavmpc.model import QuadrotorParams, dynamics, hover_state
-from uavmpc.plant import Plant
-from uavmpc.scenarios import AgentSpec, Scenario, builtin
-from uavmpc.simulation import SimulationError, simulate
+from uavmpc.sim.plant import Plant
+from uavmpc.sim.simulator import SimulationError, simulate
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 
 PI12 = np.pi / 12
@@ -256,7 +257,7 @@ def test_failed_solve_applies_the_shifted_plan_then_hovers(monkeypatch) -> None:
 # --- outputs -------------------------------------------------------------------------------
 def test_saved_outputs_reproduce_the_run(runs, tmp_path) -> None:
     traj = runs["incoming"]
-    npz_path, summary_path = traj.save(tmp_path, check_success(traj))
+    npz_path, summary_path = traj.save(tmp_path, summarize(traj, check_success(traj)))
     with np.load(npz_path) as npz:
         T, N = traj.t.size, 10
         shapes = {

@@ -4,13 +4,12 @@
 A sample of one agent is what its flight computer gets (its measured state, W, a fault
 command, the messages it received) and what it answers (mode, rotor commands, cell centre,
 statuses). :func:`record_agent_samples` takes them from the simulator's calls into the C
-agent (``uavmpc.onboard.OnboardSwarm``), so the replay can be checked against the
-simulator's own answers as well as across builds.
+agents (``uavmpc.agent.onboard.OnboardSwarm.sample``, wrapped while it runs), so the replay
+can be checked against the simulator's own answers as well as across builds.
 """
 
 from __future__ import annotations
 
-import ctypes
 import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -19,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from uavmpc._build import generated_dir
-from uavmpc.mcu import Build, McuError, _dims, _real, execute
+from uavmpc.agent.onboard import OnboardSwarm
+from uavmpc.mcu.build import Build, McuError, _dims, _real, execute
 from uavmpc.model import NX
-from uavmpc.onboard import OnboardSwarm
-from uavmpc.simulation import simulate
+from uavmpc.sim.simulator import simulate
 
 MAGIC, VERSION = 0x47414D55, 1
 #: what the simulator's answers and the replay's outputs both hold
@@ -42,7 +41,7 @@ class AgentSamples:
         ``x``, ``W_v``, ``W_H``, ``W_theta``, ``altitude``, ``effectiveness``,
         ``exit_target`` (W padded to the generated edges).
     messages : list of structured arrays
-        Per sample, the messages it received (``uavmpc.onboard.layouts``' ``message``).
+        Per sample, the messages it received (``uavmpc.agent.onboard.layouts``' ``message``).
     answers : structured array
         Per sample, the simulator's ``uavmpc_agent_output``.
     """
@@ -51,14 +50,6 @@ class AgentSamples:
     inputs: np.ndarray
     messages: list[np.ndarray]
     answers: np.ndarray
-
-
-def _view(address: int, dtype: np.dtype, count: int) -> np.ndarray:
-    """A copy of ``count`` items of ``dtype`` at ``address`` (memory the simulator owns)."""
-    if count == 0:
-        return np.zeros(0, dtype)
-    raw = (ctypes.c_char * (count * dtype.itemsize)).from_address(int(address))
-    return np.frombuffer(raw, dtype).copy()
 
 
 def _input_type(nx: int, edges: int) -> np.dtype:
@@ -71,76 +62,75 @@ def _input_type(nx: int, edges: int) -> np.dtype:
 
 
 class _Recorder:
-    """Decodes the inputs of every ``OnboardSwarm.step`` call while the simulator runs (the
-    measured states are the paper's plant's NX = 12)."""
+    """What every ``OnboardSwarm.sample`` call gave the C agents and what they answered."""
 
-    def __init__(self, nx: int, edges: int) -> None:
-        self.type, self.edges, self.nx = _input_type(nx, edges), edges, nx
+    def __init__(self, edges: int) -> None:
+        self.type, self.edges = _input_type(NX, edges), edges
         self.modes: dict[int, int] = {}
         self.rows: list[np.ndarray] = []
         self.messages: list[np.ndarray] = []
         self.answers: list[np.ndarray] = []
         self.swarm: OnboardSwarm | None = None
 
-    def sample(self, swarm: OnboardSwarm, slots: np.ndarray, inp: np.ndarray, outs) -> None:
-        self.swarm = swarm
-        msg_t = swarm.types["message"]
-        sent = _view(inp["inbox"][0], msg_t, len(slots))
-        for j, slot in enumerate(slots):
-            self.rows.append(self._row(int(slot), inp[j]))
-            n = int(inp["n"][j])
-            if inp["pick"][j] == 0:  # no pick list: inbox[0..n)
-                self.messages.append(sent[:n])
-            else:
-                self.messages.append(sent[_view(inp["pick"][j], np.dtype(np.intc), n)])
-        self.answers.append(outs.copy())
+    def faults(self, agents) -> list[tuple]:
+        """The fault commands ``sample`` is about to pass on (it clears them)."""
+        return [(a.fault_pending, a.effectiveness, a.exit_target) for a in agents]
 
-    def _row(self, slot: int, inp: np.void) -> np.ndarray:
-        m = int(inp["m_W"])
-        row = np.zeros(1, self.type)
-        row["agent"], row["mode0"], row["m_W"] = slot, self.modes[slot], m
-        row["fault"], row["t"], row["altitude"] = inp["fault"], inp["t"], inp["altitude"]
-        row["x"] = _view(inp["x"], np.dtype("f8"), self.nx)
-        row["W_v"][0, : 2 * m] = _view(inp["W_v"], np.dtype("f8"), 2 * m)
-        row["W_H"][0, : 2 * m] = _view(inp["W_H"], np.dtype("f8"), 2 * m)
-        row["W_theta"][0, :m] = _view(inp["W_theta"], np.dtype("f8"), m)
-        row["effectiveness"], row["exit_target"] = inp["effectiveness"], inp["exit_target"]
-        return row
+    def sample(self, swarm, t, x, agents, W, altitude, faults, msgs, outs) -> None:
+        self.swarm = swarm
+        m = len(W.theta)
+        rows = np.zeros(len(agents), self.type)
+        rows["agent"] = [a.slot for a in agents]
+        rows["mode0"] = [self.modes[a.slot] for a in agents]
+        rows["m_W"], rows["t"], rows["x"] = m, t, x
+        rows["W_v"][:, : 2 * m] = np.ravel(W.vertices)
+        rows["W_H"][:, : 2 * m] = np.ravel(W.H)
+        rows["W_theta"][:, :m] = W.theta
+        rows["altitude"] = np.nan if altitude is None else altitude
+        for row, (pending, eta, target) in zip(rows, faults, strict=True):
+            if pending:
+                row["fault"], row["effectiveness"], row["exit_target"] = 1, eta, target
+        self.rows.append(rows)
+        self.messages += [msgs.copy()] * len(agents)  # a perfect network: all hear all
+        self.answers.append(outs.copy())
 
 
 @contextmanager
 def _recording(rec: _Recorder):
-    step, init = OnboardSwarm.step, OnboardSwarm.init
+    sample, init = OnboardSwarm.sample, OnboardSwarm.init
 
-    def recorded_step(self, slots, inputs):
-        outs = step(self, slots, inputs)
-        rec.sample(self, slots, inputs, outs)
-        return outs
+    def recorded_sample(self, t, x, agents, workspace, altitude=None):
+        faults = rec.faults(agents)
+        msgs, outs = sample(self, t, x, agents, workspace, altitude)
+        rec.sample(self, t, x, agents, workspace, altitude, faults, msgs, outs)
+        return msgs, outs
 
     def recorded_init(self, slot, mode):
         rec.modes[int(slot)] = int(mode)
         return init(self, slot, mode)
 
-    OnboardSwarm.step, OnboardSwarm.init = recorded_step, recorded_init
+    OnboardSwarm.sample, OnboardSwarm.init = recorded_sample, recorded_init
     try:
         yield rec
     finally:
-        OnboardSwarm.step, OnboardSwarm.init = step, init
+        OnboardSwarm.sample, OnboardSwarm.init = sample, init
 
 
 def record_agent_samples(scenario) -> AgentSamples:
-    """Run ``scenario`` with the onboard C agent and keep every agent's samples.
+    """Run ``scenario`` with the onboard C agent and keep every agent's samples (what the
+    simulator passed to ``OnboardSwarm.sample`` and what it returned; the agent's own
+    modes come from ``OnboardSwarm.init``).
 
     Parameters
     ----------
     scenario : Scenario
-        In the onboard agent's scope (``uavmpc.simulation.onboard_scope``).
+        In the onboard agent's scope (``uavmpc.sim.onboard.onboard_scope``).
 
     Returns
     -------
     AgentSamples
     """
-    rec = _Recorder(NX, _dims(generated_dir())["max_workspace_edges"])
+    rec = _Recorder(_dims(generated_dir())["max_workspace_edges"])
     with _recording(rec):
         simulate(scenario, onboard=True)
     inputs = np.concatenate(rec.rows)

@@ -1,4 +1,5 @@
-"""The onboard agent in generated C (``generated/agent.h``), driven by the simulator.
+"""The onboard agent in generated C (``generated/agent.h``): the C agents of a swarm and the
+harness's handle on each (the simulator drives them: ``uavmpc.sim.onboard``).
 
 What one UAV runs at a sample (Section IV: its modes, its cell from the broadcasts it
 received, the Chebyshev LP, its objective, the QP and the fallback) is C code that a flight
@@ -8,20 +9,22 @@ mode switches), then every agent steps on what it received. The simulator keeps 
 simulation has: the events, the network (who hears whom), the plant and the recording.
 
 The structures below mirror ``agent.h`` as numpy record types (checked against the C
-``sizeof`` at load), so that a whole swarm's inputs are written with array operations.
+``sizeof`` at load), so that a whole swarm's inputs are written with array operations; the
+foreign calls go through ``uavmpc.native``.
 """
 
 from __future__ import annotations
 
-import ctypes
 import time
 
 import numpy as np
 
-from uavmpc.controllers import Mode
-from uavmpc.geometry import Workspace, check_agents
+from uavmpc.agent.cells import coincident
+from uavmpc.agent.controller import Mode
+from uavmpc.geometry import Workspace
 from uavmpc.model import NU, QuadrotorParams
-from uavmpc.realism import coincident
+from uavmpc.native import agent_qp_params, agent_struct_sizes, call
+from uavmpc.voronoi import check_agents
 
 #: ``UAVMPC_MSG_*``
 MSG_MEMBER, MSG_LEAVING = 1, 2
@@ -33,9 +36,10 @@ def _record(fields: list[tuple]) -> np.dtype:
     return np.dtype(fields, align=True)
 
 
-def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
-    """The record types of ``agent.h`` for the generated sizes (double precision)."""
-    f8, i4, ptr = np.float64, np.intc, np.uintp
+def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str, np.dtype]:
+    """The record types of ``agent.h`` for the generated sizes; ``real`` is
+    ``uavmpc_real`` (float32 in a single-precision build). Times stay double."""
+    f8, r, i4, ptr = np.float64, real, np.intc, np.uintp
     qp_info = _record([("status", i4), ("iterations", i4), ("n_active", i4), ("time", f8)])
     return {
         "message": _record(
@@ -43,10 +47,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("id", i4),
                 ("flags", i4),
                 ("stamp", f8),
-                ("position", f8, 2),
-                ("velocity", f8, 2),
-                ("site", f8, 2),
-                ("exit_target", f8, 2),
+                ("position", r, 2),
+                ("velocity", r, 2),
+                ("site", r, 2),
+                ("exit_target", r, 2),
                 ("fault_time", f8),
             ]
         ),
@@ -54,10 +58,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
             [
                 ("id", i4),
                 ("initial_mode", i4),
-                ("lam", f8),
-                ("w", f8),
-                ("kappa", f8),
-                ("exit_radius", f8),
+                ("lam", r),
+                ("w", r),
+                ("kappa", r),
+                ("exit_radius", r),
                 ("max_iter", i4),
                 ("time_budget_s", f8),
             ]
@@ -70,10 +74,10 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
                 ("W_H", ptr),
                 ("W_theta", ptr),
                 ("m_W", i4),
-                ("altitude", f8),
+                ("altitude", r),
                 ("fault", i4),
-                ("effectiveness", f8, NU),
-                ("exit_target", f8, 2),
+                ("effectiveness", r, NU),
+                ("exit_target", r, 2),
                 ("inbox", ptr),
                 ("pick", ptr),
                 ("n", i4),
@@ -83,22 +87,22 @@ def layouts(max_faces: int, n_slacks: int) -> dict[str, np.dtype]:
             [
                 ("mode", i4),
                 ("flags", i4),
-                ("u", f8, NU),
-                ("u_tilde", f8, NU),
-                ("target", f8, 2),
+                ("u", r, NU),
+                ("u_tilde", r, NU),
+                ("target", r, 2),
                 ("has_cell", i4),
                 ("nfaces", i4),
-                ("cell_H", f8, (max_faces, 2)),
-                ("cell_theta", f8, max_faces),
-                ("cell_vertices", f8, (max_faces, 2)),
+                ("cell_H", r, (max_faces, 2)),
+                ("cell_theta", r, max_faces),
+                ("cell_vertices", r, (max_faces, 2)),
                 ("cell_owner", i4, max_faces),
-                ("center", f8, 2),
-                ("radius", f8),
+                ("center", r, 2),
+                ("radius", r),
                 ("lp_status", i4),
                 ("lp_time_s", f8),
                 ("qp_status", i4),
                 ("fallback", i4),
-                ("slacks", f8, n_slacks),
+                ("slacks", r, n_slacks),
                 ("qp_info", qp_info),
             ]
         ),
@@ -134,10 +138,11 @@ class OnboardSwarm:
                 "agent is the Python one so far)"
             )
         dims = library.dims
-        self.lib = lib = library.lib
-        self.types = t = layouts(dims["max_faces"], dims["nz"] - NU * dims["horizon"])
-        sizes = (ctypes.c_size_t * 5)()
-        lib.uavmpc_agent_struct_sizes(sizes)
+        self.library = library
+        self.real = np.float32 if library.precision == "single" else np.float64
+        n_slacks = dims["nz"] - NU * dims["horizon"]
+        self.types = t = layouts(dims["max_faces"], n_slacks, self.real)
+        sizes = agent_struct_sizes(library)
         mine = [t[k].itemsize for k in ("message", "config", "input", "output")]
         if list(sizes)[:4] != mine:
             raise RuntimeError(
@@ -149,13 +154,6 @@ class OnboardSwarm:
         self.limits = (max_iter, time_budget_s)
         self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
-        lib.uavmpc_agent_init.restype = ctypes.c_int
-        lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
-        lib.uavmpc_agent_broadcast_batch.argtypes = batch
-        lib.uavmpc_agent_step_batch.argtypes = batch
-        lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
-        lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(ctypes.c_double)
         self._np = dims["nparams"]
         #: seconds spent inside the C agents' calls so far
         self.c_time = 0.0
@@ -169,7 +167,7 @@ class OnboardSwarm:
         s = self.settings
         config = np.zeros(1, self.types["config"])
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
-        if self.lib.uavmpc_agent_init(ctypes.c_void_p(self.work(slot)), _addr(config)) != 0:
+        if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
 
     def inputs(self, n: int) -> np.ndarray:
@@ -178,24 +176,23 @@ class OnboardSwarm:
     def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 1 for the agents ``slots``: their messages."""
         msgs = np.zeros(len(slots), self.types["message"])
-        self._call(self.lib.uavmpc_agent_broadcast_batch, slots, inputs, msgs)
+        self._call("agent_broadcast_batch", slots, inputs, msgs)
         return msgs
 
     def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 2 for the agents ``slots``: their outputs."""
         outs = np.zeros(len(slots), self.types["output"])
-        self._call(self.lib.uavmpc_agent_step_batch, slots, inputs, outs)
+        self._call("agent_step_batch", slots, inputs, outs)
         return outs
 
-    def _call(self, fn, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
+    def _call(self, name: str, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
         t0 = time.perf_counter()
-        fn(len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
+        call(self.library, name, len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
         self.c_time += time.perf_counter() - t0
 
     def qp_params(self, slot: int) -> np.ndarray:
         """A copy of the parameters of agent ``slot``'s last QP."""
-        p = self.lib.uavmpc_agent_qp_params(ctypes.c_void_p(self.work(slot)))
-        return np.ctypeslib.as_array(p, (self._np,)).copy()
+        return agent_qp_params(self.library, self.work(slot), self._np)
 
     def sample(
         self,
@@ -209,7 +206,7 @@ class OnboardSwarm:
         they broadcast and their outputs, on a perfect network (every agent receives every
         broadcast; each clips its cell with the nearest ones it needs); ``altitude`` [m] to
         hold, None: ``z_bar``."""
-        x = np.ascontiguousarray(x, dtype=float)
+        x = np.ascontiguousarray(x, dtype=self.real)
         slots = np.array([a.slot for a in agents], dtype=np.intc)
         Wv, WH, Wt = self._workspace_arrays(workspace)
         inp = np.zeros(len(agents), self.types["input"])
@@ -231,7 +228,7 @@ class OnboardSwarm:
         if getattr(self, "_W", None) is not W:  # the same object while W does not change
             self._W = W
             self._W_arrays = tuple(
-                np.ascontiguousarray(a, dtype=float) for a in (W.vertices, W.H, W.theta)
+                np.ascontiguousarray(a, dtype=self.real) for a in (W.vertices, W.H, W.theta)
             )
         return self._W_arrays
 
