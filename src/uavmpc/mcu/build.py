@@ -220,6 +220,7 @@ def build_programs(
 ) -> dict[str, Build]:
     """:func:`build` for several programs at once, the shared objects compiled once."""
     src = generated_dir() if src is None else Path(src)
+    out_dir = Path(out_dir).resolve()  # the programs run from a working directory of their own
     out_dir.mkdir(parents=True, exist_ok=True)
     onboard = onboard_sources(src)
     support = [mcu_dir() / n for n in (MCU_SUPPORT if target.is_mcu else ("io_stdio.c",))]
@@ -242,6 +243,7 @@ def build_calibration(target: Target, out_dir: Path, src: Path | None = None) ->
     platform header of ``src`` (default: the paper's generated tree); returns the ELF. See
     :func:`calibrate`."""
     src = generated_dir() if src is None else Path(src)
+    out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     objs = [_compile(target, src, mcu_dir() / n, out_dir) for n in CALIBRATION_SOURCES]
     program = out_dir / "calibrate.elf"
