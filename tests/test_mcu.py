@@ -23,6 +23,7 @@ Skips (with the reason) when ``arm-none-eabi-gcc``/``qemu-system-arm`` or clang 
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from uavmpc.mcu import (
     Guard,
     Instances,
     ReplayResult,
+    build,
     build_calibration,
     calibrate,
     host_target,
@@ -208,3 +210,12 @@ def test_worst_case_guard_stops_solves_on_the_mcu(instances, mcu_programs) -> No
     # a solve stops only once past its budget (checked once per iteration)
     assert (timed["ticks"][late] >= budget_us * 1e-6 * BOARD_TIMER_HZ).all()
     assert (timed["z"][late] == 0).all()
+
+
+def test_a_relative_build_directory_works(instances, tmp_path, monkeypatch) -> None:
+    """The programs run from a working directory of their own: a relative out_dir must
+    still find them."""
+    monkeypatch.chdir(tmp_path)
+    prog = build(host_target("gcc"), Path("relative"))
+    first = Instances(*(getattr(instances, f.name)[:3] for f in dataclasses.fields(instances)))
+    assert (run(prog, first).qp["status"] == 0).all()
