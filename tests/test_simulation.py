@@ -20,7 +20,10 @@ from uavmpc.sim.metrics import (
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
+    PSI_TOL,
     SPEED_TOL,
+    VZ_TOL,
+    bound_excess,
     check_success,
     convergence_time,
     summarize,
@@ -306,3 +309,17 @@ def test_settle_stops_a_run_once_the_swarm_rests_and_keeps_its_prefix(runs) -> N
     assert check_success(early) == []
     with pytest.raises(ValueError, match="settle must be a number of seconds >= 0"):
         simulate(full.scenario, settle=-1.0)
+
+
+def test_criteria_cover_every_bound_of_x_psi_and_vz_included(runs) -> None:
+    """psi and vz count too, with the tolerances of sim.metrics (PSI_TOL, VZ_TOL): the
+    paper's deploy keeps within them (measured excess 0.052 rad, 0.036 m/s), and a peak
+    beyond them fails the run, naming the bound."""
+    traj = runs["deploy"]
+    excess = bound_excess(traj)
+    assert 0 < excess["psi"] <= PSI_TOL and 0 < excess["vz"] <= VZ_TOL
+    for k, name, tol in ((5, "psi", PSI_TOL), (8, "vz", VZ_TOL)):
+        peak = traj.peak.copy()
+        peak[0, k] = traj.state_bounds[k - 3] + 1.01 * tol
+        failures = check_success(replace(traj, peak=peak))
+        assert failures == [f"|{name}| exceeds its bound by {1.01 * tol:.4g} (> {tol:g})"]

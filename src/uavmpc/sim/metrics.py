@@ -226,6 +226,23 @@ ANGLE_TOL = 0.03
 #: Tolerance on |vx|, |vy| <= 5 [m/s], over the whole trajectory; measured excess at most
 #: 0.019 (seed 5, outgoing).
 SPEED_TOL = 0.03
+#: Tolerance on |psi| <= its bound (0.01 rad in the paper's design, 0.1 in the flight
+#: design) [rad]. The paper's bound cannot hold on the nonlinear plant with the paper's
+#: model: eq. (15) linearises at hover, where yaw is decoupled, but in the plant the
+#: Euler-rate kinematics (eq. 6: psi' = (q sin phi + r cos phi) / cos theta) turn pitch
+#: rates into yaw as soon as an agent rolls; the MPC sees the drift only at the next
+#: sample. The tolerance is that drift's bound over one sample: a full pitch swing
+#: (2 pi/12) at the largest roll, 0.52 sin(pi/12 + ANGLE_TOL) = 0.15 rad. Measured excess
+#: of the paper's design over its 0.01 rad (seed 5): 0.052 (deploy, incoming), 0.072
+#: (outgoing), 0.078 (noisy), 0.102 (deploy with 0.4 s delay); the flight design stays
+#: inside its 0.1 rad in deploy, incoming, hexagon, noisy and qball.
+PSI_TOL = 0.15
+#: Tolerance on |vz| <= 0.1 [m/s], by the same argument: the linearisation omits the loss
+#: of vertical thrust with the tilt, 1 - cos^2(pi/12 + ANGLE_TOL) = 8 % of g, which over
+#: one sample sags 0.16 m/s before the MPC answers. Measured excess of the paper's design:
+#: 0.036 (deploy, outgoing, incoming), 0.066 (noisy); of the flight design at most 0.045
+#: (qball).
+VZ_TOL = 0.16
 #: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
 INPUT_TOL = 1e-9
 #: Largest final speed of a formation agent at a fixed point [m/s]. In the tail an agent
@@ -256,8 +273,9 @@ def check_success(traj: Trajectory) -> list[str]:
     * every faulty agent left W and reached its exit target area (``LEFT``);
     * no two agents ever come closer than the safety distance;
     * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
-      for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL`` and
-      ``|vx|, |vy|`` within ``5 + SPEED_TOL``.
+      for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL``, ``|psi|`` within
+      its bound + ``PSI_TOL``, ``|vx|, |vy|`` within ``5 + SPEED_TOL`` and ``|vz|`` within
+      ``0.1 + VZ_TOL``: every bound of X (16-17).
 
     With the scenario's realism options (``uavmpc.realism``) the criteria are the same but
     for two documented adaptations to noise: under random excitation (sensor noise, wind
@@ -298,9 +316,10 @@ def check_success(traj: Trajectory) -> list[str]:
             f"(safety distance {sc.safety_distance} m)"
         )
     excess = bound_excess(traj)
-    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL}
-    speed_tol = SPEED_TOL + NOISE_SIGMAS * sc.realism.velocity_noise
-    tolerances |= {"vx": speed_tol, "vy": speed_tol}
+    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL, "psi": PSI_TOL}
+    noise = NOISE_SIGMAS * sc.realism.velocity_noise
+    speed_tol = SPEED_TOL + noise
+    tolerances |= {"vx": speed_tol, "vy": speed_tol, "vz": VZ_TOL + noise}
     for name, tol in tolerances.items():
         if excess[name] > tol:
             failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
