@@ -240,8 +240,8 @@ PSI_TOL = 0.15
 #: Tolerance on |vz| <= 0.1 [m/s], by the same argument: the linearisation omits the loss
 #: of vertical thrust with the tilt, 1 - cos^2(pi/12 + ANGLE_TOL) = 8 % of g, which over
 #: one sample sags 0.16 m/s before the MPC answers. Measured excess of the paper's design:
-#: 0.036 (deploy, outgoing, incoming), 0.066 (noisy); of the flight design at most 0.045
-#: (qball).
+#: 0.036 (deploy, outgoing, incoming), 0.066 (noisy); of the flight design with the
+#: Qball-X4 realism (seeds 0-19): 0.104 (qball), 0.197 (outgoing, the faulty agent).
 VZ_TOL = 0.16
 #: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
 INPUT_TOL = 1e-9
