@@ -20,6 +20,7 @@ from pathlib import Path
 import codegen_report
 import flight_report
 import mcu_report
+import onboard_report
 import numpy as np
 from tables import target_table
 
@@ -258,6 +259,7 @@ def write_report(data: dict) -> str:
     lines += flight_report.section(rs)
     lines += codegen_report.section(rs, CODEGEN_PNG.name)
     lines += mcu_report.section(rs)
+    lines += onboard_report.section(rs)
     return "\n".join(lines)
 
 

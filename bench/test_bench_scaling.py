@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 from instances import large_swarm
+from test_bench_onboard import overhead
 
 from uavmpc.sim.simulator import simulate
 
@@ -28,4 +29,5 @@ def test_scaling_step(benchmark, n_agents: int) -> None:
         real_time_factor=round(DURATION / wall, 2),
         phases_s={k: round(v, 4) for k, v in traj.phase_times.items()},
         qp_failures=int(traj.qp_failures.sum()),
+        **overhead(traj),
     )

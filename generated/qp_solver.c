@@ -425,13 +425,14 @@ static void hot_start(uavmpc_qp_work *work) {
     }
 }
 
-/* deadline: uavmpc_clock_s() past which the solve gives up (<= 0: none) */
-static int iterate(uavmpc_qp_work *work, int *iterations, double deadline) {
+/* deadline: uavmpc_clock_s() past which the solve gives up, if timed (an int: a float build
+ * then does no double arithmetic per iteration unless it has a budget) */
+static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double deadline) {
     uavmpc_real *b = work->tmp;
     for (int it = 0; it < work->settings.max_iter; ++it) {
         int n = work->nw;
         *iterations = it;
-        if (deadline > 0 && uavmpc_clock_s() > deadline) return UAVMPC_QP_TIME_LIMIT;
+        if (timed && uavmpc_clock_s() > deadline) return UAVMPC_QP_TIME_LIMIT;
         if (dual_ray(work)) return UAVMPC_QP_INFEASIBLE;
         for (int k = 0; k < n; ++k) b[k] = -active_bound(work, work->ws_row[k], work->ws_side[k]);
         ldl_solve(work, b, work->lam_star);
@@ -484,7 +485,7 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, 
             hot_start(work);
         else
             work->nw = 0;
-        status = iterate(work, &iterations, budget > 0 ? t0 + budget : 0.0);
+        status = iterate(work, &iterations, budget > 0, t0 + budget);
     }
     if (status == UAVMPC_QP_OPTIMAL) {
         for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
@@ -494,7 +495,11 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, 
         memcpy(work->prev_row, work->ws_row, work->nw * sizeof(int));
         memcpy(work->prev_side, work->ws_side, work->nw * sizeof(signed char));
     } else {
-        uavmpc_qp_reset(work); /* a failed working set would poison the next hot start */
+        /* a failed working set would poison the next hot start; past the iteration cap or
+         * the time budget the last optimal one is kept (a cold start would cost more and
+         * stop again under a tight guard) */
+        work->nw = 0;
+        if (status != UAVMPC_QP_MAX_ITER && status != UAVMPC_QP_TIME_LIMIT) uavmpc_qp_reset(work);
     }
     if (info != NULL) {
         info->status = status;

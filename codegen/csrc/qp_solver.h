@@ -89,7 +89,8 @@ typedef struct {
 
 size_t uavmpc_qp_work_size(void);
 void uavmpc_qp_init(uavmpc_qp_work *work);
-/* Forget the hot-start working set (done automatically after any failed solve). */
+/* Forget the hot-start working set (done after a failed solve, except past max_iter or
+ * time_budget_s, which keep the last optimal one). */
 void uavmpc_qp_reset(uavmpc_qp_work *work);
 
 /* Solve for parameters p (layout in manifest.json / UAVMPC_P_*). On UAVMPC_QP_OPTIMAL writes
