@@ -16,6 +16,7 @@ def targets(rs: list[dict]) -> list[Target]:
     sc = _scaling(rs)
     per_agent = [r["extra"]["us_per_agent_step"] for r in sc]
     ratios = [r["extra"]["wall_over_agents"] for r in sc]
+    sizes = [r["extra"]["n_agents"] for r in sc]
     spread = max(per_agent) / min(per_agent)
     inc = c["extra"]
     return [
@@ -29,7 +30,7 @@ def targets(rs: list[dict]) -> list[Target]:
         (
             "harness overhead, N = 10..1000",
             "<= 3x",
-            ", ".join(f"{r['extra']['n_agents']}: {x:.1f}x" for r, x in zip(sc, ratios)),
+            ", ".join(f"{n}: {x:.1f}x" for n, x in zip(sizes, ratios, strict=True)),
             max(ratios) <= 3,
         ),
         (

@@ -20,8 +20,8 @@ from pathlib import Path
 import codegen_report
 import flight_report
 import mcu_report
-import onboard_report
 import numpy as np
+import onboard_report
 from tables import target_table
 
 HERE = Path(__file__).resolve().parent
