@@ -56,32 +56,34 @@ def account(
     outputs ``outs``: a cell beyond ``max_faces`` stops the run (``ValueError``); the mode
     changes, the LPs, the QPs and their fallbacks are logged and counted; the arrays filled
     (``eta``: the rotor effectiveness, ``x``: the true states, of all agents)."""
-    too_many = outs["flags"] & TOO_MANY_FACES
-    if np.any(too_many):
-        check_faces(np.where(too_many, outs["nfaces"], 0), max_faces)
-    modes = outs["mode"]
+    flags, modes, idx = outs["flags"], outs["mode"], np.asarray(present)
+    if np.any(flags & TOO_MANY_FACES):
+        check_faces(np.where(flags & TOO_MANY_FACES, outs["nfaces"], 0), max_faces)
     for j in np.flatnonzero(modes != [a.mode for a in agents]):
         a, mode = agents[j], Mode(int(modes[j]))
         rec.log(present[j], "mode", f"{a.mode.name} -> {mode.name}")
         a.mode = mode
-    _solves(rec, present, outs, swarm, eta)
+    _solves(rec, present, idx, outs, swarm, eta)
     k, arrays = rec.k, rec.rec
-    arrays["u_bar"][k, present] = params.hover_input(eta[present])
-    arrays["u"][k, present] = outs["u"]
-    arrays["target"][k, present] = outs["target"]
-    arrays["mode"][k, present] = modes
+    arrays["u_bar"][k, idx] = params.hover_input(eta[idx])
+    arrays["u"][k, idx] = outs["u"]
+    arrays["target"][k, idx] = outs["target"]
+    arrays["mode"][k, idx] = modes
     in_cell = modes <= Mode.AVOID  # DEPLOY or AVOID
-    arrays["cell_center"][k, np.asarray(present)[in_cell]] = outs["center"][in_cell]
-    arrays["x"][k, present] = x[present]
+    arrays["cell_center"][k, idx[in_cell]] = outs["center"][in_cell]
+    arrays["x"][k, idx] = x[idx]
 
 
-def _solves(rec: Recorder, present: list[int], outs: np.ndarray, swarm, eta: np.ndarray) -> None:
+def _solves(
+    rec: Recorder, present: list[int], idx: np.ndarray, outs: np.ndarray, swarm, eta: np.ndarray
+) -> None:
     """Times, failures, slacks and the recorded instances of the C agents' sample."""
     cells = np.flatnonzero(outs["has_cell"])
     lp_times = outs["lp_time_s"][cells]
     rec.lp_times.extend(lp_times.tolist())
     rec.phase["lp"] += float(lp_times.sum())
-    for j in np.flatnonzero(outs["flags"] & LP_FALLBACK):
+    flags = outs["flags"]
+    for j in np.flatnonzero(flags & LP_FALLBACK):
         rec.lp_failures += 1
         detail = f"{LpStatus(outs['lp_status'][j]).name}; using the mean of the cell's vertices"
         rec.log(present[j], "lp_failure", detail)
@@ -94,13 +96,14 @@ def _solves(rec: Recorder, present: list[int], outs: np.ndarray, swarm, eta: np.
             qp_agent=present,
             qp_step=[rec.k] * len(present),
             qp_mode=outs["mode"],
-            qp_effectiveness=eta[present],
+            qp_effectiveness=eta[idx],
         )
     rec.qp_times.extend(outs["qp_info"]["time"].tolist())
-    rec.slack_counts[present] += outs["slacks"] > SLACK_TOL
-    for j in np.flatnonzero(outs["fallback"] >= 0):
-        i, fallback = present[j], Fallback(int(outs["fallback"][j]))
+    rec.slack_counts[idx] += outs["slacks"] > SLACK_TOL
+    fallback = outs["fallback"]
+    for j in np.flatnonzero(fallback >= 0):
+        i, kind = present[j], Fallback(int(fallback[j]))
         rec.qp_failures[i] += 1
-        rec.fallbacks[i, fallback] += 1
+        rec.fallbacks[i, kind] += 1
         status = QpStatus(int(outs["qp_status"][j])).name
-        rec.log(i, "qp_failure", f"QP {status}; applied {fallback.name.lower()}")
+        rec.log(i, "qp_failure", f"QP {status}; applied {kind.name.lower()}")

@@ -79,6 +79,7 @@ class _Run:
         self.plant = Plant(library)
         self.qp = QpBatch(len(scenario.agents), library)
         self.W = sc.workspace
+        self.altitude: float | None = None  # in effect at the last sample (None: z_bar)
         self.settings = sc.controller_settings
         n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
         t = np.round(np.arange(n_steps + 1) * p.Ts, 9)
@@ -87,10 +88,16 @@ class _Run:
         self.xm = self.x  # what the agents measure: the truth (the same array) without noise
         self.eta = np.ones((N, NU))
         self.controllers: list[AgentController | None] = [None] * N
+        self._present: list[int] = []
         self.inside = np.zeros(N, dtype=bool)
         self.fault_order: list[int] = []
-        self.join_step = [self._step_of(a.join_time) for a in sc.agents]
-        self.fault_step = [self._step_of(f.time) for f in sc.faults]
+        self.joins: dict[int, list[int]] = {}  # sample -> the agents joining then
+        for i, a in enumerate(sc.agents):
+            self.joins.setdefault(self._step_of(a.join_time), []).append(i)
+        self.faults: dict[int, list[FaultSpec]] = {}  # sample -> the faults then
+        for f in sc.faults:
+            self.faults.setdefault(self._step_of(f.time), []).append(f)
+        self.last_event = max([*self.joins, *self.faults], default=0)
         self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
         self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
         seen = self.realism.rec.get("seen")
@@ -107,7 +114,8 @@ class _Run:
 
     @property
     def present(self) -> list[int]:
-        return [i for i, c in enumerate(self.controllers) if c is not None]
+        """The agents that have joined, in order (kept by :meth:`join`)."""
+        return self._present
 
     def step(self, k: int) -> None:
         """Sample k up to the commands (Section V; the module docstring's steps 0-4)."""
@@ -133,22 +141,18 @@ class _Run:
         agent from sample k on."""
         W = self.scenario.workspace_at(float(self.t[k]))
         z = self.scenario.altitude_at(float(self.t[k]))
-        for c in self.controllers:
-            if c is not None:
-                c.workspace, c.altitude = W, z
-        self.W = W
+        if W is not self.W or z != self.altitude:
+            for i in self.present:
+                self.controllers[i].workspace, self.controllers[i].altitude = W, z
+        self.W, self.altitude = W, z
 
     def apply_events(self, k: int) -> bool:
         """Joins and faults of sample k; returns whether an agent joined."""
-        joined = False
-        for i, spec in enumerate(self.scenario.agents):
-            if self.join_step[i] == k:
-                self.join(k, i, spec)
-                joined = True
-        for f, fault in enumerate(self.scenario.faults):
-            if self.fault_step[f] == k:
-                self.inject(fault)
-        return joined
+        for i in self.joins.get(k, ()):
+            self.join(k, i, self.scenario.agents[i])
+        for fault in self.faults.get(k, ()):
+            self.inject(fault)
+        return k in self.joins
 
     def join(self, k: int, i: int, spec: AgentSpec) -> None:
         self.x[i] = hover_state(np.asarray(spec.position), self.params)
@@ -162,6 +166,7 @@ class _Run:
             solver = MpcSolver(batch=self.qp, slot=i)
             self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
         self.controllers[i].altitude = self.scenario.altitude_at(float(self.t[k]))
+        self._present = sorted([*self._present, i])
         where = "inside" if self.inside[i] else "outside"
         self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
 
@@ -180,10 +185,9 @@ class _Run:
     def update_modes(self) -> None:
         present = self.present
         inside = self.W.contains(self.x[present, :2], tol=0.0)
-        for i, now in zip(present, inside, strict=True):
-            if now != self.inside[i]:
-                self.rec.log(i, "enter_w" if now else "exit_w", "")
-            self.inside[i] = now
+        for j in np.flatnonzero(inside != self.inside[present]):
+            self.rec.log(present[j], "enter_w" if inside[j] else "exit_w", "")
+        self.inside[present] = inside
         if self.onboard is not None:  # each C agent switches its own modes
             return
         avoiding = bool(self.leaving_agents())
@@ -299,7 +303,7 @@ class _Run:
     def settled(self, k: int) -> bool:
         """Every scheduled event is past and every present agent is LEFT or in DEPLOY at
         rest on its Chebyshev center (the tolerances of ``uavmpc.sim.metrics``)."""
-        if k < max(self.join_step + self.fault_step, default=0):
+        if k < self.last_event:
             return False
         return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED)
 
