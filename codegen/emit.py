@@ -14,6 +14,8 @@ import numpy as np
 from uavmpc_codegen.plant import plant_rk4_disturbed_function, plant_rk4_function
 from uavmpc_codegen.problem import TERMS, QpProblem, param_layout
 
+from uavmpc.agent.controller import OBJECTIVE_SPEED
+from uavmpc.agent.estimation import EstimatorSettings, kalman_gain
 from uavmpc.design import BOUNDED_STATES, SLACK_GROUPS, MpcDesign
 from uavmpc.model import NU, NX
 
@@ -37,7 +39,7 @@ CSRC_HEADERS = (
 AGENT = {
     "onboard": ("agent.c",),
     "host": ("agent_batch.c",),
-    "headers": ("agent.h", "agent_batch.h"),
+    "headers": ("agent.h", "agent_batch.h", "estimator.h"),
 }
 CASADI_INT = "int"
 #: CasADi gives every function the same signature, used or not (clean under -Wextra)
@@ -255,7 +257,7 @@ class Generated:
             },
             "params": layout,
             # what a flight computer compiles (any precision), the host's extras, the plant
-            "onboard": sorted(self.c_files("onboard") + ("uavmpc_kernels.c", "uavmpc_qp_data.c")),
+            "onboard": sorted(self.c_files("onboard") + self.generated_onboard()),
             "host": list(self.c_files("host")),
             "simulator": sorted(SIMULATOR + ("uavmpc_plant.c",)),
             "slack_groups": list(SLACK_GROUPS),
@@ -271,12 +273,49 @@ class Generated:
             ],
         }
 
+    @property
+    def estimator(self) -> bool:
+        """Whether the design's agent estimates its state (the flight design)."""
+        return self.design.nx > NX
+
+    def generated_onboard(self) -> tuple[str, ...]:
+        """The generated C files a flight computer compiles."""
+        return ("uavmpc_kernels.c", "uavmpc_qp_data.c") + (
+            ("uavmpc_estimator.c",) if self.estimator else ()
+        )
+
+    def estimator_header(self) -> str:
+        """The flight design's stationary Kalman filter (``agent.estimation``) and reference
+        governor as constants for the onboard agent; the paper's design has none."""
+        d = self.design
+        lines = [HEADER, "#ifndef UAVMPC_ESTIMATOR_H", "#define UAVMPC_ESTIMATOR_H", ""]
+        lines += ['#include "uavmpc_platform.h"', ""]
+        lines += [f"#define UAVMPC_ESTIMATOR {int(self.estimator)}"]
+        lines += [f"#define UAVMPC_ROTOR_LAG {int(d.rotor_lag)}"]
+        lines += [f"#define UAVMPC_DISTURBANCE {int(d.disturbance)}"]
+        lines += [f"#define UAVMPC_OBJECTIVE_SPEED {_c_number(OBJECTIVE_SPEED)}"]
+        lines += [f"#define UAVMPC_TS {_c_number(d.params.Ts)}"]
+        if self.estimator:
+            lines += ["", "/* x+ = F x + G v (23c), x += L (y - x[:12]) */"]
+            lines += [f"extern const {REAL} uavmpc_est_{n}[];" for n in ("F", "G", "L")]
+        return "\n".join([*lines, "", "#endif", ""])
+
+    def estimator_source(self) -> str:
+        F, G = self.design.prediction_model()
+        L = kalman_gain(self.design, EstimatorSettings())  # the Python agent's default
+        parts = [HEADER, '#include "uavmpc_estimator.h"\n']
+        parts.append("/* the prediction model and the stationary Kalman gain (row-major) */")
+        for name, M in (("F", F), ("G", G), ("L", L)):
+            parts.append(_c_array(REAL, f"uavmpc_est_{name}", M))
+        return "\n".join(parts)
+
     def c_files(self, kind: str) -> tuple[str, ...]:
         """The hand-written C files of ``kind`` ("onboard", "host", "headers") for this design:
-        the onboard agent so far runs the paper's design (the flight design's estimator is
-        Python)."""
+        the same for both designs (the flight design's estimator tables are generated data,
+        ``uavmpc_estimator.c``)."""
         files = {"onboard": ONBOARD, "host": HOST, "headers": CSRC_HEADERS}[kind]
-        return files + (AGENT[kind] if self.design.nx == NX else ())
+        estimator = ("estimator.c",) if kind == "onboard" and self.estimator else ()
+        return files + AGENT[kind] + estimator
 
     def _forms(self) -> dict[str, object]:
         """Tables of the two standard forms (``MpcSolver.qp_data``): data, not code, so that
@@ -298,6 +337,8 @@ class Generated:
                 "uavmpc_config.h": self.config_header(),
                 "uavmpc_qp_data.h": self.data_header(),
                 "uavmpc_qp_data.c": self.data_source(),
+                "uavmpc_estimator.h": self.estimator_header(),
+                **({"uavmpc_estimator.c": self.estimator_source()} if self.estimator else {}),
                 **self.casadi_sources(tmp),
                 "manifest.json": _json(self.manifest()),
                 "uavmpc_forms.json": _json(self.forms_tables),

@@ -6,6 +6,11 @@
 
 #include <string.h>
 
+#include "uavmpc_estimator.h"
+#if UAVMPC_ESTIMATOR
+#include "estimator.h"
+#endif
+
 #define NU UAVMPC_NU
 #define NX UAVMPC_NX
 #define MAXF UAVMPC_MAX_FACES
@@ -79,6 +84,10 @@ static uavmpc_real diameter(const uavmpc_agent_input *in) {
 void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                             uavmpc_agent_message *msg) {
     if (in->fault) { /* perfect diagnosis: become OUTGOING (IV-B) */
+#if UAVMPC_ESTIMATOR
+        if (work->est_started)
+            uavmpc_estimator_rotor_fault(work->est, work->effectiveness, in->effectiveness);
+#endif
         memcpy(work->effectiveness, in->effectiveness, sizeof(work->effectiveness));
         memcpy(work->exit_target, in->exit_target, sizeof(work->exit_target));
         work->mode = UAVMPC_MODE_OUTGOING;
@@ -314,15 +323,47 @@ static void fill_polygon(uavmpc_real *H, uavmpc_real *theta, int rows, const uav
     }
 }
 
+/* The objective x_obj (23b) at the target: a hover state at the altitude, with the flight
+ * design the tilt that cancels the estimated disturbance (g theta = -ax, g phi = ay) and the
+ * rotors at their hover deviation 0 (MpcDesign.objective). */
+static void objective(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                      const uavmpc_real target[2], uavmpc_real *x_obj) {
+    memset(x_obj, 0, NX * sizeof(uavmpc_real));
+    x_obj[0] = target[0], x_obj[1] = target[1];
+    if (in->altitude == in->altitude) x_obj[2] = in->altitude - UAVMPC_Z_BAR;
+#if UAVMPC_DISTURBANCE
+    const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
+    if (work->est_started) {
+        x_obj[3] = d[1] / UAVMPC_GRAVITY, x_obj[4] = -d[0] / UAVMPC_GRAVITY;
+        x_obj[NX - 2] = d[0], x_obj[NX - 1] = d[1];
+    }
+#else
+    (void)work;
+#endif
+}
+
+#if UAVMPC_ESTIMATOR
+/* The flight design's reference governor (after Bemporad 1998): the objective moves towards
+ * the target at UAVMPC_OBJECTIVE_SPEED at most, but for a faulty agent on its way out. */
+static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_real target[2]) {
+    const uavmpc_real *start = work->has_objective ? work->objective : pos;
+    uavmpc_real sx = target[0] - start[0], sy = target[1] - start[1];
+    uavmpc_real n = sqrt(sx * sx + sy * sy), reach = UAVMPC_OBJECTIVE_SPEED * UAVMPC_TS;
+    if (work->mode != UAVMPC_MODE_OUTGOING && n > reach) {
+        target[0] = start[0] + sx * (reach / n);
+        target[1] = start[1] + sy * (reach / n);
+    }
+    work->objective[0] = target[0], work->objective[1] = target[1], work->has_objective = 1;
+}
+#endif
+
 /* The parameters of (23) (MpcSolver.fill): model coordinates, effective inputs. */
 static void fill_qp(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                    const uavmpc_agent_output *out, int terminal, int in_workspace) {
+                    const uavmpc_agent_output *out, const uavmpc_real *x0, const uavmpc_real *x_obj,
+                    int terminal, int in_workspace) {
     uavmpc_real *p = work->p;
     const uavmpc_real *eta = work->effectiveness;
-    for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = in->x[j], p[UAVMPC_P_X_OBJ + j] = 0;
-    p[UAVMPC_P_X0 + 2] -= UAVMPC_Z_BAR;
-    p[UAVMPC_P_X_OBJ] = out->target[0], p[UAVMPC_P_X_OBJ + 1] = out->target[1];
-    if (in->altitude == in->altitude) p[UAVMPC_P_X_OBJ + 2] = in->altitude - UAVMPC_Z_BAR;
+    for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = x0[j], p[UAVMPC_P_X_OBJ + j] = x_obj[j];
     for (int j = 0; j < NU; ++j) {
         uavmpc_real bound = UAVMPC_INPUT_BOUND / eta[j];
         p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
@@ -382,6 +423,14 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside))
         cell_and_center(work, in, self, out);
     int terminal = cell_mode && out->has_cell;
+    uavmpc_real x0[NX], x_obj[NX]; /* the model's state: measured, or estimated */
+    memset(x0, 0, sizeof(x0));
+    memcpy(x0, in->x, UAVMPC_PLANT_NX * sizeof(uavmpc_real));
+    x0[2] -= UAVMPC_Z_BAR;
+#if UAVMPC_ESTIMATOR
+    uavmpc_estimator_correct(work->est, &work->est_started, x0);
+    memcpy(x0, work->est, sizeof(x0));
+#endif
     if (work->mode == UAVMPC_MODE_DEPLOY && out->has_cell) {
         out->target[0] = out->center[0], out->target[1] = out->center[1];
     } else if (work->mode == UAVMPC_MODE_AVOID && out->has_cell) {
@@ -391,14 +440,23 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     } else if (cell_mode) { /* no cell this step: hold the position */
         out->target[0] = self[0], out->target[1] = self[1];
     } else if (work->mode == UAVMPC_MODE_INCOMING) {
-        closest_point(in, in->x, out->target);
+        closest_point(in, x0, out->target);
     } else {
         out->target[0] = work->exit_target[0], out->target[1] = work->exit_target[1];
     }
-    fill_qp(work, in, out, terminal, cell_mode);
+#if UAVMPC_ESTIMATOR
+    govern(work, x0, out->target);
+#endif
+    objective(work, in, out->target, x_obj);
+    fill_qp(work, in, out, x0, x_obj, terminal, cell_mode);
     int status = uavmpc_qp_solve(&work->qp, work->p, work->z, NULL, &out->qp_info);
     out->qp_status = status;
     apply(work, status, out);
+#if UAVMPC_ESTIMATOR
+    uavmpc_real v[NU];
+    for (int j = 0; j < NU; ++j) v[j] = work->effectiveness[j] * out->u_tilde[j];
+    uavmpc_estimator_predict(work->est, v);
+#endif
     for (int j = 0; j < out->nfaces && j < MAXF && out->has_cell; ++j)
         if (out->cell_owner[j] >= 0) out->cell_owner[j] = received(in, out->cell_owner[j])->id;
     return status;

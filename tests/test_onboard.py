@@ -3,6 +3,8 @@ worst-case guard falls back safely."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -12,7 +14,7 @@ from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardS
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import load_library
-from uavmpc.scenarios import builtin
+from uavmpc.scenarios import QBALL, builtin
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
 from uavmpc.sim.simulator import simulate
@@ -41,12 +43,34 @@ def test_builtin_trajectories_are_the_python_agents(name: str) -> None:
     assert np.array_equal(c.qp_failures, py.qp_failures) and c.lp_failures == py.lp_failures
 
 
+@pytest.mark.parametrize(
+    ("name", "realism"),
+    [("deploy", False), ("incoming", False), ("hexagon", False), ("deploy", True)],
+)
+def test_flight_design_trajectories_are_the_python_agents(name: str, realism: bool) -> None:
+    """The flight design's C agent (its Kalman estimate, reference governor and the
+    disturbance-cancelling objective: estimator.c) flies the Python agent's trajectories to
+    1e-9 m (measured 1.1e-14 to 2.7e-14), on the ideal plant and on the Qball-X4's rotor lag,
+    noise and wind (its network aside, which only the Python agent models). Not compared:
+    outgoing, whose faulty agent's loop amplifies rounding (1e-17 m to metres after 25 s,
+    in both agents alike), and incoming with noise, where the C agent tells whether it
+    entered W from its measurement, the Python one from the truth."""
+    sc = builtin(name).with_overrides(design="flight")
+    if realism:
+        sc = replace(sc, realism=replace(QBALL, delay=0.0, packet_loss=0.0))
+    py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
+    for field in ("x", "u", "target", "cell_center"):
+        np.testing.assert_allclose(getattr(c, field), getattr(py, field), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(c.mode, py.mode)
+    assert c.events == py.events
+
+
 def test_scope_names_what_only_the_python_agent_runs() -> None:
     lib = load_library()
     assert onboard_scope(builtin("deploy"), lib) is None
     assert "regions" in onboard_scope(builtin("multi-outgoing"), lib)
     assert "network" in onboard_scope(builtin("noisy"), lib)
-    assert "no onboard agent" in onboard_scope(builtin("qball"), load_library(design="flight"))
+    assert "network" in onboard_scope(builtin("qball"), load_library(design="flight"))
     with pytest.raises(ValueError, match="onboard C agent cannot run this scenario.*regions"):
         simulate(builtin("multi-outgoing").with_overrides(duration=30.0), onboard=True)
 

@@ -10,10 +10,10 @@
  *      (DEPLOY <-> AVOID, IV-B), the cell, the LP, the objective (the Chebyshev center in
  *      DEPLOY, the weighted barycenter in AVOID, the closest point of W in INCOMING, the exit
  *      target when OUTGOING or LEFT), the QP and the rotor commands.
- * Scope: the paper's design (generated/), the "barycenter" avoidance and "direct" joining,
- * any W per sample (time-varying workspaces) and any altitude. The simulator runs the flight
- * design, the "regions" avoidance, "cells" joining and the realism network with its Python
- * agent (uavmpc.controllers).
+ * Scope: both designs (the flight design's estimate, estimator.h, and reference governor
+ * included), the "barycenter" avoidance and "direct" joining, any W per sample
+ * (time-varying workspaces) and any altitude. The simulator runs the "regions" avoidance,
+ * "cells" joining and the realism network with its Python agent (uavmpc.agent.controller).
  *
  * An agent may receive any number of messages. It clips W with the sites of the nearest
  * UAVMPC_AGENT_MAX_RECEIVED members, nearest first, until no farther site can cut its cell
@@ -135,6 +135,10 @@ typedef struct {
     uavmpc_real sites[2 * UAVMPC_AGENT_MAX_RECEIVED];
     int site_msg[UAVMPC_AGENT_MAX_RECEIVED];
     uavmpc_real dist[UAVMPC_AGENT_MAX_RECEIVED];
+    uavmpc_real est[UAVMPC_NX]; /* the flight design's estimate (estimator.h) */
+    int est_started;
+    uavmpc_real objective[2]; /* the flight design's governed objective */
+    int has_objective;
     uavmpc_real p[UAVMPC_NP];
     uavmpc_real z[UAVMPC_NZ];
     uavmpc_qp_work qp;

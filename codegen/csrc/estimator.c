@@ -1,0 +1,48 @@
+/* uavmpc: the flight design's on-board estimate; see estimator.h. The Python filter
+ * (uavmpc.agent.estimation.KalmanEstimator) does the same products. */
+#include "estimator.h"
+
+#include <string.h>
+
+#define NX UAVMPC_NX
+#define NY UAVMPC_PLANT_NX
+
+static uavmpc_real dot(const uavmpc_real *a, const uavmpc_real *b, int n) {
+    uavmpc_real s = 0;
+    for (int j = 0; j < n; ++j) s += a[j] * b[j];
+    return s;
+}
+
+void uavmpc_estimator_correct(uavmpc_real *x, int *started, const uavmpc_real *y) {
+    if (!*started) {
+        memset(x, 0, NX * sizeof(uavmpc_real));
+        memcpy(x, y, NY * sizeof(uavmpc_real));
+        *started = 1;
+        return;
+    }
+    uavmpc_real r[NY], dx[NX];
+    for (int j = 0; j < NY; ++j) r[j] = y[j] - x[j];
+    for (int i = 0; i < NX; ++i) dx[i] = dot(uavmpc_est_L + i * NY, r, NY);
+    for (int i = 0; i < NX; ++i) x[i] = x[i] + dx[i];
+}
+
+void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v) {
+    uavmpc_real next[NX];
+    for (int i = 0; i < NX; ++i)
+        next[i] =
+            dot(uavmpc_est_F + i * NX, x, NX) + dot(uavmpc_est_G + i * UAVMPC_NU, v, UAVMPC_NU);
+    memcpy(x, next, sizeof(next));
+}
+
+void uavmpc_estimator_rotor_fault(uavmpc_real *x, const uavmpc_real *eta_old,
+                                  const uavmpc_real *eta_new) {
+#if UAVMPC_ROTOR_LAG
+    const uavmpc_real hover = UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K);
+    for (int j = 0; j < UAVMPC_NU; ++j) {
+        uavmpc_real r = x[NY + j];
+        x[NY + j] = eta_new[j] / eta_old[j] * (r + hover) - hover;
+    }
+#else
+    (void)x, (void)eta_old, (void)eta_new;
+#endif
+}

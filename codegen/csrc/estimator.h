@@ -1,0 +1,30 @@
+/* uavmpc: the flight design's on-board estimate (uavmpc.agent.estimation): a stationary
+ * Kalman filter on the prediction model, with the rotors' effective inputs and a constant
+ * horizontal acceleration disturbance as states (offset-free MPC, Pannocchia and Rawlings
+ * 2003). Its tables (F, G, L) are generated data (uavmpc_estimator.c); onboard only in a
+ * design whose prediction state is longer than the quadrotor's. */
+#ifndef UAVMPC_ESTIMATOR_FILTER_H
+#define UAVMPC_ESTIMATOR_FILTER_H
+
+#include "uavmpc_config.h"
+#include "uavmpc_estimator.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The estimate x (UAVMPC_NX) after the measurement y (UAVMPC_PLANT_NX, model coordinates);
+ * the first (*started == 0) initialises it: rotors at hover, no disturbance. */
+void uavmpc_estimator_correct(uavmpc_real *x, int *started, const uavmpc_real *y);
+/* The estimate at the next sample for the effective input v = eta u_tilde (UAVMPC_NU). */
+void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v);
+/* A change of rotor effectiveness: the physical rotor inputs stay continuous, so their
+ * effective deviations eta u - hover jump. */
+void uavmpc_estimator_rotor_fault(uavmpc_real *x, const uavmpc_real *eta_old,
+                                  const uavmpc_real *eta_new);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,465 @@
+/* Copied from codegen/csrc/agent.c by uavmpc-codegen: edit it there. */
+/* uavmpc: one agent's sampling step; see agent.h. The Python agent (uavmpc.controllers,
+ * uavmpc.simulation) does the same arithmetic in the same order, so that both fly the same
+ * trajectories. */
+#include "agent.h"
+
+#include <string.h>
+
+#include "uavmpc_estimator.h"
+#if UAVMPC_ESTIMATOR
+#include "estimator.h"
+#endif
+
+#define NU UAVMPC_NU
+#define NX UAVMPC_NX
+#define MAXF UAVMPC_MAX_FACES
+#define MAXW UAVMPC_MAX_WORKSPACE_EDGES
+#define NSLACK (UAVMPC_NZ - NU * UAVMPC_HORIZON)
+/* geometry tolerances of uavmpc.geometry: EDGE_TOL and ON_LINE_TOL x diam(W) */
+#define EDGE_TOL UAVMPC_TOL(1e-10, 1e-5)
+#define ON_LINE_TOL UAVMPC_TOL(1e-9, 1e-5)
+
+static const uavmpc_real state_bounds[6] = UAVMPC_STATE_BOUNDS;
+
+size_t uavmpc_agent_work_size(void) { return sizeof(uavmpc_agent_work); }
+
+int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config) {
+    const uavmpc_agent_config *c = config;
+    int mode_ok = c->initial_mode == UAVMPC_MODE_DEPLOY || c->initial_mode == UAVMPC_MODE_INCOMING;
+    if (!mode_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
+        !(c->exit_radius > 0) || c->max_iter < 1)
+        return -1;
+    memset(work, 0, sizeof(*work));
+    work->config = *c;
+    work->mode = c->initial_mode;
+    for (int j = 0; j < NU; ++j) work->effectiveness[j] = 1;
+    work->plan_next = -1;
+    uavmpc_qp_init(&work->qp);
+    work->qp.settings.max_iter = c->max_iter;
+    work->qp.settings.time_budget_s = c->time_budget_s;
+    return 0;
+}
+
+/* ---- W --------------------------------------------------------------------------------- */
+
+static int contains(const uavmpc_agent_input *in, const uavmpc_real p[2]) {
+    for (int e = 0; e < in->m_W; ++e)
+        if (in->W_H[2 * e] * p[0] + in->W_H[2 * e + 1] * p[1] > in->W_theta[e]) return 0;
+    return 1;
+}
+
+/* The closest point of W (Workspace.closest_point): p itself inside W, else the nearest
+ * point of the nearest edge. */
+static void closest_point(const uavmpc_agent_input *in, const uavmpc_real p[2], uavmpc_real q[2]) {
+    uavmpc_real best = UAVMPC_HUGE;
+    q[0] = p[0], q[1] = p[1];
+    if (contains(in, p)) return;
+    for (int e = 0; e < in->m_W; ++e) {
+        const uavmpc_real *a = in->W_v + 2 * e, *b = in->W_v + 2 * ((e + 1) % in->m_W);
+        uavmpc_real ex = b[0] - a[0], ey = b[1] - a[1];
+        uavmpc_real s = ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / (ex * ex + ey * ey);
+        s = s < 0 ? 0 : s > 1 ? 1 : s;
+        uavmpc_real px = a[0] + s * ex, py = a[1] + s * ey;
+        uavmpc_real d = sqrt((p[0] - px) * (p[0] - px) + (p[1] - py) * (p[1] - py));
+        if (d < best) best = d, q[0] = px, q[1] = py;
+    }
+}
+
+static uavmpc_real diameter(const uavmpc_agent_input *in) {
+    uavmpc_real d = 0;
+    for (int a = 0; a < in->m_W; ++a) {
+        for (int b = 0; b < in->m_W; ++b) {
+            uavmpc_real dx = in->W_v[2 * a] - in->W_v[2 * b];
+            uavmpc_real dy = in->W_v[2 * a + 1] - in->W_v[2 * b + 1];
+            uavmpc_real r = sqrt(dx * dx + dy * dy);
+            if (r > d) d = r;
+        }
+    }
+    return d;
+}
+
+/* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
+
+void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                            uavmpc_agent_message *msg) {
+    if (in->fault) { /* perfect diagnosis: become OUTGOING (IV-B) */
+#if UAVMPC_ESTIMATOR
+        if (work->est_started)
+            uavmpc_estimator_rotor_fault(work->est, work->effectiveness, in->effectiveness);
+#endif
+        memcpy(work->effectiveness, in->effectiveness, sizeof(work->effectiveness));
+        memcpy(work->exit_target, in->exit_target, sizeof(work->exit_target));
+        work->mode = UAVMPC_MODE_OUTGOING;
+        work->fault_time = in->t;
+        work->plan_next = -1;
+    }
+    const uavmpc_real *x = in->x;
+    work->inside = contains(in, x);
+    if (work->mode == UAVMPC_MODE_INCOMING && work->inside) {
+        work->mode = UAVMPC_MODE_DEPLOY;
+    } else if (work->mode == UAVMPC_MODE_OUTGOING && !work->inside) {
+        uavmpc_real dx = x[0] - work->exit_target[0], dy = x[1] - work->exit_target[1];
+        if (sqrt(dx * dx + dy * dy) <= work->config.exit_radius) work->mode = UAVMPC_MODE_LEFT;
+    }
+    int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    int leaving = work->mode == UAVMPC_MODE_OUTGOING && work->inside;
+    msg->id = work->config.id;
+    msg->flags =
+        (cell_mode || leaving ? UAVMPC_MSG_MEMBER : 0) | (leaving ? UAVMPC_MSG_LEAVING : 0);
+    msg->stamp = in->t;
+    msg->position[0] = x[0], msg->position[1] = x[1];
+    closest_point(in, x, msg->site);
+    msg->velocity[0] = x[6], msg->velocity[1] = x[7];
+    msg->exit_target[0] = work->exit_target[0], msg->exit_target[1] = work->exit_target[1];
+    msg->fault_time = work->fault_time;
+}
+
+/* ---- phase 2: cell, center, objective -------------------------------------------------- */
+
+static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k) {
+    return in->inbox + (in->pick != NULL ? in->pick[k] : k);
+}
+
+/* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
+static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
+    const uavmpc_agent_message *best = NULL;
+    for (int k = 0; k < in->n; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_LEAVING)) continue;
+        if (best == NULL || m->fault_time < best->fault_time ||
+            (m->fault_time == best->fault_time && m->id < best->id))
+            best = m;
+    }
+    return best;
+}
+
+/* Keep the UAVMPC_AGENT_MAX_RECEIVED nearest sites in a max-heap on squared distance (entry
+ * 0 the farthest kept); returns that of a site left out, or of the one it evicted. */
+static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, int msg) {
+    uavmpc_real *dist = work->dist;
+    int *idx = work->site_msg, k;
+    if (*n == UAVMPC_AGENT_MAX_RECEIVED) {
+        if (d >= dist[0]) return d;
+        uavmpc_real out = dist[0];
+        for (k = 0;;) { /* sift the new entry down from the root */
+            int c = 2 * k + 1;
+            if (c >= *n) break;
+            if (c + 1 < *n && dist[c + 1] > dist[c]) ++c;
+            if (dist[c] <= d) break;
+            dist[k] = dist[c], idx[k] = idx[c], k = c;
+        }
+        dist[k] = d, idx[k] = msg;
+        return out;
+    }
+    for (k = (*n)++; k > 0 && dist[(k - 1) / 2] < d; k = (k - 1) / 2)
+        dist[k] = dist[(k - 1) / 2], idx[k] = idx[(k - 1) / 2];
+    dist[k] = d, idx[k] = msg;
+    return UAVMPC_HUGE;
+}
+
+/* The kept sites by increasing distance (insertion sort: n is small and the heap half
+ * ordered), copied into work->sites for the clipping, with their distances. */
+static void sort_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, int n) {
+    for (int a = 1; a < n; ++a) {
+        uavmpc_real d = work->dist[a];
+        int m = work->site_msg[a], b = a;
+        for (; b > 0 && work->dist[b - 1] > d; --b)
+            work->dist[b] = work->dist[b - 1], work->site_msg[b] = work->site_msg[b - 1];
+        work->dist[b] = d, work->site_msg[b] = m;
+    }
+    for (int c = 0; c < n; ++c) {
+        const uavmpc_agent_message *m = received(in, work->site_msg[c]);
+        work->sites[2 * c] = m->site[0], work->sites[2 * c + 1] = m->site[1];
+        work->dist[c] = sqrt(work->dist[c]);
+    }
+}
+
+static int kept(const uavmpc_agent_work *work, int n, int k) {
+    for (int c = 0; c < n; ++c)
+        if (work->site_msg[c] == k) return 1;
+    return 0;
+}
+
+/* Whether the bisector with site s cuts the cell: a vertex is nearer s than self. */
+static int cuts(const uavmpc_agent_output *out, int f, const uavmpc_real self[2],
+                const uavmpc_real s[2], uavmpc_real tol) {
+    for (int j = 0; j < f; ++j) {
+        const uavmpc_real *v = out->cell_vertices + 2 * j;
+        uavmpc_real as = (v[0] - s[0]) * (v[0] - s[0]) + (v[1] - s[1]) * (v[1] - s[1]);
+        uavmpc_real am = (v[0] - self[0]) * (v[0] - self[0]) + (v[1] - self[1]) * (v[1] - self[1]);
+        if (as < am - tol * tol) return 1;
+    }
+    return 0;
+}
+
+/* The members the nearest-first clipping left out, where one may still cut the cell (a
+ * large cell, many members): each that does cuts it now, the cell standing in for W.
+ * Returns the new face count. */
+static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                         const uavmpc_real self[2], int n, uavmpc_real tol,
+                         uavmpc_agent_output *out, int f) {
+    for (int k = 0; k < in->n && f >= 3 && f <= MAXF; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id || kept(work, n, k))
+            continue;
+        if (!cuts(out, f, self, m->site, tol)) continue;
+        uavmpc_real H[2 * MAXF], theta[MAXF], V[2 * MAXF];
+        int owner[MAXF], prev[MAXF];
+        memcpy(H, out->cell_H, sizeof(H)), memcpy(theta, out->cell_theta, sizeof(theta));
+        memcpy(V, out->cell_vertices, sizeof(V)), memcpy(prev, out->cell_owner, sizeof(prev));
+        f = uavmpc_voronoi_cell(self, 1, m->site, NULL, NULL, NULL, V, H, theta, f, tol,
+                                out->cell_H, out->cell_theta, out->cell_vertices, owner);
+        for (int j = 0; j < f && j < MAXF; ++j) /* -(e+1): face e of the previous cell */
+            out->cell_owner[j] = owner[j] >= 0 ? k : prev[-1 - owner[j]];
+    }
+    return f;
+}
+
+/* The cell (19) of the agent at self among the members it received, and its center (21).
+ * The sites are the members' broadcast sites (their positions projected onto W, as the
+ * agent's own), clipped nearest first until no farther one can cut the cell. */
+static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                            const uavmpc_real self[2], uavmpc_agent_output *out) {
+    int n = 0;
+    uavmpc_real tol = EDGE_TOL * diameter(in), left_out = UAVMPC_HUGE;
+    for (int k = 0; k < in->n; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
+        uavmpc_real dx = m->site[0] - self[0], dy = m->site[1] - self[1];
+        uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
+        if (d2 <= tol * tol) {              /* no bisector: skipped */
+            out->flags |= UAVMPC_AGENT_COINCIDENT;
+            continue;
+        }
+        d2 = keep_nearest(work, &n, d2, k);
+        if (d2 < left_out) left_out = d2;
+    }
+    sort_nearest(work, in, n);
+    left_out = sqrt(left_out);
+    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, NULL, work->dist, in->W_v, in->W_H,
+                                in->W_theta, in->m_W, tol, out->cell_H, out->cell_theta,
+                                out->cell_vertices, out->cell_owner);
+    if (f < 3 || f > MAXF) {
+        out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
+        out->nfaces = f;
+        return;
+    }
+    for (int j = 0; j < f; ++j) /* owners: from sites to messages */
+        if (out->cell_owner[j] >= 0) out->cell_owner[j] = work->site_msg[out->cell_owner[j]];
+    if (left_out <= 2 * uavmpc_polygon_reach(out->cell_vertices, f, self))
+        f = clip_left_out(work, in, self, n, tol, out, f);
+    if (f < 3 || f > MAXF) {
+        out->flags |= UAVMPC_AGENT_TOO_MANY_FACES;
+        out->nfaces = f;
+        return;
+    }
+    out->nfaces = f;
+    out->has_cell = 1;
+    double t0 = uavmpc_clock_s();
+    out->lp_status =
+        uavmpc_chebyshev_center(out->cell_H, out->cell_theta, f, out->center, &out->radius, NULL);
+    out->lp_time_s = uavmpc_clock_s() - t0;
+    if (out->lp_status != UAVMPC_LP_OPTIMAL) { /* the mean of the cell's vertices */
+        out->flags |= UAVMPC_AGENT_LP_FALLBACK;
+        out->center[0] = out->center[1] = 0;
+        for (int j = 0; j < f; ++j) {
+            out->center[0] += out->cell_vertices[2 * j];
+            out->center[1] += out->cell_vertices[2 * j + 1];
+        }
+        out->center[0] /= f, out->center[1] /= f;
+    }
+}
+
+/* Section IV-B: the weighted barycenter of the neighbour points of Definition 1 (the
+ * contiguous agents but the leaving one, by increasing id, then the cell's vertices on the
+ * border of W); a point on the same side of the line H as the agent and farther from it
+ * weighs kappa w, the others w (geometry.barycenter_target). */
+static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                              const uavmpc_agent_output *out, const uavmpc_real self[2],
+                              const uavmpc_agent_message *lv, const uavmpc_real lv_pos[2],
+                              uavmpc_real target[2]) {
+    uavmpc_real dx = lv->exit_target[0] - lv_pos[0], dy = lv->exit_target[1] - lv_pos[1];
+    uavmpc_real len = sqrt(dx * dx + dy * dy), nx = -dy / len, ny = dx / len;
+    uavmpc_real tol = ON_LINE_TOL, w = work->config.w, kw = work->config.kappa * w;
+    int f = out->nfaces, order[MAXF], n = 0; /* order: messages, by the agents' ids */
+    for (int j = 0; j < f; ++j) {
+        int k = out->cell_owner[j], c = n;
+        if (k < 0 || received(in, k)->id == lv->id) continue;
+        while (c > 0 && received(in, order[c - 1])->id > received(in, k)->id)
+            order[c] = order[c - 1], --c;
+        order[c] = k, ++n;
+    }
+    uavmpc_real s_i = (self[0] - lv_pos[0]) * nx + (self[1] - lv_pos[1]) * ny;
+    if (fabs(s_i) <= tol) s_i = 0;
+    uavmpc_real sw = 0, sx = 0, sy = 0;
+    for (int k = 0; k < n + f; ++k) {
+        const uavmpc_real *p;
+        if (k < n) {
+            p = received(in, order[k])->site;
+        } else { /* vertex j is on W's border if edge j or edge j - 1 is */
+            int j = k - n;
+            if (out->cell_owner[j] >= 0 && out->cell_owner[(j + f - 1) % f] >= 0) continue;
+            p = out->cell_vertices + 2 * j;
+        }
+        uavmpc_real s = (p[0] - lv_pos[0]) * nx + (p[1] - lv_pos[1]) * ny;
+        if (fabs(s) <= tol) s = 0;
+        int farther = s_i != 0 && ((s > 0) == (s_i > 0)) && s != 0 && fabs(s) > fabs(s_i);
+        uavmpc_real wk = farther ? kw : w;
+        sw += wk, sx += wk * p[0], sy += wk * p[1];
+    }
+    target[0] = sx / sw, target[1] = sy / sw;
+}
+
+/* ---- phase 2: the QP (23) and its fallback ----------------------------------------------- */
+
+static void fill_polygon(uavmpc_real *H, uavmpc_real *theta, int rows, const uavmpc_real *src_H,
+                         const uavmpc_real *src_theta, int k) {
+    for (int j = 0; j < rows; ++j) {
+        int on = j < k;
+        H[2 * j] = on ? src_H[2 * j] : 0;
+        H[2 * j + 1] = on ? src_H[2 * j + 1] : 0;
+        theta[j] = on ? src_theta[j] : UAVMPC_HUGE; /* disabled rows */
+    }
+}
+
+/* The objective x_obj (23b) at the target: a hover state at the altitude, with the flight
+ * design the tilt that cancels the estimated disturbance (g theta = -ax, g phi = ay) and the
+ * rotors at their hover deviation 0 (MpcDesign.objective). */
+static void objective(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                      const uavmpc_real target[2], uavmpc_real *x_obj) {
+    memset(x_obj, 0, NX * sizeof(uavmpc_real));
+    x_obj[0] = target[0], x_obj[1] = target[1];
+    if (in->altitude == in->altitude) x_obj[2] = in->altitude - UAVMPC_Z_BAR;
+#if UAVMPC_DISTURBANCE
+    const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
+    if (work->est_started) {
+        x_obj[3] = d[1] / UAVMPC_GRAVITY, x_obj[4] = -d[0] / UAVMPC_GRAVITY;
+        x_obj[NX - 2] = d[0], x_obj[NX - 1] = d[1];
+    }
+#else
+    (void)work;
+#endif
+}
+
+#if UAVMPC_ESTIMATOR
+/* The flight design's reference governor (after Bemporad 1998): the objective moves towards
+ * the target at UAVMPC_OBJECTIVE_SPEED at most, but for a faulty agent on its way out. */
+static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_real target[2]) {
+    const uavmpc_real *start = work->has_objective ? work->objective : pos;
+    uavmpc_real sx = target[0] - start[0], sy = target[1] - start[1];
+    uavmpc_real n = sqrt(sx * sx + sy * sy), reach = UAVMPC_OBJECTIVE_SPEED * UAVMPC_TS;
+    if (work->mode != UAVMPC_MODE_OUTGOING && n > reach) {
+        target[0] = start[0] + sx * (reach / n);
+        target[1] = start[1] + sy * (reach / n);
+    }
+    work->objective[0] = target[0], work->objective[1] = target[1], work->has_objective = 1;
+}
+#endif
+
+/* The parameters of (23) (MpcSolver.fill): model coordinates, effective inputs. */
+static void fill_qp(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                    const uavmpc_agent_output *out, const uavmpc_real *x0, const uavmpc_real *x_obj,
+                    int terminal, int in_workspace) {
+    uavmpc_real *p = work->p;
+    const uavmpc_real *eta = work->effectiveness;
+    for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = x0[j], p[UAVMPC_P_X_OBJ + j] = x_obj[j];
+    for (int j = 0; j < NU; ++j) {
+        uavmpc_real bound = UAVMPC_INPUT_BOUND / eta[j];
+        p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
+        p[UAVMPC_P_U_OBJ + j] = 0;
+        p[UAVMPC_P_U_MIN + j] = eta[j] * -bound;
+        p[UAVMPC_P_U_MAX + j] = eta[j] * bound;
+    }
+    for (int j = 0; j < 6; ++j)
+        p[UAVMPC_P_X_MIN + j] = -state_bounds[j], p[UAVMPC_P_X_MAX + j] = state_bounds[j];
+    fill_polygon(p + UAVMPC_P_WORKSPACE_H, p + UAVMPC_P_WORKSPACE_THETA, MAXW, in->W_H, in->W_theta,
+                 in_workspace ? in->m_W : 0);
+    fill_polygon(p + UAVMPC_P_CELL_H, p + UAVMPC_P_CELL_THETA, MAXF, out->cell_H, out->cell_theta,
+                 terminal ? MAXF : 0);
+    p[UAVMPC_P_CELL_CENTER] = terminal ? out->center[0] : 0;
+    p[UAVMPC_P_CELL_CENTER + 1] = terminal ? out->center[1] : 0;
+    p[UAVMPC_P_LAM] = work->config.lam;
+    for (int j = 0; j < NSLACK; ++j) p[UAVMPC_P_SLACK_MAX + j] = UAVMPC_HUGE;
+}
+
+static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out) {
+    const uavmpc_real *eta = work->effectiveness;
+    out->fallback = UAVMPC_FALLBACK_NONE;
+    if (status == UAVMPC_QP_OPTIMAL) {
+        for (int l = 0; l < UAVMPC_HORIZON; ++l)
+            for (int j = 0; j < NU; ++j) work->plan[l][j] = work->z[NU * l + j] / eta[j];
+        work->plan_next = 1;
+        memcpy(out->u_tilde, work->plan[0], sizeof(out->u_tilde));
+        for (int g = 0; g < NSLACK; ++g) out->slacks[g] = work->z[NU * UAVMPC_HORIZON + g];
+    } else {
+        if (work->plan_next >= 1 && work->plan_next < UAVMPC_HORIZON) {
+            out->fallback = UAVMPC_FALLBACK_SHIFTED_PLAN;
+            memcpy(out->u_tilde, work->plan[work->plan_next++], sizeof(out->u_tilde));
+        } else {
+            out->fallback = UAVMPC_FALLBACK_HOVER;
+            memset(out->u_tilde, 0, sizeof(out->u_tilde));
+        }
+        for (int g = 0; g < NSLACK; ++g) out->slacks[g] = (uavmpc_real)NAN;
+    }
+    memcpy(work->u_prev, out->u_tilde, sizeof(work->u_prev));
+    for (int j = 0; j < NU; ++j) { /* hover m g / (4 K eta), Section V-B */
+        uavmpc_real hover =
+            UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K * eta[j]);
+        out->u[j] = hover + out->u_tilde[j];
+    }
+}
+
+int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                      uavmpc_agent_output *out) {
+    const uavmpc_agent_message *lv = leaving_agent(in);
+    uavmpc_real self[2];
+    memset(out, 0, sizeof(*out));
+    if (work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID)
+        work->mode = lv != NULL ? UAVMPC_MODE_AVOID : UAVMPC_MODE_DEPLOY;
+    out->mode = work->mode;
+    int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    closest_point(in, in->x, self);
+    if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside))
+        cell_and_center(work, in, self, out);
+    int terminal = cell_mode && out->has_cell;
+    uavmpc_real x0[NX], x_obj[NX]; /* the model's state: measured, or estimated */
+    memset(x0, 0, sizeof(x0));
+    memcpy(x0, in->x, UAVMPC_PLANT_NX * sizeof(uavmpc_real));
+    x0[2] -= UAVMPC_Z_BAR;
+#if UAVMPC_ESTIMATOR
+    uavmpc_estimator_correct(work->est, &work->est_started, x0);
+    memcpy(x0, work->est, sizeof(x0));
+#endif
+    if (work->mode == UAVMPC_MODE_DEPLOY && out->has_cell) {
+        out->target[0] = out->center[0], out->target[1] = out->center[1];
+    } else if (work->mode == UAVMPC_MODE_AVOID && out->has_cell) {
+        uavmpc_real lv_pos[2];
+        closest_point(in, lv->position, lv_pos);
+        barycenter_target(work, in, out, self, lv, lv_pos, out->target);
+    } else if (cell_mode) { /* no cell this step: hold the position */
+        out->target[0] = self[0], out->target[1] = self[1];
+    } else if (work->mode == UAVMPC_MODE_INCOMING) {
+        closest_point(in, x0, out->target);
+    } else {
+        out->target[0] = work->exit_target[0], out->target[1] = work->exit_target[1];
+    }
+#if UAVMPC_ESTIMATOR
+    govern(work, x0, out->target);
+#endif
+    objective(work, in, out->target, x_obj);
+    fill_qp(work, in, out, x0, x_obj, terminal, cell_mode);
+    int status = uavmpc_qp_solve(&work->qp, work->p, work->z, NULL, &out->qp_info);
+    out->qp_status = status;
+    apply(work, status, out);
+#if UAVMPC_ESTIMATOR
+    uavmpc_real v[NU];
+    for (int j = 0; j < NU; ++j) v[j] = work->effectiveness[j] * out->u_tilde[j];
+    uavmpc_estimator_predict(work->est, v);
+#endif
+    for (int j = 0; j < out->nfaces && j < MAXF && out->has_cell; ++j)
+        if (out->cell_owner[j] >= 0) out->cell_owner[j] = received(in, out->cell_owner[j])->id;
+    return status;
+}
+
+const uavmpc_real *uavmpc_agent_qp_params(const uavmpc_agent_work *work) { return work->p; }

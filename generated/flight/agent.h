@@ -1,0 +1,165 @@
+/* Copied from codegen/csrc/agent.h by uavmpc-codegen: edit it there. */
+/* uavmpc: what one UAV runs at every sampling instant (Section IV of Chevet et al., ICUAS
+ * 2018): its mode, its Voronoi cell (19) from the broadcasts it received, the cell's
+ * Chebyshev center (21), its objective, the MPC QP (23) and, if the QP fails, a fallback.
+ *
+ * One sample is two calls, as a decentralised swarm runs it:
+ *   1. uavmpc_agent_broadcast: from the agent's own measurement, W and any fault command,
+ *      its own mode switches (IV-A/C: INCOMING -> DEPLOY inside W, OUTGOING -> LEFT at the
+ *      exit target), and the message it sends (position, velocity, time, flags);
+ *   2. uavmpc_agent_step: from the messages received, whether a faulty agent is inside W
+ *      (DEPLOY <-> AVOID, IV-B), the cell, the LP, the objective (the Chebyshev center in
+ *      DEPLOY, the weighted barycenter in AVOID, the closest point of W in INCOMING, the exit
+ *      target when OUTGOING or LEFT), the QP and the rotor commands.
+ * Scope: both designs (the flight design's estimate, estimator.h, and reference governor
+ * included), the "barycenter" avoidance and "direct" joining, any W per sample
+ * (time-varying workspaces) and any altitude. The simulator runs the "regions" avoidance,
+ * "cells" joining and the realism network with its Python agent (uavmpc.agent.controller).
+ *
+ * An agent may receive any number of messages. It clips W with the sites of the nearest
+ * UAVMPC_AGENT_MAX_RECEIVED members, nearest first, until no farther site can cut its cell
+ * (one farther than twice the cell's farthest vertex); if one it left out still could (a
+ * large cell among many members), a second pass over the messages clips with each that
+ * does. The cell is exact either way; the limit (-DUAVMPC_AGENT_MAX_RECEIVED=n) only sets
+ * how often the second pass runs.
+ *
+ * Memory: everything is in uavmpc_agent_work (no heap, no globals): one per agent and
+ * thread.
+ */
+#ifndef UAVMPC_AGENT_H
+#define UAVMPC_AGENT_H
+
+#include "chebyshev_lp.h"
+#include "qp_solver.h"
+#include "voronoi_cell.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#ifndef UAVMPC_AGENT_MAX_RECEIVED
+#define UAVMPC_AGENT_MAX_RECEIVED 32
+#endif
+
+/* Modes (Section IV), the values of uavmpc.controllers.Mode */
+#define UAVMPC_MODE_DEPLOY 0
+#define UAVMPC_MODE_AVOID 1
+#define UAVMPC_MODE_OUTGOING 2
+#define UAVMPC_MODE_INCOMING 3
+#define UAVMPC_MODE_LEFT 4
+
+/* Message flags */
+#define UAVMPC_MSG_MEMBER 1  /* in the tessellation: has a cell (a neighbour's face) */
+#define UAVMPC_MSG_LEAVING 2 /* faulty and inside W: the others avoid it (IV-B) */
+
+/* Fallbacks (uavmpc.controllers.Fallback); -1: none, the QP's answer was applied */
+#define UAVMPC_FALLBACK_NONE (-1)
+#define UAVMPC_FALLBACK_SHIFTED_PLAN 0
+#define UAVMPC_FALLBACK_HOVER 1
+
+/* Step flags (uavmpc_agent_output.flags) */
+#define UAVMPC_AGENT_LP_FALLBACK 1    /* the LP failed: the center is the vertex mean */
+#define UAVMPC_AGENT_TOO_MANY_FACES 2 /* cell beyond UAVMPC_MAX_FACES: no cell this step */
+#define UAVMPC_AGENT_COINCIDENT 4     /* a received site at its own position: skipped */
+#define UAVMPC_AGENT_BAD_WORKSPACE 8  /* W with fewer than 3 or too many edges */
+
+typedef struct {
+    int id;
+    int flags;                  /* UAVMPC_MSG_* */
+    double stamp;               /* time of the measurement [s] */
+    uavmpc_real position[2];    /* measured horizontal position [m] */
+    uavmpc_real velocity[2];    /* measured horizontal velocity [m/s] */
+    uavmpc_real site[2];        /* with UAVMPC_MSG_MEMBER: its site, position projected onto W */
+    uavmpc_real exit_target[2]; /* with UAVMPC_MSG_LEAVING: the line H of IV-B ends here */
+    double fault_time;          /* with UAVMPC_MSG_LEAVING: when it failed (the first avoided) */
+} uavmpc_agent_message;
+
+typedef struct {
+    int id;
+    int initial_mode;        /* UAVMPC_MODE_DEPLOY inside W, UAVMPC_MODE_INCOMING outside */
+    uavmpc_real lam;         /* contraction of the terminal set (23f), in [0, 1) */
+    uavmpc_real w, kappa;    /* barycenter weights (IV-B): w > 0, kappa > 1 */
+    uavmpc_real exit_radius; /* a faulty agent this close to its exit target has left [m] */
+    int max_iter;            /* QP iteration cap (uavmpc_qp_settings.max_iter) */
+    double time_budget_s;    /* QP time budget, <= 0: none */
+} uavmpc_agent_config;
+
+typedef struct {
+    double t;               /* sample time [s] */
+    const uavmpc_real *x;   /* own measured state, UAVMPC_PLANT_NX, absolute */
+    const uavmpc_real *W_v; /* W: CCW vertices (m_W x 2) */
+    const uavmpc_real *W_H; /* edge e on W_H[e] w <= W_theta[e] */
+    const uavmpc_real *W_theta;
+    int m_W;
+    uavmpc_real altitude;         /* altitude to hold [m]; NaN: z_bar */
+    int fault;                    /* 1: a rotor fault diagnosed at this sample */
+    uavmpc_real effectiveness[4]; /* with fault: the rotors' effectiveness, in (0, 1] */
+    uavmpc_real exit_target[2];   /* with fault: where to leave W to */
+    /* messages received (step only): inbox[pick[k]] for k < n (inbox[k] if pick is NULL);
+     * the clipping follows their order */
+    const uavmpc_agent_message *inbox;
+    const int *pick;
+    int n;
+} uavmpc_agent_input;
+
+typedef struct {
+    int mode;               /* UAVMPC_MODE_* after this sample's switches */
+    int flags;              /* UAVMPC_AGENT_* */
+    uavmpc_real u[4];       /* absolute rotor commands: hover + u_tilde */
+    uavmpc_real u_tilde[4]; /* rotor input deviations applied */
+    uavmpc_real target[2];  /* position of the objective x_obj */
+    int has_cell;           /* cell, center and radius below are set */
+    int nfaces;
+    uavmpc_real cell_H[2 * UAVMPC_MAX_FACES];
+    uavmpc_real cell_theta[UAVMPC_MAX_FACES];
+    uavmpc_real cell_vertices[2 * UAVMPC_MAX_FACES];
+    int cell_owner[UAVMPC_MAX_FACES]; /* the neighbour's id, or -(e+1) for edge e of W */
+    uavmpc_real center[2], radius;
+    int lp_status;    /* UAVMPC_LP_* (with has_cell) */
+    double lp_time_s; /* time in the LP, by uavmpc_clock_s() */
+    int qp_status;    /* UAVMPC_QP_* */
+    int fallback;     /* UAVMPC_FALLBACK_* */
+    uavmpc_real slacks[UAVMPC_NZ - UAVMPC_NU * UAVMPC_HORIZON]; /* NaN after a failure */
+    uavmpc_qp_info qp_info;
+} uavmpc_agent_output;
+
+typedef struct {
+    uavmpc_agent_config config;
+    int mode;
+    uavmpc_real effectiveness[4];
+    uavmpc_real exit_target[2];
+    double fault_time;
+    int inside;                          /* own position in W at the last broadcast */
+    uavmpc_real u_prev[4];               /* u_tilde applied at the last sample */
+    uavmpc_real plan[UAVMPC_HORIZON][4]; /* the last optimal plan, u_tilde */
+    int plan_next;                       /* its next unused input; -1: no plan */
+    uavmpc_real sites[2 * UAVMPC_AGENT_MAX_RECEIVED];
+    int site_msg[UAVMPC_AGENT_MAX_RECEIVED];
+    uavmpc_real dist[UAVMPC_AGENT_MAX_RECEIVED];
+    uavmpc_real est[UAVMPC_NX]; /* the flight design's estimate (estimator.h) */
+    int est_started;
+    uavmpc_real objective[2]; /* the flight design's governed objective */
+    int has_objective;
+    uavmpc_real p[UAVMPC_NP];
+    uavmpc_real z[UAVMPC_NZ];
+    uavmpc_qp_work qp;
+} uavmpc_agent_work;
+
+size_t uavmpc_agent_work_size(void);
+/* Returns 0, or -1 for a config outside the ranges above (nothing is initialised then). */
+int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config);
+/* Phase 1 of a sample: own mode switches and the message to send. */
+void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                            uavmpc_agent_message *msg);
+/* Phase 2: from the messages received, the commands for the next sampling period. Returns
+ * the QP status. */
+int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                      uavmpc_agent_output *out);
+/* The parameters (UAVMPC_NP, layout in manifest.json) of the last step's QP. */
+const uavmpc_real *uavmpc_agent_qp_params(const uavmpc_agent_work *work);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
