@@ -14,6 +14,7 @@ from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardS
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import load_library
+from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, builtin
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
@@ -65,12 +66,36 @@ def test_flight_design_trajectories_are_the_python_agents(name: str, realism: bo
     assert c.events == py.events
 
 
+@pytest.mark.parametrize(
+    ("name", "design", "realism"),
+    [
+        ("deploy", "paper", Realism(delay=0.4)),
+        ("outgoing", "paper", Realism(delay=0.2, packet_loss=0.3)),
+        ("deploy", "flight", Realism(delay=0.2, packet_loss=0.3)),
+        ("deploy", "flight", QBALL),
+    ],
+)
+def test_on_a_delayed_lossy_network_too(name: str, design: str, realism: Realism) -> None:
+    """Each C agent's inbox holds the last message it received of every agent it takes for
+    a member, and the alarm (sim.onboard.network_delivery): the trajectories are the Python
+    agents' (Neighbourhoods.received) to 1e-9 m (measured 7e-15 to 4e-11), predicting stale
+    broadcasts with the flight design, and the realism record of what each saw is the
+    same."""
+    sc = replace(builtin(name).with_overrides(design=design), realism=realism)
+    py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
+    np.testing.assert_allclose(c.x, py.x, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(c.mode, py.mode)
+    assert c.events == py.events
+    np.testing.assert_allclose(c.realism.seen, py.realism.seen, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(c.realism.delivered, py.realism.delivered)
+
+
 def test_scope_names_what_only_the_python_agent_runs() -> None:
     lib = load_library()
     assert onboard_scope(builtin("deploy"), lib) is None
     assert "regions" in onboard_scope(builtin("multi-outgoing"), lib)
-    assert "network" in onboard_scope(builtin("noisy"), lib)
-    assert "network" in onboard_scope(builtin("qball"), load_library(design="flight"))
+    assert onboard_scope(builtin("noisy"), lib) is None  # the realism network included
+    assert onboard_scope(builtin("qball"), load_library(design="flight")) is None
     with pytest.raises(ValueError, match="onboard C agent cannot run this scenario.*regions"):
         simulate(builtin("multi-outgoing").with_overrides(duration=30.0), onboard=True)
 

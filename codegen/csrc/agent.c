@@ -120,6 +120,23 @@ static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k)
     return in->inbox + (in->pick != NULL ? in->pick[k] : k);
 }
 
+/* Where the agent takes the sender of m to be, in W: the sender's own site if m is of this
+ * sample, else its position (with the flight design moved on at its velocity for the
+ * message's age) projected onto W now. */
+static void message_site(const uavmpc_agent_input *in, const uavmpc_agent_message *m,
+                         uavmpc_real site[2]) {
+    if (m->stamp == in->t) {
+        site[0] = m->site[0], site[1] = m->site[1];
+        return;
+    }
+    uavmpc_real p[2] = {m->position[0], m->position[1]};
+#if UAVMPC_ESTIMATOR
+    uavmpc_real age = (uavmpc_real)(in->t - m->stamp);
+    p[0] = p[0] + m->velocity[0] * age, p[1] = p[1] + m->velocity[1] * age;
+#endif
+    closest_point(in, p, site);
+}
+
 /* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
 static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
     const uavmpc_agent_message *best = NULL;
@@ -168,8 +185,7 @@ static void sort_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, 
         work->dist[b] = d, work->site_msg[b] = m;
     }
     for (int c = 0; c < n; ++c) {
-        const uavmpc_agent_message *m = received(in, work->site_msg[c]);
-        work->sites[2 * c] = m->site[0], work->sites[2 * c + 1] = m->site[1];
+        message_site(in, received(in, work->site_msg[c]), work->sites + 2 * c);
         work->dist[c] = sqrt(work->dist[c]);
     }
 }
@@ -202,13 +218,15 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
         const uavmpc_agent_message *m = received(in, k);
         if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id || kept(work, n, k))
             continue;
-        if (!cuts(out, f, self, m->site, tol)) continue;
+        uavmpc_real site[2];
+        message_site(in, m, site);
+        if (!cuts(out, f, self, site, tol)) continue;
         uavmpc_real H[2 * MAXF], theta[MAXF], V[2 * MAXF];
         int owner[MAXF], prev[MAXF];
         memcpy(H, out->cell_H, sizeof(H)), memcpy(theta, out->cell_theta, sizeof(theta));
         memcpy(V, out->cell_vertices, sizeof(V)), memcpy(prev, out->cell_owner, sizeof(prev));
-        f = uavmpc_voronoi_cell(self, 1, m->site, NULL, NULL, NULL, V, H, theta, f, tol,
-                                out->cell_H, out->cell_theta, out->cell_vertices, owner);
+        f = uavmpc_voronoi_cell(self, 1, site, NULL, NULL, NULL, V, H, theta, f, tol, out->cell_H,
+                                out->cell_theta, out->cell_vertices, owner);
         for (int j = 0; j < f && j < MAXF; ++j) /* -(e+1): face e of the previous cell */
             out->cell_owner[j] = owner[j] >= 0 ? k : prev[-1 - owner[j]];
     }
@@ -225,7 +243,9 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
     for (int k = 0; k < in->n; ++k) {
         const uavmpc_agent_message *m = received(in, k);
         if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
-        uavmpc_real dx = m->site[0] - self[0], dy = m->site[1] - self[1];
+        uavmpc_real site[2];
+        message_site(in, m, site);
+        uavmpc_real dx = site[0] - self[0], dy = site[1] - self[1];
         uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
         if (d2 <= tol * tol) {              /* no bisector: skipped */
             out->flags |= UAVMPC_AGENT_COINCIDENT;
@@ -294,8 +314,10 @@ static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_
     uavmpc_real sw = 0, sx = 0, sy = 0;
     for (int k = 0; k < n + f; ++k) {
         const uavmpc_real *p;
+        uavmpc_real q[2];
         if (k < n) {
-            p = received(in, order[k])->site;
+            message_site(in, received(in, order[k]), q);
+            p = q;
         } else { /* vertex j is on W's border if edge j or edge j - 1 is */
             int j = k - n;
             if (out->cell_owner[j] >= 0 && out->cell_owner[(j + f - 1) % f] >= 0) continue;
@@ -434,7 +456,7 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
         out->target[0] = out->center[0], out->target[1] = out->center[1];
     } else if (work->mode == UAVMPC_MODE_AVOID && out->has_cell) {
         uavmpc_real lv_pos[2];
-        closest_point(in, lv->position, lv_pos);
+        message_site(in, lv, lv_pos);
         barycenter_target(work, in, out, self, lv, lv_pos, out->target);
     } else if (cell_mode) { /* no cell this step: hold the position */
         out->target[0] = self[0], out->target[1] = self[1];

@@ -12,8 +12,9 @@
  *      target when OUTGOING or LEFT), the QP and the rotor commands.
  * Scope: both designs (the flight design's estimate, estimator.h, and reference governor
  * included), the "barycenter" avoidance and "direct" joining, any W per sample
- * (time-varying workspaces) and any altitude. The simulator runs the "regions" avoidance,
- * "cells" joining and the realism network with its Python agent (uavmpc.agent.controller).
+ * (time-varying workspaces) and any altitude, on any network (a message older than the
+ * sample is taken where its sender has moved since). The simulator runs the "regions"
+ * avoidance and "cells" joining with its Python agent (uavmpc.agent.controller).
  *
  * An agent may receive any number of messages. It clips W with the sites of the nearest
  * UAVMPC_AGENT_MAX_RECEIVED members, nearest first, until no farther site can cut its cell

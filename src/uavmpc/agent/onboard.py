@@ -16,6 +16,7 @@ foreign calls go through ``uavmpc.native``.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -201,11 +202,13 @@ class OnboardSwarm:
         agents: list[OnboardAgent],
         workspace: Workspace,
         altitude: float | None = None,
+        deliver: Deliver | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
-        they broadcast and their outputs, on a perfect network (every agent receives every
-        broadcast; each clips its cell with the nearest ones it needs); ``altitude`` [m] to
-        hold, None: ``z_bar``."""
+        they broadcast and their outputs; ``altitude`` [m] to hold, None: ``z_bar``. The
+        network is ``deliver(messages)``: each agent's inbox; None, a perfect one (every
+        agent receives every broadcast of this sample; each clips its cell with the nearest
+        ones it needs)."""
         x = np.ascontiguousarray(x, dtype=self.real)
         slots = np.array([a.slot for a in agents], dtype=np.intc)
         Wv, WH, Wt = self._workspace_arrays(workspace)
@@ -219,8 +222,14 @@ class OnboardSwarm:
             a.fault_pending, inp[j]["fault"] = False, 1
             inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
         msgs = self.broadcast(slots, inp)
-        inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # a perfect network: all hear all
-        outs = self.step(slots, inp)
+        if deliver is None:
+            inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # all hear all
+            outs = self.step(slots, inp)
+        else:
+            inbox, start, count = deliver(msgs)
+            inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
+            inp["n"] = count
+            outs = self.step(slots, inp)
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 
@@ -231,6 +240,11 @@ class OnboardSwarm:
                 np.ascontiguousarray(a, dtype=self.real) for a in (W.vertices, W.H, W.theta)
             )
         return self._W_arrays
+
+
+#: A network for :meth:`OnboardSwarm.sample`: from the sample's messages, every agent's
+#: inbox as ``(messages, start, count)``: agent j received ``messages[start[j]:][:count[j]]``.
+Deliver = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 class OnboardAgent:

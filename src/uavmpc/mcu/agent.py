@@ -99,7 +99,9 @@ class _Recorder:
 def _recording(rec: _Recorder):
     sample, init = OnboardSwarm.sample, OnboardSwarm.init
 
-    def recorded_sample(self, t, x, agents, workspace, altitude=None):
+    def recorded_sample(self, t, x, agents, workspace, altitude=None, deliver=None):
+        if deliver is not None:  # the replay's inbox is the sample's messages, all of them
+            raise ValueError("agent samples are recorded on the perfect network only")
         faults = rec.faults(agents)
         msgs, outs = sample(self, t, x, agents, workspace, altitude)
         rec.sample(self, t, x, agents, workspace, altitude, faults, msgs, outs)

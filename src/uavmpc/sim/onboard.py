@@ -7,9 +7,18 @@ from __future__ import annotations
 import numpy as np
 
 from uavmpc.agent.controller import SLACK_TOL, Fallback, Mode
-from uavmpc.agent.onboard import LP_FALLBACK, TOO_MANY_FACES, OnboardSwarm
+from uavmpc.agent.onboard import (
+    LP_FALLBACK,
+    MSG_LEAVING,
+    MSG_MEMBER,
+    TOO_MANY_FACES,
+    Deliver,
+    OnboardSwarm,
+)
+from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary
 from uavmpc.scenarios import Scenario
+from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.recording import Recorder
 from uavmpc.solvers import LpStatus, QpStatus
 from uavmpc.voronoi import check_faces
@@ -22,8 +31,6 @@ def onboard_scope(scenario: Scenario, library: SolverLibrary) -> str | None:
         return f"the {library.design.name!r} design's generated tree has no onboard agent"
     if s.avoidance != "barycenter" or s.joining != "direct":
         return f"avoidance {s.avoidance!r} and joining {s.joining!r} are the Python agent's"
-    if scenario.realism.network:
-        return "each agent's own view of a delayed, lossy network is the Python agent's"
     return None
 
 
@@ -107,3 +114,82 @@ def _solves(
         rec.fallbacks[i, kind] += 1
         status = QpStatus(int(outs["qp_status"][j])).name
         rec.log(i, "qp_failure", f"QP {status}; applied {kind.name.lower()}")
+
+
+def network_delivery(
+    realism: Disturbances,
+    rec: Recorder,
+    xm: np.ndarray,
+    present: list[int],
+    W: Workspace,
+    now: float,
+    predict: bool,
+    message: np.dtype,
+) -> Deliver:
+    """The realism network (``Disturbances.network``: delay and loss) for the C agents'
+    sample: every broadcast enters the network, and each agent's inbox holds the last message
+    it received from each agent it takes for a member, plus the fault alarm (reliable: the
+    faulty agent's last received position, else its current one), as the Python agents'
+    ``Neighbourhoods.received``. ``rec.seen`` keeps where each member took the others to be
+    (``predict``: moved on at their velocity for their age, the flight design's rule)."""
+
+    def deliver(msgs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        net, n, P = realism.network, len(xm), np.asarray(present)
+        sent, member = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        sent[present] = True
+        member[msgs["id"][(msgs["flags"] & MSG_MEMBER) != 0]] = True
+        realism.exchange(rec.k, xm, member, sent, now)
+        box, rows = _inboxes(net, P, xm, now, _first_leaving(msgs), message)
+        box["site"] = W.closest_point(box["position"])  # as each sender sent it
+        if rec.seen is not None:
+            _see(rec, P, msgs, box, rows, xm, W, now, predict)
+        count = np.bincount(rows, minlength=len(P)).astype(np.intc)
+        start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
+        return np.concatenate([box, np.zeros(1, message)]), start, count
+
+    return deliver
+
+
+def _first_leaving(msgs: np.ndarray) -> np.ndarray | None:
+    """The faulty agent's message to avoid: the first to fail (then the lower id)."""
+    leaving = np.flatnonzero(msgs["flags"] & MSG_LEAVING)
+    if not leaving.size:
+        return None
+    return msgs[min(leaving, key=lambda j: (msgs["fault_time"][j], msgs["id"][j]))]
+
+
+def _inboxes(net, P: np.ndarray, xm, now: float, alarm, message: np.dtype):
+    """Every receiver's inbox, in one array by receiver (``rows``) then sender: the last
+    message from each agent it takes for a member, and the alarm's sender (its last received
+    message, else where it is now)."""
+    heard = net.known[P] & net.member[P]
+    heard[np.arange(len(P)), P] = False
+    listed = heard.copy()
+    if alarm is not None:
+        j = int(alarm["id"])
+        listed[:, j] = P != j
+    rows, cols = np.nonzero(listed)
+    box = np.zeros(len(rows), message)
+    known = net.known[P[rows], cols]
+    box["id"], box["flags"] = cols, np.where(heard[rows, cols], MSG_MEMBER, 0)
+    box["stamp"] = np.where(known, net.stamp[P[rows], cols], now)
+    box["position"] = np.where(known[:, None], net.position[P[rows], cols], xm[cols, :2])
+    box["velocity"] = np.where(known[:, None], net.velocity[P[rows], cols], xm[cols, 6:8])
+    if alarm is not None:
+        a = cols == j
+        box["flags"][a] |= MSG_LEAVING
+        box["exit_target"][a], box["fault_time"][a] = alarm["exit_target"], alarm["fault_time"]
+    return box, rows
+
+
+def _see(rec: Recorder, P, msgs, box, rows, xm, W: Workspace, now, predict) -> None:
+    """Where each member took the others (and itself) to be, as the Python agents record."""
+    receiver = (msgs["flags"][rows] & MSG_MEMBER) != 0
+    pick = receiver & ((box["flags"] & MSG_MEMBER) != 0)
+    m = box[pick]
+    p = m["position"] + m["velocity"] * (now - m["stamp"])[:, None] if predict else m["position"]
+    if len(m):
+        rec.seen[rec.k, P[rows[pick]], m["id"]] = W.closest_point(p)
+    own = P[(msgs["flags"] & MSG_MEMBER) != 0]
+    if len(own):
+        rec.seen[rec.k, own, own] = W.closest_point(xm[own, :2])

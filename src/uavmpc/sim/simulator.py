@@ -50,7 +50,7 @@ from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
-from uavmpc.sim.onboard import account, onboard_swarm
+from uavmpc.sim.onboard import account, network_delivery, onboard_swarm
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import Recorder, cell_centers
 from uavmpc.solvers import MpcSolver
@@ -266,8 +266,14 @@ class _Run:
         t0, c0 = time.perf_counter(), self.onboard.c_time
         present = self.present
         agents = [self.controllers[i] for i in present]
-        z = self.scenario.altitude_at(float(self.t[k]))
-        _, outs = self.onboard.sample(float(self.t[k]), self.xm[present], agents, self.W, z)
+        now, z, deliver = float(self.t[k]), self.scenario.altitude_at(float(self.t[k])), None
+        if self.realism.network is not None:
+            flight = self.settings.design == "flight"
+            types = self.onboard.types["message"]
+            deliver = network_delivery(
+                self.realism, self.rec, self.xm, present, self.W, now, flight, types
+            )
+        _, outs = self.onboard.sample(now, self.xm[present], agents, self.W, z, deliver)
         m = self.library.dims["max_faces"]
         account(self.rec, present, agents, outs, self.onboard, self.eta, self.params, self.x, m)
         inside = self.onboard.c_time - c0
