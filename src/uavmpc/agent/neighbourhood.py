@@ -183,11 +183,6 @@ class Neighbourhoods:
         is the last one received, if any."""
         if not members:
             return {}
-        if self.settings.avoidance == "regions" and leaving is not None:
-            raise ValueError(
-                "the 'regions' avoidance is not supported with realism.delay or "
-                "realism.packet_loss (each agent's own view); use the barycenter avoidance"
-            )
         predict = self.settings.design == "flight"
 
         def received(i: int, senders: np.ndarray) -> np.ndarray:
@@ -203,7 +198,51 @@ class Neighbourhoods:
         def leaving_position(i: int, j: int) -> np.ndarray:
             return received(i, np.array([j]))[0] if inbox.known[i, j] else measured[j, :2]
 
+        if self.settings.avoidance == "regions" and leaving is not None:
+            return self.own_regions(
+                members, measured[:, :2], W, view, leaving_position, exit_targets
+            )
         return self.own(members, measured[:, :2], W, view, leaving_position, leaving, exit_targets)
+
+    def own_regions(
+        self,
+        members: list[int],
+        measured: np.ndarray,
+        W: Workspace,
+        view: View,
+        leaving_position: LeavingPosition,
+        exit_targets: dict[int, np.ndarray],
+    ) -> dict[int, Neighbourhood]:
+        """With the ``"regions"`` avoidance, each cooperating member's safety region in its
+        working region from its own view (:meth:`own`): the members it received but the
+        faulty ones, which lie in no tessellation, and the corridors of the faulty agents
+        where it takes them to be (their last received positions, else where they are: the
+        alarm is reliable)."""
+        leaving, edges = list(exit_targets), self.library.design.max_workspace_edges
+        views = {}
+        for i in (i for i in members if i not in exit_targets):
+            senders, received = view(i)
+            keep = ~np.isin(senders, leaving)
+            local = receiver_sites([i], measured[[i]], [senders[keep]], [received[keep]], W)
+            _, sites, index = local[0]
+            paths = np.array([leaving_position(i, j) for j in leaving])
+            targets = [exit_targets[j] for j in leaving]
+            corridors = Corridors.through(paths, targets, self.settings.corridor)
+            found = safety_regions(sites, W, corridors, self.library)
+            self.probe.sites([i], local)
+            c = found.cells
+            own = Tessellation(
+                c.H[index : index + 1],
+                c.theta[index : index + 1],
+                c.vertices[index : index + 1],
+                c.face_owner[index : index + 1],
+                c.nfaces[index : index + 1],
+            )
+            center = self._timed_centers([i], own)[0]
+            objective = found.target(index, sites[index], center, self.settings.lam)
+            region = found.workspace(index, sites[index], W, edges)
+            views[i] = Neighbourhood(index, sites, c, center, None, objective, region)
+        return views
 
     def own(
         self,

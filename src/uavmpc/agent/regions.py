@@ -228,15 +228,16 @@ class SafetyRegions:
         (about the Chebyshev center, ``centers``) closest to the agent, and for a blocked
         agent the closest point of its working region."""
         x, c = np.asarray(positions, dtype=float), np.asarray(centers, dtype=float)
-        cells, out = self.cells, np.empty_like(x)
-        for i, k in enumerate(cells.nfaces):
-            if self.blocked[i]:
-                out[i] = self.working[i].closest_point(x[i])
-                continue
-            H, theta = contract_cell(cells.H[i, :k], cells.theta[i, :k], c[i], lam)
-            V = c[i] + lam * (cells.vertices[i, :k] - c[i])
-            out[i] = Workspace(H, theta, V).closest_point(x[i])
-        return out
+        return np.array([self.target(i, x[i], c[i], lam) for i in range(len(x))])
+
+    def target(self, i: int, position: FloatArray, center: FloatArray, lam: float) -> FloatArray:
+        """Agent ``i``'s objective of :meth:`targets`, from its own ``center`` alone."""
+        if self.blocked[i]:
+            return self.working[i].closest_point(position)
+        k, cells = self.cells.nfaces[i], self.cells
+        H, theta = contract_cell(cells.H[i, :k], cells.theta[i, :k], center, lam)
+        V = center + lam * (cells.vertices[i, :k] - center)
+        return Workspace(H, theta, V).closest_point(position)
 
     def workspace(
         self, i: int, position: ArrayLike, workspace: Workspace, max_edges: int

@@ -103,13 +103,6 @@ class Scenario:
             value = getattr(self, name)
             if not ok(value):
                 raise ScenarioError(src, f"controller.{name}", f"got {value!r}; allowed: {allowed}")
-        if self.avoidance == "regions" and self.realism.network:
-            raise ScenarioError(
-                src,
-                "controller.avoidance",
-                "got 'regions' with delayed or lost broadcasts; allowed: 'barycenter' (the "
-                "working regions are built from the same paths by every agent)",
-            )
         if not self.agents:
             raise ScenarioError(src, "agents", "none given; allowed: at least one agent")
         if not self.duration > 0:
