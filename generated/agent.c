@@ -1,6 +1,6 @@
 /* Copied from codegen/csrc/agent.c by uavmpc-codegen: edit it there. */
-/* uavmpc: one agent's sampling step; see agent.h. The Python agent (uavmpc.controllers,
- * uavmpc.simulation) does the same arithmetic in the same order, so that both fly the same
+/* uavmpc: one agent's sampling step; see agent.h. The Python agent (uavmpc.agent.controller,
+ * uavmpc.agent.neighbourhood) does the same arithmetic, so that both fly the same
  * trajectories. */
 #include "agent.h"
 
@@ -66,17 +66,17 @@ static void closest_point(const uavmpc_agent_input *in, const uavmpc_real p[2], 
     }
 }
 
+/* The largest distance between two vertices of W (one root: the root is monotonic). */
 static uavmpc_real diameter(const uavmpc_agent_input *in) {
-    uavmpc_real d = 0;
+    uavmpc_real d2 = 0;
     for (int a = 0; a < in->m_W; ++a) {
-        for (int b = 0; b < in->m_W; ++b) {
+        for (int b = a + 1; b < in->m_W; ++b) {
             uavmpc_real dx = in->W_v[2 * a] - in->W_v[2 * b];
             uavmpc_real dy = in->W_v[2 * a + 1] - in->W_v[2 * b + 1];
-            uavmpc_real r = sqrt(dx * dx + dy * dy);
-            if (r > d) d = r;
+            if (dx * dx + dy * dy > d2) d2 = dx * dx + dy * dy;
         }
     }
-    return d;
+    return sqrt(d2);
 }
 
 /* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
@@ -118,7 +118,7 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
 /* ---- phase 2: cell, center, objective -------------------------------------------------- */
 
 static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k) {
-    return in->inbox + (in->pick != NULL ? in->pick[k] : k);
+    return in->inbox + k;
 }
 
 /* Where the agent takes the sender of m to be, in W: the sender's own site if m is of this
@@ -151,11 +151,25 @@ static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
     return best;
 }
 
+/* Copy entry from of the kept sites (work->dist, site_msg, sites) onto entry to. */
+static void move_entry(uavmpc_agent_work *work, int to, int from) {
+    work->dist[to] = work->dist[from], work->site_msg[to] = work->site_msg[from];
+    work->sites[2 * to] = work->sites[2 * from];
+    work->sites[2 * to + 1] = work->sites[2 * from + 1];
+}
+
+static void set_entry(uavmpc_agent_work *work, int k, uavmpc_real d, int msg,
+                      const uavmpc_real site[2]) {
+    work->dist[k] = d, work->site_msg[k] = msg;
+    work->sites[2 * k] = site[0], work->sites[2 * k + 1] = site[1];
+}
+
 /* Keep the UAVMPC_AGENT_MAX_RECEIVED nearest sites in a max-heap on squared distance (entry
  * 0 the farthest kept); returns that of a site left out, or of the one it evicted. */
-static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, int msg) {
-    uavmpc_real *dist = work->dist;
-    int *idx = work->site_msg, k;
+static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, int msg,
+                                const uavmpc_real site[2]) {
+    const uavmpc_real *dist = work->dist;
+    int k;
     if (*n == UAVMPC_AGENT_MAX_RECEIVED) {
         if (d >= dist[0]) return d;
         uavmpc_real out = dist[0];
@@ -164,31 +178,27 @@ static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, 
             if (c >= *n) break;
             if (c + 1 < *n && dist[c + 1] > dist[c]) ++c;
             if (dist[c] <= d) break;
-            dist[k] = dist[c], idx[k] = idx[c], k = c;
+            move_entry(work, k, c), k = c;
         }
-        dist[k] = d, idx[k] = msg;
+        set_entry(work, k, d, msg, site);
         return out;
     }
     for (k = (*n)++; k > 0 && dist[(k - 1) / 2] < d; k = (k - 1) / 2)
-        dist[k] = dist[(k - 1) / 2], idx[k] = idx[(k - 1) / 2];
-    dist[k] = d, idx[k] = msg;
+        move_entry(work, k, (k - 1) / 2);
+    set_entry(work, k, d, msg, site);
     return UAVMPC_HUGE;
 }
 
 /* The kept sites by increasing distance (insertion sort: n is small and the heap half
- * ordered), copied into work->sites for the clipping, with their distances. */
-static void sort_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, int n) {
+ * ordered), for the clipping, with their distances. */
+static void sort_nearest(uavmpc_agent_work *work, int n) {
     for (int a = 1; a < n; ++a) {
-        uavmpc_real d = work->dist[a];
+        uavmpc_real d = work->dist[a], site[2] = {work->sites[2 * a], work->sites[2 * a + 1]};
         int m = work->site_msg[a], b = a;
-        for (; b > 0 && work->dist[b - 1] > d; --b)
-            work->dist[b] = work->dist[b - 1], work->site_msg[b] = work->site_msg[b - 1];
-        work->dist[b] = d, work->site_msg[b] = m;
+        for (; b > 0 && work->dist[b - 1] > d; --b) move_entry(work, b, b - 1);
+        set_entry(work, b, d, m, site);
     }
-    for (int c = 0; c < n; ++c) {
-        message_site(in, received(in, work->site_msg[c]), work->sites + 2 * c);
-        work->dist[c] = sqrt(work->dist[c]);
-    }
+    for (int c = 0; c < n; ++c) work->dist[c] = sqrt(work->dist[c]);
 }
 
 static int kept(const uavmpc_agent_work *work, int n, int k) {
@@ -226,7 +236,7 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
         int owner[MAXF], prev[MAXF];
         memcpy(H, out->cell_H, sizeof(H)), memcpy(theta, out->cell_theta, sizeof(theta));
         memcpy(V, out->cell_vertices, sizeof(V)), memcpy(prev, out->cell_owner, sizeof(prev));
-        f = uavmpc_voronoi_cell(self, 1, site, NULL, NULL, NULL, V, H, theta, f, tol, out->cell_H,
+        f = uavmpc_voronoi_cell(self, 1, site, NULL, NULL, V, H, theta, f, tol, out->cell_H,
                                 out->cell_theta, out->cell_vertices, owner);
         for (int j = 0; j < f && j < MAXF; ++j) /* -(e+1): face e of the previous cell */
             out->cell_owner[j] = owner[j] >= 0 ? k : prev[-1 - owner[j]];
@@ -252,12 +262,12 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
             out->flags |= UAVMPC_AGENT_COINCIDENT;
             continue;
         }
-        d2 = keep_nearest(work, &n, d2, k);
+        d2 = keep_nearest(work, &n, d2, k, site);
         if (d2 < left_out) left_out = d2;
     }
-    sort_nearest(work, in, n);
+    sort_nearest(work, n);
     left_out = sqrt(left_out);
-    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, NULL, work->dist, in->W_v, in->W_H,
+    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, work->dist, in->W_v, in->W_H,
                                 in->W_theta, in->m_W, tol, out->cell_H, out->cell_theta,
                                 out->cell_vertices, out->cell_owner);
     if (f < 3 || f > MAXF) {

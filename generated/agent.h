@@ -96,10 +96,8 @@ typedef struct {
     int fault;                    /* 1: a rotor fault diagnosed at this sample */
     uavmpc_real effectiveness[4]; /* with fault: the rotors' effectiveness, in (0, 1] */
     uavmpc_real exit_target[2];   /* with fault: where to leave W to */
-    /* messages received (step only): inbox[pick[k]] for k < n (inbox[k] if pick is NULL);
-     * the clipping follows their order */
+    /* messages received (step only): inbox[0 .. n), in any order */
     const uavmpc_agent_message *inbox;
-    const int *pick;
     int n;
 } uavmpc_agent_input;
 

@@ -53,9 +53,9 @@ static void bisector(const uavmpc_real *xi, const uavmpc_real *xj, uavmpc_real h
 
 /* Keep the edges longer than tol of cell i and write its rows; returns its face count. */
 static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const int *pick,
-                      const int *ids, const uavmpc_real *P, const int *own, int n,
-                      const uavmpc_real *W_H, const uavmpc_real *W_theta, uavmpc_real tol,
-                      uavmpc_real *H, uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
+                      const uavmpc_real *P, const int *own, int n, const uavmpc_real *W_H,
+                      const uavmpc_real *W_theta, uavmpc_real tol, uavmpc_real *H,
+                      uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
     int f = 0;
     for (int k = 0; k < n; ++k) {
         int nk = (k + 1) % n;
@@ -69,7 +69,7 @@ static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const i
                 theta[f] = W_theta[-1 - o];
             }
             vertices[2 * f] = P[2 * k], vertices[2 * f + 1] = P[2 * k + 1];
-            owner[f] = o < 0 ? o : ids != NULL ? ids[o] : pick != NULL ? pick[o] : o;
+            owner[f] = o >= 0 && pick != NULL ? pick[o] : o;
         }
         ++f;
     }
@@ -90,10 +90,9 @@ uavmpc_real uavmpc_polygon_reach(const uavmpc_real *P, int n, const uavmpc_real 
 }
 
 int uavmpc_voronoi_cell(const uavmpc_real self[2], int n, const uavmpc_real *sites, const int *pick,
-                        const int *ids, const uavmpc_real *dist, const uavmpc_real *W_v,
-                        const uavmpc_real *W_H, const uavmpc_real *W_theta, int m_W,
-                        uavmpc_real tol, uavmpc_real *H, uavmpc_real *theta, uavmpc_real *vertices,
-                        int *owner) {
+                        const uavmpc_real *dist, const uavmpc_real *W_v, const uavmpc_real *W_H,
+                        const uavmpc_real *W_theta, int m_W, uavmpc_real tol, uavmpc_real *H,
+                        uavmpc_real *theta, uavmpc_real *vertices, int *owner) {
     uavmpc_real buf[2][2 * CAP];
     int own[2][CAP], cur = 0, count = m_W;
     if (m_W < 3 || m_W > CAP) return -1;
@@ -107,6 +106,6 @@ int uavmpc_voronoi_cell(const uavmpc_real self[2], int n, const uavmpc_real *sit
         cur = 1 - cur;
         if (count < 0) return CAP + 1;
     }
-    return write_cell(self, sites, pick, ids, buf[cur], own[cur], count, W_H, W_theta, tol, H,
-                      theta, vertices, owner);
+    return write_cell(self, sites, pick, buf[cur], own[cur], count, W_H, W_theta, tol, H, theta,
+                      vertices, owner);
 }

@@ -108,7 +108,7 @@ static int read_sample(replay_state *s, sample_arrays *a, uavmpc_agent_input *in
     in->m_W = h[3], in->fault = h[2], in->altitude = a->tail[0];
     memcpy(in->effectiveness, a->tail + 1, sizeof(in->effectiveness));
     memcpy(in->exit_target, a->tail + 5, sizeof(in->exit_target));
-    in->inbox = inbox, in->pick = NULL, in->n = h[4];
+    in->inbox = inbox, in->n = h[4];
     return read_messages(s, h[4]);
 }
 

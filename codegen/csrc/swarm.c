@@ -11,8 +11,8 @@ int uavmpc_voronoi_cells(int n, const uavmpc_real *pos, const uavmpc_real *W_v,
     for (int i = 0; i < n; ++i) {
         nfaces[i] =
             uavmpc_voronoi_cell(pos + 2 * i, indptr[i + 1] - indptr[i], pos, nbr + indptr[i], NULL,
-                                NULL, W_v, W_H, W_theta, m_W, tol, H + 2 * MAXF * i,
-                                theta + MAXF * i, vertices + 2 * MAXF * i, owner + MAXF * i);
+                                W_v, W_H, W_theta, m_W, tol, H + 2 * MAXF * i, theta + MAXF * i,
+                                vertices + 2 * MAXF * i, owner + MAXF * i);
         if ((nfaces[i] > MAXF || nfaces[i] < 0) && !first_bad) first_bad = i + 1;
     }
     return first_bad;

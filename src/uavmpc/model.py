@@ -204,6 +204,14 @@ def discretize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
 #: Extra prediction states of the flight design: the four rotors' (effective) inputs, which
 #: follow the commands with the motor lag of eq. (14), then a constant horizontal
 #: acceleration disturbance (wind) on vx and vy.
+def rotor_effectiveness(effectiveness: np.ndarray) -> np.ndarray:
+    """The four rotors' effectiveness of a fault as floats, each in (0, 1]; ValueError else."""
+    eta = np.asarray(effectiveness, dtype=float)
+    if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
+        raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+    return eta
+
+
 ROTOR_STATES = tuple(range(NX, NX + NU))
 DISTURBANCE_STATES = (NX + NU, NX + NU + 1)
 

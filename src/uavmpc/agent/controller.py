@@ -67,7 +67,7 @@ import numpy as np
 from uavmpc.agent.estimation import KalmanEstimator
 from uavmpc.design import SLACK_GROUPS
 from uavmpc.geometry import Workspace
-from uavmpc.model import NU, NX
+from uavmpc.model import NU, NX, rotor_effectiveness
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 from uavmpc.voronoi import Tessellation, VoronoiCell, barycenter_target
 
@@ -337,9 +337,7 @@ class AgentController:
 
     def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
         """Perfect diagnosis of a rotor fault: become ``OUTGOING`` towards ``exit_target``."""
-        eta = np.asarray(effectiveness, dtype=float)
-        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
-            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        eta = rotor_effectiveness(effectiveness)
         if self.estimator is not None:
             self.estimator.rotor_fault(self.effectiveness, eta, self.params.hover_input())
         self.effectiveness = eta

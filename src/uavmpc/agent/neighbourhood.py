@@ -230,18 +230,11 @@ class Neighbourhoods:
             corridors = Corridors.through(paths, targets, self.settings.corridor)
             found = safety_regions(sites, W, corridors, self.library)
             self.probe.sites([i], local)
-            c = found.cells
-            own = Tessellation(
-                c.H[index : index + 1],
-                c.theta[index : index + 1],
-                c.vertices[index : index + 1],
-                c.face_owner[index : index + 1],
-                c.nfaces[index : index + 1],
-            )
+            own = Tessellation.from_cells([found.cells.cell(index)], self.library.dims["max_faces"])
             center = self._timed_centers([i], own)[0]
             objective = found.target(index, sites[index], center, self.settings.lam)
             region = found.workspace(index, sites[index], W, edges)
-            views[i] = Neighbourhood(index, sites, c, center, None, objective, region)
+            views[i] = Neighbourhood(index, sites, found.cells, center, None, objective, region)
         return views
 
     def own(

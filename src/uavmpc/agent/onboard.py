@@ -23,7 +23,7 @@ import numpy as np
 from uavmpc.agent.cells import coincident
 from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
-from uavmpc.model import NU, QuadrotorParams
+from uavmpc.model import NU, QuadrotorParams, rotor_effectiveness
 from uavmpc.native import agent_qp_params, agent_struct_sizes, call
 from uavmpc.voronoi import check_agents
 
@@ -80,7 +80,6 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("effectiveness", r, NU),
                 ("exit_target", r, 2),
                 ("inbox", ptr),
-                ("pick", ptr),
                 ("n", i4),
             ]
         ),
@@ -120,7 +119,7 @@ class OnboardSwarm:
     Parameters
     ----------
     library : SolverLibrary
-        A generated tree with the onboard agent (the paper's design).
+        A generated tree with the onboard agent (either design).
     capacity : int
     settings : ControllerSettings
     max_iter : int
@@ -135,8 +134,8 @@ class OnboardSwarm:
     ) -> None:
         if "agent.c" not in library.manifest.get("onboard", []):
             raise ValueError(
-                f"the generated tree {library.src} has no onboard agent (the flight design's "
-                "agent is the Python one so far)"
+                f"the generated tree {library.src} has no onboard agent (generated before it "
+                "existed); run `uavmpc-codegen`"
             )
         dims = library.dims
         self.library = library
@@ -170,9 +169,6 @@ class OnboardSwarm:
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
         if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
-
-    def inputs(self, n: int) -> np.ndarray:
-        return np.zeros(n, self.types["input"])
 
     def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Phase 1 for the agents ``slots``: their messages."""
@@ -224,12 +220,11 @@ class OnboardSwarm:
         msgs = self.broadcast(slots, inp)
         if deliver is None:
             inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # all hear all
-            outs = self.step(slots, inp)
         else:
             inbox, start, count = deliver(msgs)
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
             inp["n"] = count
-            outs = self.step(slots, inp)
+        outs = self.step(slots, inp)
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 
@@ -269,17 +264,9 @@ class OnboardAgent:
         #: Flight altitude to hold [m]; None: ``z_bar``.
         self.altitude: float | None = None
 
-    @property
-    def hover_input(self) -> np.ndarray:
-        """``u_bar`` in effect: ``m g / (4 K eta)`` (Section V-B)."""
-        return self.params.hover_input(self.effectiveness)
-
     def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
         """A rotor fault, diagnosed: passed to the C agent at the next sample."""
-        eta = np.asarray(effectiveness, dtype=float)
-        if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
-            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
-        self.effectiveness = eta
+        self.effectiveness = rotor_effectiveness(effectiveness)
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode, self.fault_pending = Mode.OUTGOING, True
 

@@ -266,14 +266,15 @@ class _Run:
         t0, c0 = time.perf_counter(), self.onboard.c_time
         present = self.present
         agents = [self.controllers[i] for i in present]
-        now, z, deliver = float(self.t[k]), self.scenario.altitude_at(float(self.t[k])), None
+        now, deliver = float(self.t[k]), None
         if self.realism.network is not None:
             flight = self.settings.design == "flight"
             types = self.onboard.types["message"]
             deliver = network_delivery(
                 self.realism, self.rec, self.xm, present, self.W, now, flight, types
             )
-        _, outs = self.onboard.sample(now, self.xm[present], agents, self.W, z, deliver)
+        xm = self.xm[present]
+        _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver)
         m = self.library.dims["max_faces"]
         account(self.rec, present, agents, outs, self.onboard, self.eta, self.params, self.x, m)
         inside = self.onboard.c_time - c0
