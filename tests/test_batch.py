@@ -15,7 +15,7 @@ from uavmpc.agent.cells import tessellate
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch
-from uavmpc.sim.plant import Plant
+from uavmpc.sim.plant import Plant, PlantStep
 from uavmpc.sim.recording import closest_pair
 from uavmpc.solvers import chebyshev_centers
 from uavmpc.voronoi import Tessellation, voronoi_cells
@@ -193,3 +193,59 @@ def test_plant_advance_reports_divergence() -> None:
     u = np.vstack([plant.params.hover_input(), np.full(4, np.inf)])
     peak, closest = np.full((2, 12), np.nan), np.array([np.inf, 0, -1, -1])
     assert plant.advance(x, u, np.ones((2, 4)), 0.02, 10, peak, closest) == 1
+
+
+def test_closest_pair_of_a_large_swarm_is_the_all_pairs_one() -> None:
+    """Past 64 points a k-d tree finds the pair: the same as all pairs, ties included (two
+    agents at one point)."""
+    rng = np.random.default_rng(5)
+    for n in (65, 300):
+        pts = rng.uniform(0, 50, (n, 2))
+        i, j = np.triu_indices(n, 1)
+        d = np.linalg.norm(pts[i] - pts[j], axis=1)
+        m = int(np.argmin(d))
+        assert closest_pair(pts) == (pytest.approx(d[m], abs=1e-12), i[m], j[m])
+    pts[17] = pts[203]
+    assert closest_pair(pts) == (0.0, 17, 203)
+
+
+@pytest.mark.parametrize("disturbed", [False, True])
+@pytest.mark.parametrize("rows", [slice(0, 5), np.array([1, 4, 6, 7])])
+def test_plant_step_bound_once_equals_plant_advance(rows, disturbed: bool) -> None:
+    """The simulator's bound plant call (a slice of the agents worked on in place, or an
+    index array gathered and scattered) moves the agents as Plant.advance does, call after
+    call, and reads a fault written into the effectiveness between calls."""
+    plant = Plant()
+    p, rng = plant.params, np.random.default_rng(11)
+    x = np.array([hover_state(rng.uniform(-9, 9, 2), p) for _ in range(8)])
+    x[:, 6:8] = rng.uniform(-2, 2, (8, 2))
+    eta, peak = np.ones((8, 4)), np.full((8, 12), np.nan)
+    ref_x, ref_peak, idx = x.copy(), peak.copy(), np.arange(8)[rows]
+    h, tau = p.Ts / 10, (1 / 15 if disturbed else 0.0)
+    step = PlantStep(plant, rows, x, peak, eta, h, 10, disturbed, tau)
+    rotor = np.tile(p.hover_input(), (len(idx), 1))
+    accel = rng.uniform(-0.3, 0.3, (len(idx), 2))
+    best = np.inf
+    for k in range(3):
+        if k == 2:
+            eta[idx[0], 1] = 0.7
+        u = p.hover_input() + rng.uniform(-0.02, 0.02, (len(idx), 4))
+        step.rotor[:], step.accel[:] = rotor, accel  # the applied inputs before the call
+        xr, pr, closest = ref_x[idx], ref_peak[idx], np.array([best, 0.0, -1.0, -1.0])
+        kw = {"rotor": rotor, "accel": accel, "rotor_tau": tau} if disturbed else {}
+        assert plant.advance(xr, u, eta[idx], h, 10, pr, closest, **kw) == -1
+        ref_x[idx], ref_peak[idx] = xr, pr
+        assert step.advance(u, best) == -1
+        np.testing.assert_array_equal(x, ref_x)
+        np.testing.assert_array_equal(peak, ref_peak)
+        np.testing.assert_array_equal(step.closest, closest)
+        if disturbed:
+            np.testing.assert_array_equal(step.rotor, rotor)
+        best = min(best, closest[0])
+
+
+def test_a_bound_call_refuses_what_c_cannot_take() -> None:
+    from uavmpc.native import bind
+
+    with pytest.raises(TypeError, match="cannot pass a str to the generated C"):
+        bind(load_library(), "plant_advance", 1, "x")

@@ -42,6 +42,8 @@ def test_builtin_trajectories_are_the_python_agents(name: str) -> None:
     np.testing.assert_array_equal(c.mode, py.mode)
     assert c.events == py.events
     assert np.array_equal(c.qp_failures, py.qp_failures) and c.lp_failures == py.lp_failures
+    np.testing.assert_array_equal(c.slack_counts, py.slack_counts)
+    assert (len(c.qp_times), len(c.lp_times)) == (len(py.qp_times), len(py.lp_times))
 
 
 @pytest.mark.parametrize(
@@ -214,3 +216,21 @@ def test_single_precision_agents_fly_the_paper_and_meet_the_criteria(name: str) 
 def test_precision_must_be_named() -> None:
     with pytest.raises(ValueError, match="precision must be one of.*'double', 'single'"):
         load_library(precision="half")
+
+
+def test_a_sample_returns_its_own_arrays_and_checks_the_states() -> None:
+    """The swarm keeps its buffers from sample to sample; what a sample returns is the
+    caller's (a later sample does not overwrite it), and states of the wrong shape are
+    refused by name."""
+    swarm, agent = one_agent()
+    x = hover_state(np.array([2.0, 3.0]), agent.params)[None]
+    msgs, first = swarm.sample(0.0, x, [agent], SQUARE)
+    kept = first.copy()
+    x[0, :2] = [7.0, 8.0]
+    _, second = swarm.sample(0.2, x, [agent], SQUARE)
+    for name in first.dtype.names:
+        np.testing.assert_array_equal(first[name], kept[name], err_msg=name)
+    assert msgs["stamp"][0] == 0.0
+    assert not np.array_equal(second["u"], first["u"])
+    with pytest.raises(ValueError, match=r"x must be \(1, 12\).*got \(2, 12\)"):
+        swarm.sample(0.4, np.vstack([x, x]), [agent], SQUARE)

@@ -16,6 +16,21 @@ void uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *sl
 int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
                             const uavmpc_agent_input *inputs, uavmpc_agent_output *outs);
 
+/* The simulator's record of sample k of the n agents of outs (host only: what
+ * uavmpc.sim.onboard.account keeps), into row k of its arrays of N agents, output i at
+ * column agent[i]: u, target and cell_center (NaN outside DEPLOY and AVOID), mode, and, of
+ * all agents, x_all (row k of x) and u_bar_all (row k of u_bar); qp_time[i] and the solved
+ * LPs' times lp_time[0..*n_lp); slack_counts[agent[i]][s] counts slacks[s] > slack_tol.
+ * known[agent[i]] is the mode the caller knew, updated. Returns UAVMPC_RECORD_* bits. */
+#define UAVMPC_RECORD_FLAGS 1    /* an output has flags */
+#define UAVMPC_RECORD_FALLBACK 2 /* an agent fell back */
+#define UAVMPC_RECORD_MODE 4     /* an agent changed mode */
+int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_all,
+                              const double *u_bar_all, double *x, double *u_bar, double *u,
+                              double *target, double *cell_center, signed char *mode,
+                              double *qp_time, double *lp_time, int *n_lp, long long *slack_counts,
+                              double slack_tol, int *known, const uavmpc_agent_output *outs, int k);
+
 /* sizeof of uavmpc_agent_message, _config, _input, _output, _work: a binding checks its
  * layouts against them. */
 void uavmpc_agent_struct_sizes(size_t sizes[5]);

@@ -15,6 +15,42 @@ int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
     return failed;
 }
 
+#define NSLACK (UAVMPC_NZ - UAVMPC_NU * UAVMPC_HORIZON)
+
+int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_all,
+                              const double *u_bar_all, double *x, double *u_bar, double *u,
+                              double *target, double *cell_center, signed char *mode,
+                              double *qp_time, double *lp_time, int *n_lp, long long *slack_counts,
+                              double slack_tol, int *known, const uavmpc_agent_output *outs,
+                              int k) {
+    int bits = 0;
+    size_t row = (size_t)k * (size_t)N;
+    *n_lp = 0;
+    for (int i = 0; i < n; ++i) {
+        const uavmpc_agent_output *o = outs + i;
+        size_t a = (size_t)agent[i], at = row + a;
+        int in_cell = o->mode == UAVMPC_MODE_DEPLOY || o->mode == UAVMPC_MODE_AVOID;
+        for (int j = 0; j < UAVMPC_PLANT_NX; ++j)
+            x[at * UAVMPC_PLANT_NX + j] = x_all[a * UAVMPC_PLANT_NX + j];
+        for (int j = 0; j < UAVMPC_NU; ++j) {
+            u_bar[at * UAVMPC_NU + j] = u_bar_all[a * UAVMPC_NU + j];
+            u[at * UAVMPC_NU + j] = o->u[j];
+        }
+        for (int j = 0; j < 2; ++j) {
+            target[at * 2 + j] = o->target[j];
+            cell_center[at * 2 + j] = in_cell ? o->center[j] : (double)NAN;
+        }
+        mode[at] = (signed char)o->mode;
+        qp_time[i] = o->qp_info.solve_time_s;
+        if (o->has_cell) lp_time[(*n_lp)++] = o->lp_time_s;
+        for (int s = 0; s < NSLACK; ++s) slack_counts[a * NSLACK + s] += o->slacks[s] > slack_tol;
+        bits |=
+            (o->flags ? UAVMPC_RECORD_FLAGS : 0) | (o->fallback >= 0 ? UAVMPC_RECORD_FALLBACK : 0);
+        if (known[a] != o->mode) bits |= UAVMPC_RECORD_MODE, known[a] = o->mode;
+    }
+    return bits;
+}
+
 void uavmpc_agent_struct_sizes(size_t sizes[5]) {
     sizes[0] = sizeof(uavmpc_agent_message);
     sizes[1] = sizeof(uavmpc_agent_config);

@@ -84,7 +84,6 @@ static int advance(int n, double *x, double *rotor, const double *u, const doubl
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
     double w[UAVMPC_PLANT_SZ_W], next[UAVMPC_PLANT_NX], r_next[UAVMPC_NU];
-    for (int i = 0; i < n; ++i) order[i] = i;
     for (int s = 1; s <= substeps; ++s) {
         for (int i = 0; i < n; ++i) {
             double *xi = x + i * UAVMPC_PLANT_NX, *pk = peak + i * UAVMPC_PLANT_NX;

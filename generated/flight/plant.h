@@ -29,8 +29,9 @@ int uavmpc_plant_rk4_disturbed_batch(const double *x, const double *r, const dou
  * rotor effectiveness eta (n x 4). x (n x 12) is updated in place; peak (n x 12) keeps the
  * largest |x| seen at any sub-step. closest[0..3] keeps the smallest distance between two
  * agents seen at any sub-step, the sub-step (1-based) and the two agents' rows; it is only
- * replaced by a smaller distance. order (n ints) is scratch space. Returns 0, or i + 1 for
- * the first agent whose state is not finite. */
+ * replaced by a smaller distance. order (n ints) is a permutation of 0..n-1 that the call
+ * leaves sorted by x: keep it from call to call (the sort is then nearly free; 0..n-1 the
+ * first time). Returns 0, or i + 1 for the first agent whose state is not finite. */
 int uavmpc_plant_advance(int n, double *x, const double *u, const double *eta, double h,
                          int substeps, double *peak, double *closest, int *order);
 

@@ -315,7 +315,12 @@ class Workspace:
     def contains(self, points: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
         """Whether each point of ``points`` (..., 2) satisfies ``H x <= theta + tol``."""
         p = _points(points, "Workspace.contains: points")
-        return np.all(p @ self.H.T <= self.theta + tol, axis=-1)
+        return self.contains_finite(p, tol)
+
+    def contains_finite(self, points: FloatArray, tol: float = 0.0) -> NDArray[np.bool_]:
+        """:meth:`contains` without its checks, for a caller whose ``points`` are known to be
+        a finite float array (..., 2), such as the simulator's states every sample."""
+        return (points @ self.H.T <= self.theta + tol).all(axis=-1)
 
     def closest_point(self, points: ArrayLike) -> FloatArray:
         """Euclidean projection of ``points`` (..., 2) onto W: ``c_ref`` of Section IV-C.

@@ -246,6 +246,47 @@ def call(library: SolverLibrary, name: str, *args: object) -> int:
     return getattr(library.lib, f"uavmpc_{name}")(*map(_arg, args))
 
 
+class Address(int):
+    """A memory address (an ``int``) that :func:`bind` passes as a pointer."""
+
+
+def _c_value(a: object, keep: list) -> object:
+    if isinstance(a, np.ndarray):
+        keep.append(a)
+        return ctypes.c_void_p(a.ctypes.data)
+    if isinstance(a, Address):
+        return ctypes.c_void_p(int(a))
+    if isinstance(a, bool | int | np.integer):
+        return ctypes.c_int(int(a))
+    if isinstance(a, float | np.floating):
+        return ctypes.c_double(float(a))
+    raise TypeError(f"cannot pass a {type(a).__name__} to the generated C")
+
+
+class Bound:
+    """A generated function with its first arguments converted once (:func:`bind`); calling
+    it with the remaining ones (converted per call, by the same rules) returns the C ``int``."""
+
+    def __init__(self, library: SolverLibrary, name: str, args: tuple) -> None:
+        self._keep: list[np.ndarray] = []  # the arrays whose addresses were taken
+        self._fn = library.lib[f"uavmpc_{name}"]  # a new pointer: restype int, no argtypes
+        self._args = tuple(_c_value(a, self._keep) for a in args)
+
+    def __call__(self, *more: object) -> int:
+        if not more:
+            return self._fn(*self._args)
+        return self._fn(*self._args, *(_c_value(a, []) for a in more))
+
+
+def bind(library: SolverLibrary, name: str, *args: object) -> Bound:
+    """``uavmpc_<name>`` with its first arguments ``args`` converted once: a per-sample call of
+    a whole swarm then costs the bare foreign call, about 1 us less per argument than
+    :func:`call`. Arguments: numpy arrays (by their data address; the binding keeps them
+    alive, and they must not be reallocated), :class:`Address` (a pointer), ``int``
+    (``int``) and ``float`` (``double``)."""
+    return Bound(library, name, args)
+
+
 # --- the Chebyshev LP ----------------------------------------------------------------------
 class _LpBuffers(threading.local):
     """One thread's input and output arrays for the LP calls, with their ctypes pointers

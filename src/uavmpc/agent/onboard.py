@@ -24,7 +24,7 @@ from uavmpc.agent.cells import coincident
 from uavmpc.agent.controller import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, QuadrotorParams, rotor_effectiveness
-from uavmpc.native import agent_qp_params, agent_struct_sizes, call
+from uavmpc.native import Address, agent_qp_params, agent_struct_sizes, bind, call
 from uavmpc.voronoi import check_agents
 
 #: ``UAVMPC_MSG_*``
@@ -155,6 +155,7 @@ class OnboardSwarm:
         self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
         self._np = dims["nparams"]
+        self.max_faces = dims["max_faces"]
         #: seconds spent inside the C agents' calls so far
         self.c_time = 0.0
 
@@ -169,23 +170,6 @@ class OnboardSwarm:
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
         if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
-
-    def broadcast(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """Phase 1 for the agents ``slots``: their messages."""
-        msgs = np.zeros(len(slots), self.types["message"])
-        self._call("agent_broadcast_batch", slots, inputs, msgs)
-        return msgs
-
-    def step(self, slots: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """Phase 2 for the agents ``slots``: their outputs."""
-        outs = np.zeros(len(slots), self.types["output"])
-        self._call("agent_step_batch", slots, inputs, outs)
-        return outs
-
-    def _call(self, name: str, slots: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
-        t0 = time.perf_counter()
-        call(self.library, name, len(slots), self._base, _addr(slots), _addr(inputs), _addr(out))
-        self.c_time += time.perf_counter() - t0
 
     def qp_params(self, slot: int) -> np.ndarray:
         """A copy of the parameters of agent ``slot``'s last QP."""
@@ -205,36 +189,83 @@ class OnboardSwarm:
         network is ``deliver(messages)``: each agent's inbox; None, a perfect one (every
         agent receives every broadcast of this sample; each clips its cell with the nearest
         ones it needs)."""
-        x = np.ascontiguousarray(x, dtype=self.real)
-        slots = np.array([a.slot for a in agents], dtype=np.intc)
-        Wv, WH, Wt = self._workspace_arrays(workspace)
-        inp = np.zeros(len(agents), self.types["input"])
-        inp["t"], inp["x"] = t, _addr(x) + np.arange(len(x), dtype=np.uintp) * x.strides[0]
-        inp["W_v"], inp["W_H"], inp["W_theta"] = _addr(Wv), _addr(WH), _addr(Wt)
-        inp["m_W"] = len(Wt)
-        inp["altitude"] = np.nan if altitude is None else altitude
-        for j in [j for j, a in enumerate(agents) if a.fault_pending]:
+        b = self._batch(agents)
+        if np.shape(x) != (len(agents), 12):
+            raise ValueError(
+                f"x must be ({len(agents)}, 12): one state per agent, got {np.shape(x)}"
+            )
+        np.copyto(b.x, x, casting="same_kind")
+        inp = b.inp
+        inp["t"] = t
+        if workspace is not b.W:  # the same object while W does not change
+            b.set_workspace(workspace, self.real)
+        if altitude != b.altitude:
+            b.altitude, inp["altitude"] = altitude, np.nan if altitude is None else altitude
+        faulty = [j for j, a in enumerate(agents) if a.fault_pending]
+        for j in faulty:
             a = agents[j]
             a.fault_pending, inp[j]["fault"] = False, 1
             inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
-        msgs = self.broadcast(slots, inp)
+        self._timed(b.broadcast)
+        if faulty:
+            inp["fault"][faulty] = 0
+        msgs = b.msgs.copy()
         if deliver is None:
-            inp["inbox"], inp["n"] = _addr(msgs), len(msgs)  # all hear all
+            if b.inbox is not b.msgs:
+                b.inbox, inp["inbox"], inp["n"] = b.msgs, _addr(b.msgs), len(agents)  # all hear all
         else:
             inbox, start, count = deliver(msgs)
+            b.inbox = inbox  # alive while the C agents read it
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
             inp["n"] = count
-        outs = self.step(slots, inp)
+        self._timed(b.step)
+        outs = b.outs.copy()
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 
-    def _workspace_arrays(self, W: Workspace) -> tuple[np.ndarray, ...]:
-        if getattr(self, "_W", None) is not W:  # the same object while W does not change
-            self._W = W
-            self._W_arrays = tuple(
-                np.ascontiguousarray(a, dtype=self.real) for a in (W.vertices, W.H, W.theta)
-            )
-        return self._W_arrays
+    def _timed(self, call_c: Callable[[], int]) -> None:
+        t0 = time.perf_counter()
+        call_c()
+        self.c_time += time.perf_counter() - t0
+
+    def _batch(self, agents: list[OnboardAgent]) -> _Batch:
+        """The buffers and bound calls of the sample of ``agents`` (made again when the
+        agents change: a join)."""
+        b = getattr(self, "_last", None)
+        if b is None or b.agents != agents:
+            b = self._last = _Batch(self, agents)
+        return b
+
+    def _bind(self, name: str, *args: object):
+        return bind(self.library, f"agent_{name}_batch", *args)
+
+
+class _Batch:
+    """One swarm sample's inputs, messages and outputs, kept from sample to sample while the
+    agents stay the same, and the two batch calls bound to them (making the input records
+    and the ctypes arguments anew cost more than ten agents' C)."""
+
+    def __init__(self, swarm: OnboardSwarm, agents: list[OnboardAgent]) -> None:
+        n, t = len(agents), swarm.types
+        self.agents = list(agents)
+        self.slots = np.array([a.slot for a in agents], dtype=np.intc)
+        self.x = np.zeros((n, 12), swarm.real)
+        self.inp = np.zeros(n, t["input"])
+        self.inp["x"] = _addr(self.x) + np.arange(n, dtype=np.uintp) * self.x.strides[0]
+        self.msgs, self.outs = np.zeros(n, t["message"]), np.zeros(n, t["output"])
+        base = Address(swarm.work(0))
+        self.broadcast = swarm._bind("broadcast", n, base, self.slots, self.inp, self.msgs)
+        self.step = swarm._bind("step", n, base, self.slots, self.inp, self.outs)
+        self.W: Workspace | None = None
+        self.altitude: float | None | str = "unset"
+        self.inbox: np.ndarray | None = None
+
+    def set_workspace(self, W: Workspace, real: type) -> None:
+        self.W = W
+        self.W_arrays = [np.ascontiguousarray(a, dtype=real) for a in (W.vertices, W.H, W.theta)]
+        inp = self.inp
+        inp["W_v"], inp["W_H"], inp["W_theta"] = (_addr(a) for a in self.W_arrays)
+        inp["m_W"] = len(W.theta)
 
 
 #: A network for :meth:`OnboardSwarm.sample`: from the sample's messages, every agent's
@@ -275,7 +306,8 @@ def check_distinct(msgs: np.ndarray, outs: np.ndarray, W: Workspace) -> None:
     """Stop the run as the Python agent's tessellation does when two members are at one
     point (ValueError naming them); two that only project onto one point of W (pushed beyond
     one corner) each clip without the other, flagged ``COINCIDENT``."""
-    if not np.any(outs["flags"] & COINCIDENT):
+    flags = outs["flags"]
+    if not flags.any() or not (flags & COINCIDENT).any():
         return
     members = np.flatnonzero(msgs["flags"] & MSG_MEMBER)
     raw = msgs["position"][members]

@@ -1,6 +1,6 @@
 """The simulator's side of the onboard C agent (``uavmpc.agent.onboard``): whether it can
 run a scenario (:func:`onboard_scope`, :func:`onboard_swarm`) and what a run records of its
-outputs (:func:`account`)."""
+outputs (:class:`Account`)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from uavmpc.agent.onboard import (
     OnboardSwarm,
 )
 from uavmpc.geometry import Workspace
-from uavmpc.native import SolverLibrary
+from uavmpc.native import SolverLibrary, bind
 from uavmpc.scenarios import Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.recording import Recorder
@@ -48,65 +48,74 @@ def onboard_swarm(
     return OnboardSwarm(library, n, scenario.controller_settings) if onboard else None
 
 
-def account(
-    rec: Recorder,
-    present: list[int],
-    agents: list,
-    outs: np.ndarray,
-    swarm,
-    eta: np.ndarray,
-    params,
-    x: np.ndarray,
-    max_faces: int,
-) -> None:
-    """Sample ``rec.k`` of the C agents ``agents`` (of the ``present`` agents) from their
-    outputs ``outs``: a cell beyond ``max_faces`` stops the run (``ValueError``); the mode
-    changes, the LPs, the QPs and their fallbacks are logged and counted; the arrays filled
-    (``eta``: the rotor effectiveness, ``x``: the true states, of all agents)."""
-    flags, modes, idx = outs["flags"], outs["mode"], np.asarray(present)
-    if np.any(flags & TOO_MANY_FACES):
-        check_faces(np.where(flags & TOO_MANY_FACES, outs["nfaces"], 0), max_faces)
-    for j in np.flatnonzero(modes != [a.mode for a in agents]):
-        a, mode = agents[j], Mode(int(modes[j]))
-        rec.log(present[j], "mode", f"{a.mode.name} -> {mode.name}")
-        a.mode = mode
-    _solves(rec, present, idx, outs, swarm, eta)
-    k, arrays = rec.k, rec.rec
-    arrays["u_bar"][k, idx] = params.hover_input(eta[idx])
-    arrays["u"][k, idx] = outs["u"]
-    arrays["target"][k, idx] = outs["target"]
-    arrays["mode"][k, idx] = modes
-    in_cell = modes <= Mode.AVOID  # DEPLOY or AVOID
-    arrays["cell_center"][k, idx[in_cell]] = outs["center"][in_cell]
-    arrays["x"][k, idx] = x[idx]
+class Account:
+    """What a run records of the C agents' outputs (:meth:`__call__`), each sample's rows of
+    the records written by one call of the generated ``uavmpc_agent_record_batch``; the rest
+    (the log, the failures, the recorded instances) only when the outputs call for it.
+
+    Parameters
+    ----------
+    rec : Recorder
+    library : SolverLibrary
+    x, u_bar : (N, 12), (N, 4) float arrays
+        Every agent's true state and hover input, read at every sample.
+    """
+
+    def __init__(self, rec: Recorder, library: SolverLibrary, x: np.ndarray, u_bar: np.ndarray):
+        self.rec, self.library, self._all = rec, library, (x, u_bar)
+        self.known = np.full(len(x), -1, dtype=np.intc)  # the modes the harness knows
+        self._present: list[int] | None = None
+
+    def _bind(self, present: list[int]) -> None:
+        n, r = len(present), self.rec
+        self._present, self.agent = present, np.asarray(present, dtype=np.intc)
+        self.qp_time, self.lp_time, self.n_lp = np.zeros(n), np.zeros(n), np.zeros(1, np.intc)
+        arrays = [r.rec[k] for k in ("x", "u_bar", "u", "target", "cell_center", "mode")]
+        self._record = bind(
+            self.library, "agent_record_batch", n, self.agent, len(self.known), *self._all,
+            *arrays, self.qp_time, self.lp_time, self.n_lp, r.slack_counts, SLACK_TOL, self.known,
+        )  # fmt: skip
+
+    def __call__(self, present: list[int], agents: list, outs: np.ndarray, swarm) -> None:
+        """Sample ``rec.k`` of the C agents ``agents`` (of the ``present`` agents) from their
+        outputs ``outs``: a cell beyond ``max_faces`` stops the run (``ValueError``); the
+        mode changes, the LPs, the QPs and their fallbacks are logged and counted."""
+        if present is not self._present:
+            self._bind(present)
+        rec = self.rec
+        bits = self._record(outs, rec.k)
+        flags = outs["flags"] if bits & RECORD_FLAGS else None
+        if flags is not None and np.any(flags & TOO_MANY_FACES):
+            check_faces(np.where(flags & TOO_MANY_FACES, outs["nfaces"], 0), swarm.max_faces)
+        if bits & RECORD_MODE:
+            for j in np.flatnonzero(outs["mode"] != [a.mode for a in agents]):
+                a, mode = agents[j], Mode(int(outs["mode"][j]))
+                rec.log(present[j], "mode", f"{a.mode.name} -> {mode.name}")
+                a.mode = mode
+        if flags is not None:
+            _lp_failures(rec, present, outs)
+        if bits & RECORD_FALLBACK:
+            _fallbacks(rec, present, outs)
+        lp = self.lp_time[: self.n_lp[0]]
+        rec.lp_times.extend(lp.tolist())
+        rec.phase["lp"] += float(lp.sum())
+        rec.qp_times.extend(self.qp_time.tolist())
+        if rec.recording is not None:
+            _remember(rec, present, agents, outs, swarm)
 
 
-def _solves(
-    rec: Recorder, present: list[int], idx: np.ndarray, outs: np.ndarray, swarm, eta: np.ndarray
-) -> None:
-    """Times, failures, slacks and the recorded instances of the C agents' sample."""
-    cells = np.flatnonzero(outs["has_cell"])
-    lp_times = outs["lp_time_s"][cells]
-    rec.lp_times.extend(lp_times.tolist())
-    rec.phase["lp"] += float(lp_times.sum())
-    flags = outs["flags"]
-    for j in np.flatnonzero(flags & LP_FALLBACK):
+#: ``UAVMPC_RECORD_*`` of ``uavmpc_agent_record_batch``
+RECORD_FLAGS, RECORD_FALLBACK, RECORD_MODE = 1, 2, 4
+
+
+def _lp_failures(rec: Recorder, present: list[int], outs: np.ndarray) -> None:
+    for j in np.flatnonzero(outs["flags"] & LP_FALLBACK):
         rec.lp_failures += 1
         detail = f"{LpStatus(outs['lp_status'][j]).name}; using the mean of the cell's vertices"
         rec.log(present[j], "lp_failure", detail)
-    if rec.recording is not None:
-        rec.remember(
-            lp_H=outs["cell_H"][cells],
-            lp_theta=outs["cell_theta"][cells],
-            lp_nfaces=outs["nfaces"][cells],
-            qp_params=[swarm.qp_params(i) for i in present],
-            qp_agent=present,
-            qp_step=[rec.k] * len(present),
-            qp_mode=outs["mode"],
-            qp_effectiveness=eta[idx],
-        )
-    rec.qp_times.extend(outs["qp_info"]["time"].tolist())
-    rec.slack_counts[idx] += outs["slacks"] > SLACK_TOL
+
+
+def _fallbacks(rec: Recorder, present: list[int], outs: np.ndarray) -> None:
     fallback = outs["fallback"]
     for j in np.flatnonzero(fallback >= 0):
         i, kind = present[j], Fallback(int(fallback[j]))
@@ -114,6 +123,21 @@ def _solves(
         rec.fallbacks[i, kind] += 1
         status = QpStatus(int(outs["qp_status"][j])).name
         rec.log(i, "qp_failure", f"QP {status}; applied {kind.name.lower()}")
+
+
+def _remember(rec: Recorder, present: list[int], agents: list, outs: np.ndarray, swarm) -> None:
+    """The sample's LP and QP instances (``record=True``)."""
+    cells = outs["has_cell"] != 0
+    rec.remember(
+        lp_H=outs["cell_H"][cells],
+        lp_theta=outs["cell_theta"][cells],
+        lp_nfaces=outs["nfaces"][cells],
+        qp_params=[swarm.qp_params(i) for i in present],
+        qp_agent=present,
+        qp_step=[rec.k] * len(present),
+        qp_mode=outs["mode"],
+        qp_effectiveness=[a.effectiveness for a in agents],
+    )
 
 
 def network_delivery(

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from uavmpc.model import NU, NX
-from uavmpc.native import SolverLibrary, call, load_library
+from uavmpc.native import SolverLibrary, bind, call, load_library
 
 
 class Plant:
@@ -81,7 +81,7 @@ class Plant:
         eta = np.ascontiguousarray(effectiveness, dtype=float)
         if u.shape != (n, NU) or eta.shape != (n, NU):
             raise ValueError(f"u and effectiveness must be ({n}, 4), got {u.shape}, {eta.shape}")
-        order = np.empty(n, dtype=np.intc)
+        order = np.arange(n, dtype=np.intc)  # the C sorts it by x
         if rotor is not None or accel is not None:
             rotor, accel = self._disturbance(n, u, rotor, accel, rotor_tau)
             bad = call(
@@ -204,3 +204,73 @@ class Plant:
             return out, r_out
         call(self.library, "plant_rk4_batch", x, u, eta, float(h), n, out)
         return out
+
+
+class PlantStep:
+    """:meth:`Plant.advance` of a fixed set of agents, its C call bound once (the simulator's
+    per-sample call: validating and converting its arguments anew cost more than ten
+    agents' RK4).
+
+    Parameters
+    ----------
+    plant : Plant
+    rows : slice or int array
+        The agents' rows of ``x``, ``peak`` and ``effectiveness`` (a slice: worked on in
+        place; an index array: gathered and scattered around every call).
+    x, peak : (N, 12) C-contiguous float arrays
+        Every agent's state and largest ``|x|``, updated at ``rows`` by :meth:`advance`.
+    effectiveness : (N, 4) C-contiguous float array
+        Read at every call (a fault changes it in place).
+    h : float
+    substeps : int
+    disturbed : bool
+        The disturbed plant (``rotor``, ``accel`` and ``rotor_tau`` of :meth:`advance`).
+    rotor_tau : float
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        rows: slice | np.ndarray,
+        x: np.ndarray,
+        peak: np.ndarray,
+        effectiveness: np.ndarray,
+        h: float,
+        substeps: int,
+        disturbed: bool = False,
+        rotor_tau: float = 0.0,
+    ) -> None:
+        self.rows, self._all = rows, (x, peak, effectiveness)
+        self.x, self.peak, self.eta = x[rows], peak[rows], effectiveness[rows]
+        for name, a in (("x", self.x), ("peak", self.peak), ("effectiveness", self.eta)):
+            if a.dtype != float or not a.flags.c_contiguous:
+                raise ValueError(f"PlantStep: {name} must be C-contiguous float rows")
+        n = len(self.x)
+        self.u, self.closest = np.zeros((n, NU)), np.zeros(4)
+        self.rotor, self.accel = np.zeros((n, NU)), np.zeros((n, 2))
+        order, lib = np.arange(n, dtype=np.intc), plant.library  # kept sorted by the C
+        common = (float(h), int(substeps), self.peak, self.closest, order)
+        if disturbed:
+            Plant._disturbance(n, self.u, self.rotor, self.accel, rotor_tau)
+            self._call = bind(lib, "plant_advance_disturbed", n, self.x, self.rotor, self.u,
+                              self.eta, self.accel, float(rotor_tau), *common)  # fmt: skip
+        else:
+            self._call = bind(lib, "plant_advance", n, self.x, self.u, self.eta, *common)
+
+    def advance(self, u: np.ndarray, closest: float) -> int:
+        """Move the agents with inputs ``u`` (n, 4) held, from ``closest`` the closest approach
+        so far: -1, or the row of the first agent whose state stopped being finite.
+        :attr:`closest` then holds ``[distance, sub-step, row a, row b]`` (rows -1: none
+        closer); the disturbed plant reads and updates :attr:`rotor` and reads :attr:`accel`."""
+        np.copyto(self.u, u)
+        self.closest[:] = (closest, 0.0, -1.0, -1.0)
+        gathered = not isinstance(self.rows, slice)
+        if gathered:
+            x, peak, eta = self._all
+            np.take(x, self.rows, axis=0, out=self.x)
+            np.take(peak, self.rows, axis=0, out=self.peak)
+            np.take(eta, self.rows, axis=0, out=self.eta)
+        bad = self._call() - 1
+        if gathered:
+            x[self.rows], peak[self.rows] = self.x, self.peak
+        return bad

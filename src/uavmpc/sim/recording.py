@@ -8,6 +8,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from uavmpc.agent.controller import (
     SLACK_NAMES,
@@ -21,7 +22,7 @@ from uavmpc.agent.controller import (
 from uavmpc.agent.neighbourhood import Probe
 from uavmpc.model import NU, NX
 from uavmpc.solvers import LpStatus
-from uavmpc.trajectory import Event, RecordedInstances
+from uavmpc.trajectory import Event, RealismRecord, RecordedInstances, Trajectory
 from uavmpc.voronoi import Tessellation
 
 #: The parts of the loop whose wall time ``Trajectory.phase_times`` reports.
@@ -160,6 +161,34 @@ class Recorder(Probe):
             }
         )
 
+    def trajectory(
+        self, scenario, design, wall_time: float, realism: RealismRecord | None
+    ) -> Trajectory:
+        """The run's :class:`~uavmpc.trajectory.Trajectory` (of ``scenario``, with the
+        generated ``design``)."""
+        return Trajectory(
+            scenario=scenario,
+            params=design.params,
+            input_bound=design.input_bound,
+            state_bounds=np.asarray(design.state_bounds, dtype=float),
+            t=self.t,
+            active=self.rec["mode"] >= 0,
+            events=tuple(self.events),
+            qp_times=np.asarray(self.qp_times),
+            lp_times=np.asarray(self.lp_times),
+            qp_failures=self.qp_failures,
+            fallbacks=self.fallbacks,
+            slack_counts=self.slack_counts,
+            lp_failures=self.lp_failures,
+            closest=self.closest,
+            peak=self.peak,
+            phase_times=dict(self.phase),
+            wall_time=wall_time,
+            recorded=self.recorded(),
+            realism=realism,
+            **self.rec,
+        )
+
     # --- the plant -------------------------------------------------------------------------
     def watch(self, t: float, agents: list[int], positions: np.ndarray) -> None:
         """Keep the closest approach of two present agents seen so far."""
@@ -190,6 +219,11 @@ def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
     n = len(positions)
     if n < 2:
         return np.inf, -1, -1
+    if n > 64:  # a k-d tree: O(n log n), where all pairs cost O(n^2)
+        d, nearest = cKDTree(positions).query(positions, k=2)
+        i = int(np.argmin(d[:, 1]))
+        j = int(nearest[i, 1] if nearest[i, 1] != i else nearest[i, 0])
+        return float(d[i, 1]), min(i, j), max(i, j)
     i, j = np.triu_indices(n, 1)
     d = np.linalg.norm(positions[i] - positions[j], axis=-1)
     m = int(np.argmin(d))

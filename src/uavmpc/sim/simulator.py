@@ -47,11 +47,11 @@ from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents, uses_neig
 from uavmpc.agent.onboard import OnboardAgent
 from uavmpc.model import NU, NX, hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
-from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
+from uavmpc.scenarios import FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
-from uavmpc.sim.onboard import account, network_delivery, onboard_swarm
-from uavmpc.sim.plant import Plant
+from uavmpc.sim.onboard import Account, network_delivery, onboard_swarm
+from uavmpc.sim.plant import Plant, PlantStep
 from uavmpc.sim.recording import Recorder, cell_centers
 from uavmpc.solvers import MpcSolver
 from uavmpc.trajectory import RealismRecord, Trajectory
@@ -77,7 +77,6 @@ class _Run:
         self.library = library
         self.params = p = library.design.params
         self.plant = Plant(library)
-        self.qp = QpBatch(len(scenario.agents), library)
         self.W = sc.workspace
         self.altitude: float | None = None  # in effect at the last sample (None: z_bar)
         self.settings = sc.controller_settings
@@ -89,6 +88,8 @@ class _Run:
         self.eta = np.ones((N, NU))
         self.controllers: list[AgentController | None] = [None] * N
         self._present: list[int] = []
+        self.rows: slice | np.ndarray = slice(0, 0)  # of the present agents (_joined)
+        self.u_bar = np.full((N, NU), np.nan)  # every agent's hover input (eq. 15)
         self.inside = np.zeros(N, dtype=bool)
         self.fault_order: list[int] = []
         self.joins: dict[int, list[int]] = {}  # sample -> the agents joining then
@@ -104,6 +105,11 @@ class _Run:
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
         self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
         self.onboard = onboard_swarm(sc, library, onboard)
+        self.qp = QpBatch(N, library) if self.onboard is None else None
+        self.account = (
+            None if self.onboard is None else Account(self.rec, library, self.x, self.u_bar)
+        )
+        self._plant_step: PlantStep | None = None
 
     def _step_of(self, when: float) -> int:
         return int(np.ceil(when / self.params.Ts - 1e-9))
@@ -148,31 +154,46 @@ class _Run:
 
     def apply_events(self, k: int) -> bool:
         """Joins and faults of sample k; returns whether an agent joined."""
-        for i in self.joins.get(k, ()):
-            self.join(k, i, self.scenario.agents[i])
+        joining = self.joins.get(k)
+        if joining:
+            self.join(k, joining)
         for fault in self.faults.get(k, ()):
             self.inject(fault)
-        return k in self.joins
+        return bool(joining)
 
-    def join(self, k: int, i: int, spec: AgentSpec) -> None:
-        self.x[i] = hover_state(np.asarray(spec.position), self.params)
-        self.x[i, 6:8] = spec.velocity
-        self.inside[i] = bool(self.W.contains(self.x[i, :2], tol=0.0))
-        mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
-        if self.onboard is not None:
-            self.onboard.init(i, mode)
-            self.controllers[i] = OnboardAgent(i, mode, self.params)
-        else:
-            solver = MpcSolver(batch=self.qp, slot=i)
-            self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
-        self.controllers[i].altitude = self.scenario.altitude_at(float(self.t[k]))
-        self._present = sorted([*self._present, i])
-        where = "inside" if self.inside[i] else "outside"
-        self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
+    def join(self, k: int, joining: list[int]) -> None:
+        """The agents ``joining`` at sample k, hovering where their specs say; then what is
+        kept per set of present agents: their rows (a slice while they are the first ones)
+        and the bound plant call."""
+        specs = [self.scenario.agents[i] for i in joining]
+        new = np.asarray(joining)
+        self.x[new] = hover_state(np.zeros(2), self.params)
+        self.x[new, :2] = [s.position for s in specs]
+        self.x[new, 6:8] = [s.velocity for s in specs]
+        self.inside[new] = self.W.contains_finite(self.x[new, :2])  # Scenario checked them
+        self.u_bar[new] = self.params.hover_input(self.eta[new])
+        altitude = self.scenario.altitude_at(float(self.t[k]))
+        for i, spec in zip(joining, specs, strict=True):
+            mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
+            if self.onboard is not None:
+                self.onboard.init(i, mode)
+                self.controllers[i] = OnboardAgent(i, mode, self.params)
+            else:
+                solver = MpcSolver(batch=self.qp, slot=i)
+                self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+            self.controllers[i].altitude = altitude
+            where = "inside" if self.inside[i] else "outside"
+            self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
+        self._present = present = sorted([*self._present, *joining])
+        n = len(present)
+        self.rows = slice(0, n) if present == list(range(n)) else np.asarray(present)
+        self._agents = [self.controllers[i] for i in present]
+        self._plant_step = None
 
     def inject(self, fault: FaultSpec) -> None:
         i = fault.agent  # present: Scenario checks that a fault comes after the join
         self.eta[i, fault.rotor] = fault.effectiveness
+        self.u_bar[i] = self.params.hover_input(self.eta[i])
         target = [self.x[i, a] if c is None else c for a, c in enumerate(fault.exit_target)]
         self.controllers[i].fail(self.eta[i].copy(), np.asarray(target))
         self.fault_order.append(i)
@@ -183,11 +204,13 @@ class _Run:
         self.rec.log(i, "fault", detail)
 
     def update_modes(self) -> None:
-        present = self.present
-        inside = self.W.contains(self.x[present, :2], tol=0.0)
-        for j in np.flatnonzero(inside != self.inside[present]):
-            self.rec.log(present[j], "enter_w" if inside[j] else "exit_w", "")
-        self.inside[present] = inside
+        present, rows = self.present, self.rows
+        inside = self.W.contains_finite(self.x[rows, :2])
+        changed = inside != self.inside[rows]
+        if changed.any():
+            for j in np.flatnonzero(changed):
+                self.rec.log(present[j], "enter_w" if inside[j] else "exit_w", "")
+            self.inside[rows] = inside
         if self.onboard is not None:  # each C agent switches its own modes
             return
         avoiding = bool(self.leaving_agents())
@@ -264,19 +287,16 @@ class _Run:
     def onboard_control(self, k: int) -> None:
         """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
         t0, c0 = time.perf_counter(), self.onboard.c_time
-        present = self.present
-        agents = [self.controllers[i] for i in present]
-        now, deliver = float(self.t[k]), None
+        present, agents, now, deliver = self.present, self._agents, float(self.t[k]), None
         if self.realism.network is not None:
             flight = self.settings.design == "flight"
             types = self.onboard.types["message"]
             deliver = network_delivery(
                 self.realism, self.rec, self.xm, present, self.W, now, flight, types
             )
-        xm = self.xm[present]
+        xm = self.xm[self.rows]
         _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver)
-        m = self.library.dims["max_faces"]
-        account(self.rec, present, agents, outs, self.onboard, self.eta, self.params, self.x, m)
+        self.account(present, agents, outs, self.onboard)
         inside = self.onboard.c_time - c0
         self.rec.phase["agents"] += inside
         self.rec.phase["qp"] += time.perf_counter() - t0 - inside
@@ -286,24 +306,29 @@ class _Run:
         closest approach and the largest ``|state|`` at every sub-step."""
         t0 = time.perf_counter()
         present, rec = self.present, self.rec
-        x, peak = self.x[present], rec.peak[present]  # fancy indexing: contiguous copies
-        h = self.params.Ts / self.substeps
-        closest = np.array([rec.closest[0], 0.0, -1.0, -1.0])
+        step = self._plant_step
+        if step is None:
+            h, tau = self.params.Ts / self.substeps, self.scenario.realism.rotor_tau
+            disturbed = self.realism.rotor is not None
+            step = self._plant_step = PlantStep(
+                self.plant, self.rows, self.x, rec.peak, self.eta, h, self.substeps, disturbed, tau
+            )
         disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
-        u = rec.rec["u"][k, present]
-        bad = self.plant.advance(
-            x, u, self.eta[present], h, self.substeps, peak, closest, **disturbance
-        )
+        if disturbance:
+            step.rotor[:], step.accel[:] = disturbance["rotor"], disturbance["accel"]
+        bad = step.advance(rec.rec["u"][k, self.rows], rec.closest[0])
+        if disturbance:
+            disturbance["rotor"][:] = step.rotor
         self.realism.plant_moved(k, present, disturbance)
         if bad >= 0:
             raise SimulationError(
                 f"the state of agent {present[bad] + 1} diverged between t = {self.t[k]:g} s "
                 f"and {self.t[k + 1]:g} s"
             )
-        self.x[present], rec.peak[present] = x, peak
+        closest = step.closest
         if closest[2] >= 0:
             a, b = int(closest[2]), int(closest[3])
-            t = float(self.t[k] + closest[1] * h)
+            t = float(self.t[k] + closest[1] * self.params.Ts / self.substeps)
             rec.closest = (float(closest[0]), t, (present[a], present[b]))
         rec.phase["integrate"] += time.perf_counter() - t0
 
@@ -332,30 +357,8 @@ class _Run:
         return self.trajectory(time.perf_counter() - start)
 
     def trajectory(self, wall_time: float) -> Trajectory:
-        d, rec = self.library.design, self.rec
         realism = RealismRecord(**self.realism.rec) if self.scenario.realism.enabled else None
-        return Trajectory(
-            scenario=self.scenario,
-            params=self.params,
-            input_bound=d.input_bound,
-            state_bounds=np.asarray(d.state_bounds, dtype=float),
-            t=rec.t,
-            active=rec.rec["mode"] >= 0,
-            events=tuple(rec.events),
-            qp_times=np.asarray(rec.qp_times),
-            lp_times=np.asarray(rec.lp_times),
-            qp_failures=rec.qp_failures,
-            fallbacks=rec.fallbacks,
-            slack_counts=rec.slack_counts,
-            lp_failures=rec.lp_failures,
-            closest=rec.closest,
-            peak=rec.peak,
-            phase_times=dict(rec.phase),
-            wall_time=wall_time,
-            recorded=rec.recorded(),
-            realism=realism,
-            **rec.rec,
-        )
+        return self.rec.trajectory(self.scenario, self.library.design, wall_time, realism)
 
 
 def simulate(
