@@ -66,14 +66,16 @@ class Account:
         self.known = np.full(len(x), -1, dtype=np.intc)  # the modes the harness knows
         self._present: list[int] | None = None
 
-    def _bind(self, present: list[int]) -> None:
+    def _bind(self, present: list[int], output: np.dtype) -> None:
         n, r = len(present), self.rec
         self._present, self.agent = present, np.asarray(present, dtype=np.intc)
         self.qp_time, self.lp_time, self.n_lp = np.zeros(n), np.zeros(n), np.zeros(1, np.intc)
+        self.outs = np.zeros(n, output)  # the sample's outputs, copied: the call reads them
         arrays = [r.rec[k] for k in ("x", "u_bar", "u", "target", "cell_center", "mode")]
         self._record = bind(
             self.library, "agent_record_batch", n, self.agent, len(self.known), *self._all,
             *arrays, self.qp_time, self.lp_time, self.n_lp, r.slack_counts, SLACK_TOL, self.known,
+            self.outs,
         )  # fmt: skip
 
     def __call__(self, present: list[int], agents: list, outs: np.ndarray, swarm) -> None:
@@ -81,9 +83,10 @@ class Account:
         outputs ``outs``: a cell beyond ``max_faces`` stops the run (``ValueError``); the
         mode changes, the LPs, the QPs and their fallbacks are logged and counted."""
         if present is not self._present:
-            self._bind(present)
+            self._bind(present, outs.dtype)
         rec = self.rec
-        bits = self._record(outs, rec.k)
+        np.copyto(self.outs, outs)
+        bits = self._record(rec.k)
         flags = outs["flags"] if bits & RECORD_FLAGS else None
         if flags is not None and np.any(flags & TOO_MANY_FACES):
             check_faces(np.where(flags & TOO_MANY_FACES, outs["nfaces"], 0), swarm.max_faces)
@@ -96,9 +99,9 @@ class Account:
             _lp_failures(rec, present, outs)
         if bits & RECORD_FALLBACK:
             _fallbacks(rec, present, outs)
-        lp = self.lp_time[: self.n_lp[0]]
-        rec.lp_times.extend(lp.tolist())
-        rec.phase["lp"] += float(lp.sum())
+        lp = self.lp_time[: self.n_lp[0]].tolist()
+        rec.lp_times.extend(lp)
+        rec.phase["lp"] += sum(lp)
         rec.qp_times.extend(self.qp_time.tolist())
         if rec.recording is not None:
             _remember(rec, present, agents, outs, swarm)
