@@ -15,6 +15,7 @@ def targets(rs: list[dict]) -> list[Target]:
     py = next(r for r in rs if r["group"] == "onboard" and r["extra"]["agent"] == "python")
     sc = _scaling(rs)
     per_agent = [r["extra"]["us_per_agent_step"] for r in sc]
+    in_c = [r["extra"].get("us_per_agent_in_c_agents", float("nan")) for r in sc]
     ratios = [r["extra"]["wall_over_agents"] for r in sc]
     sizes = [r["extra"]["n_agents"] for r in sc]
     spread = max(per_agent) / min(per_agent)
@@ -36,7 +37,8 @@ def targets(rs: list[dict]) -> list[Target]:
         (
             "per-agent step cost, N = 10..1000",
             "flat within 1.5x",
-            f"{min(per_agent):.0f}-{max(per_agent):.0f} us ({spread:.2f}x)",
+            f"{min(per_agent):.1f}-{max(per_agent):.1f} us ({spread:.2f}x); of which inside the "
+            "C agents: " + ", ".join(f"{n}: {c:.1f}" for n, c in zip(sizes, in_c, strict=True)),
             spread <= 1.5,
         ),
     ]

@@ -26,6 +26,7 @@ def test_scaling_step(benchmark, n_agents: int) -> None:
         steps=steps,
         ms_per_step=round(1e3 * wall / steps, 3),
         us_per_agent_step=round(1e6 * wall / steps / n_agents, 2),
+        us_per_agent_in_c_agents=round(1e6 * traj.phase_times["agents"] / steps / n_agents, 2),
         real_time_factor=round(DURATION / wall, 2),
         phases_s={k: round(v, 4) for k, v in traj.phase_times.items()},
         qp_failures=int(traj.qp_failures.sum()),

@@ -285,7 +285,8 @@ class _Run:
         self.rec.phase["qp"] += time.perf_counter() - t0
 
     def onboard_control(self, k: int) -> None:
-        """Steps 2-4 by the C agents: two foreign calls for the whole swarm."""
+        """Steps 2-4 by the C agents: two foreign calls for the whole swarm, and one that
+        writes their outputs into the records (``Account``)."""
         t0, c0 = time.perf_counter(), self.onboard.c_time
         present, agents, now, deliver = self.present, self._agents, float(self.t[k]), None
         if self.realism.network is not None:
