@@ -245,11 +245,15 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
 
 /* The cell (19) of the agent at self among the members it received, and its center (21).
  * The sites are the members' broadcast sites (their positions projected onto W, as the
- * agent's own), clipped nearest first until no farther one can cut the cell. */
+ * agent's own), clipped nearest first until no farther one can cut the cell. Sites beyond
+ * three times the last cell's reach are only left out, not kept (one comparison each for
+ * the far members of a large swarm); the cell stays exact, as clip_left_out takes every
+ * left-out site that can cut it (one can only when the cell grew by half in a sample). */
 static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                             const uavmpc_real self[2], uavmpc_agent_output *out) {
     int n = 0;
     uavmpc_real tol = EDGE_TOL * diameter(in), left_out = UAVMPC_HUGE;
+    uavmpc_real keep2 = work->reach > 0 ? 9 * work->reach * work->reach : UAVMPC_HUGE;
     for (int k = 0; k < in->n; ++k) {
         const uavmpc_agent_message *m = received(in, k);
         if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
@@ -261,6 +265,10 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
             out->flags |= UAVMPC_AGENT_COINCIDENT;
             continue;
         }
+        if (d2 > keep2) {
+            if (d2 < left_out) left_out = d2;
+            continue;
+        }
         d2 = keep_nearest(work, &n, d2, k, site);
         if (d2 < left_out) left_out = d2;
     }
@@ -269,6 +277,7 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
     int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, work->dist, in->W_v, in->W_H,
                                 in->W_theta, in->m_W, tol, out->cell_H, out->cell_theta,
                                 out->cell_vertices, out->cell_owner);
+    work->reach = 0;
     if (f < 3 || f > MAXF) {
         out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
         out->nfaces = f;
@@ -283,6 +292,7 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
         out->nfaces = f;
         return;
     }
+    work->reach = uavmpc_polygon_reach(out->cell_vertices, f, self);
     out->nfaces = f;
     out->has_cell = 1;
     double t0 = uavmpc_clock_s();

@@ -134,6 +134,7 @@ typedef struct {
     uavmpc_real sites[2 * UAVMPC_AGENT_MAX_RECEIVED];
     int site_msg[UAVMPC_AGENT_MAX_RECEIVED];
     uavmpc_real dist[UAVMPC_AGENT_MAX_RECEIVED];
+    uavmpc_real reach;          /* of its last cell (uavmpc_polygon_reach); 0: none yet */
     uavmpc_real est[UAVMPC_NX]; /* the flight design's estimate (estimator.h) */
     int est_started;
     uavmpc_real objective[2]; /* the flight design's governed objective */
