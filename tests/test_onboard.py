@@ -176,6 +176,28 @@ def test_many_agents_clip_only_with_the_nearest_and_match_the_tessellation() -> 
         assert mine == theirs, i
 
 
+def test_cells_stay_exact_when_they_grow_past_what_each_agent_kept() -> None:
+    """Each agent keeps only the members within three times its last cell's reach; when
+    the swarm spreads out (W four times larger, cells twice as wide) the members it left
+    out still cut its new cell: every cell is again the shared tessellation's."""
+    lib = load_library()
+    rng = np.random.default_rng(8)
+    swarm = OnboardSwarm(lib, 100, ControllerSettings())
+    agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(100)]
+    for i in range(100):
+        swarm.init(i, Mode.DEPLOY)
+    for side in (40.0, 160.0):
+        W = Workspace.square(side)
+        pos = rng.uniform(-side / 2 + 0.5, side / 2 - 0.5, (100, 2))
+        x = np.array([hover_state(p, lib.design.params) for p in pos])
+        _, outs = swarm.sample(0.0, x, agents, W)
+        cells = tessellate(pos, W)
+        for i, o in enumerate(outs):
+            mine = {tuple(np.round(v, 9)) for v in o["cell_vertices"][: o["nfaces"]]}
+            theirs = {tuple(np.round(v, 9)) for v in cells.vertices[i, : cells.nfaces[i]]}
+            assert mine == theirs, (side, i)
+
+
 def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third() -> None:
     """As the Python agent (test_realism): formation agents pushed beyond one corner of W
     project onto it; each clips without the other (flagged), the third agent's two
