@@ -113,6 +113,12 @@ def _addr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
+def _frozen_copy(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of a record array, byte for byte (numpy's own copy of an aligned
+    record type goes field by field, ten times slower)."""
+    return np.frombuffer(a.tobytes(), dtype=a.dtype)
+
+
 class OnboardSwarm:
     """The C agents of up to ``capacity`` UAVs, one workspace each (no heap in the C).
 
@@ -185,15 +191,14 @@ class OnboardSwarm:
         deliver: Deliver | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
-        they broadcast and their outputs; ``altitude`` [m] to hold, None: ``z_bar``. The
-        network is ``deliver(messages)``: each agent's inbox; None, a perfect one (every
-        agent receives every broadcast of this sample; each clips its cell with the nearest
-        ones it needs)."""
+        they broadcast and their outputs (read-only copies); ``altitude`` [m] to hold, None:
+        ``z_bar``. The network is ``deliver(messages)``: each agent's inbox; None, a perfect
+        one (every agent receives every broadcast of this sample; each clips its cell with
+        the nearest ones it needs)."""
         b = self._batch(agents)
-        if np.shape(x) != (len(agents), 12):
-            raise ValueError(
-                f"x must be ({len(agents)}, 12): one state per agent, got {np.shape(x)}"
-            )
+        x = x if isinstance(x, np.ndarray) else np.asarray(x, dtype=float)
+        if x.shape != (len(agents), 12):
+            raise ValueError(f"x must be ({len(agents)}, 12): one state per agent, got {x.shape}")
         np.copyto(b.x, x, casting="same_kind")
         inp = b.inp
         inp["t"] = t
@@ -209,7 +214,7 @@ class OnboardSwarm:
         self._timed(b.broadcast)
         if faulty:
             inp["fault"][faulty] = 0
-        msgs = b.msgs.copy()
+        msgs = _frozen_copy(b.msgs)
         if deliver is None:
             if b.inbox is not b.msgs:
                 b.inbox, inp["inbox"], inp["n"] = b.msgs, _addr(b.msgs), len(agents)  # all hear all
@@ -219,7 +224,7 @@ class OnboardSwarm:
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
             inp["n"] = count
         self._timed(b.step)
-        outs = b.outs.copy()
+        outs = _frozen_copy(b.outs)
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 

@@ -71,6 +71,7 @@ class Account:
         self._present, self.agent = present, np.asarray(present, dtype=np.intc)
         self.qp_time, self.lp_time, self.n_lp = np.zeros(n), np.zeros(n), np.zeros(1, np.intc)
         self.outs = np.zeros(n, output)  # the sample's outputs, copied: the call reads them
+        self._out_bytes = self.outs.view(np.uint8)  # copied as bytes: numpy's record copy is slow
         arrays = [r.rec[k] for k in ("x", "u_bar", "u", "target", "cell_center", "mode")]
         self._record = bind(
             self.library, "agent_record_batch", n, self.agent, len(self.known), *self._all,
@@ -85,7 +86,7 @@ class Account:
         if present is not self._present:
             self._bind(present, outs.dtype)
         rec = self.rec
-        np.copyto(self.outs, outs)
+        np.copyto(self._out_bytes, outs.view(np.uint8))
         bits = self._record(rec.k)
         flags = outs["flags"] if bits & RECORD_FLAGS else None
         if flags is not None and np.any(flags & TOO_MANY_FACES):
