@@ -22,7 +22,7 @@ from uavmpc.model import NU, NX
 #: the hand-written C, copied verbatim into every generated tree
 CSRC = Path(__file__).parent / "csrc"
 #: what a flight computer compiles (with the generated kernels and tables), in any precision
-ONBOARD = ("qp_solver.c", "chebyshev_lp.c", "voronoi_cell.c")
+ONBOARD = ("qp_solver.c", "chebyshev_lp.c", "polygon.c", "voronoi_cell.c")
 #: host conveniences for the simulator: the clock hook and the swarm batches
 HOST = ("clock_host.c", "swarm.c")
 #: the simulated quadrotor, always double
@@ -31,6 +31,7 @@ CSRC_HEADERS = (
     "uavmpc_platform.h",
     "qp_solver.h",
     "chebyshev_lp.h",
+    "polygon.h",
     "voronoi_cell.h",
     "swarm.h",
     "plant.h",

@@ -7,39 +7,6 @@
 #define CAP UAVMPC_CLIP_CAPACITY
 #define MAXF UAVMPC_MAX_FACES
 
-/* Sutherland-Hodgman cut of the convex CCW polygon (P, own, n) by h . w <= t, into
- * (Q, qown); the new edge gets new_owner. Returns the new count, or -1 past CAP. */
-static int clip(const uavmpc_real *P, const int *own, int n, const uavmpc_real h[2], uavmpc_real t,
-                int new_owner, uavmpc_real tol, uavmpc_real *Q, int *qown) {
-    uavmpc_real s[CAP];
-    int outside = 0;
-    for (int k = 0; k < n; ++k) {
-        s[k] = h[0] * P[2 * k] + h[1] * P[2 * k + 1] - t;
-        if (fabs(s[k]) <= tol) s[k] = 0; /* on the line: its zero-length edge is dropped */
-        outside |= s[k] > 0;
-    }
-    if (!outside) {
-        memcpy(Q, P, 2 * n * sizeof(uavmpc_real));
-        memcpy(qown, own, n * sizeof(int));
-        return n;
-    }
-    int m = 0;
-    for (int k = 0; k < n; ++k) {
-        int nk = (k + 1) % n, in_k = s[k] <= 0, in_n = s[nk] <= 0;
-        if (m + 2 > CAP) return -1;
-        if (in_k) {
-            Q[2 * m] = P[2 * k], Q[2 * m + 1] = P[2 * k + 1], qown[m++] = own[k];
-        }
-        if (in_k != in_n) { /* leaving starts the new edge, entering continues edge k */
-            uavmpc_real a = s[k] / (s[k] - s[nk]);
-            Q[2 * m] = P[2 * k] + a * (P[2 * nk] - P[2 * k]);
-            Q[2 * m + 1] = P[2 * k + 1] + a * (P[2 * nk + 1] - P[2 * k + 1]);
-            qown[m++] = in_k ? new_owner : own[k];
-        }
-    }
-    return m;
-}
-
 static const uavmpc_real *site(const uavmpc_real *sites, const int *pick, int c) {
     return sites + 2 * (pick != NULL ? pick[c] : c);
 }
@@ -102,7 +69,8 @@ int uavmpc_voronoi_cell(const uavmpc_real self[2], int n, const uavmpc_real *sit
         uavmpc_real h[2], t;
         if (dist != NULL && dist[c] > 2 * uavmpc_polygon_reach(buf[cur], count, self)) break;
         bisector(self, site(sites, pick, c), h, &t);
-        count = clip(buf[cur], own[cur], count, h, t, c, tol, buf[1 - cur], own[1 - cur]);
+        count = uavmpc_polygon_clip(buf[cur], own[cur], count, h, t, c, tol, buf[1 - cur],
+                                    own[1 - cur], CAP);
         cur = 1 - cur;
         if (count < 0) return CAP + 1;
     }

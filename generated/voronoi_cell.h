@@ -7,15 +7,11 @@
 #ifndef UAVMPC_VORONOI_CELL_H
 #define UAVMPC_VORONOI_CELL_H
 
-#include "uavmpc_config.h"
-#include "uavmpc_platform.h"
+#include "polygon.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-/* Vertices a cell may have while it is clipped (a cut adds at most one). */
-#define UAVMPC_CLIP_CAPACITY (4 * UAVMPC_MAX_FACES + UAVMPC_MAX_WORKSPACE_EDGES)
 
 /* The cell of the agent at self in the workspace W, the CCW polygon with vertices W_v
  * (m_W x 2) whose edge e (W_v[e] -> W_v[e+1]) lies on the row W_H[e] w <= W_theta[e]: W

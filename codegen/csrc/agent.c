@@ -16,7 +16,7 @@
 #define MAXW UAVMPC_MAX_WORKSPACE_EDGES
 #define NSLACK (UAVMPC_NZ - NU * UAVMPC_HORIZON)
 /* geometry tolerances of uavmpc.geometry: EDGE_TOL and ON_LINE_TOL x diam(W) */
-#define EDGE_TOL UAVMPC_TOL(1e-10, 1e-5)
+#define EDGE_TOL UAVMPC_EDGE_TOL
 #define ON_LINE_TOL UAVMPC_TOL(1e-9, 1e-5)
 
 static const uavmpc_real state_bounds[6] = UAVMPC_STATE_BOUNDS;
@@ -43,39 +43,18 @@ int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config
 /* ---- W --------------------------------------------------------------------------------- */
 
 static int contains(const uavmpc_agent_input *in, const uavmpc_real p[2]) {
-    for (int e = 0; e < in->m_W; ++e)
-        if (in->W_H[2 * e] * p[0] + in->W_H[2 * e + 1] * p[1] > in->W_theta[e]) return 0;
-    return 1;
+    return uavmpc_polygon_contains(in->W_H, in->W_theta, in->m_W, p, 0);
 }
 
 /* The closest point of W (Workspace.closest_point): p itself inside W, else the nearest
  * point of the nearest edge. */
 static void closest_point(const uavmpc_agent_input *in, const uavmpc_real p[2], uavmpc_real q[2]) {
-    uavmpc_real best = UAVMPC_HUGE;
-    q[0] = p[0], q[1] = p[1];
-    if (contains(in, p)) return;
-    for (int e = 0; e < in->m_W; ++e) {
-        const uavmpc_real *a = in->W_v + 2 * e, *b = in->W_v + 2 * ((e + 1) % in->m_W);
-        uavmpc_real ex = b[0] - a[0], ey = b[1] - a[1];
-        uavmpc_real s = ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / (ex * ex + ey * ey);
-        s = s < 0 ? 0 : s > 1 ? 1 : s;
-        uavmpc_real px = a[0] + s * ex, py = a[1] + s * ey;
-        uavmpc_real d = sqrt((p[0] - px) * (p[0] - px) + (p[1] - py) * (p[1] - py));
-        if (d < best) best = d, q[0] = px, q[1] = py;
-    }
+    uavmpc_polygon_closest_point(in->W_H, in->W_theta, in->W_v, in->m_W, p, q);
 }
 
-/* The largest distance between two vertices of W (one root: the root is monotonic). */
+/* The largest distance between two vertices of W. */
 static uavmpc_real diameter(const uavmpc_agent_input *in) {
-    uavmpc_real d2 = 0;
-    for (int a = 0; a < in->m_W; ++a) {
-        for (int b = a + 1; b < in->m_W; ++b) {
-            uavmpc_real dx = in->W_v[2 * a] - in->W_v[2 * b];
-            uavmpc_real dy = in->W_v[2 * a + 1] - in->W_v[2 * b + 1];
-            if (dx * dx + dy * dy > d2) d2 = dx * dx + dy * dy;
-        }
-    }
-    return sqrt(d2);
+    return uavmpc_polygon_diameter(in->W_v, in->m_W);
 }
 
 /* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
