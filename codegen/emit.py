@@ -14,8 +14,9 @@ import numpy as np
 from uavmpc_codegen.plant import plant_rk4_disturbed_function, plant_rk4_function
 from uavmpc_codegen.problem import TERMS, QpProblem, param_layout
 
-from uavmpc.agent.controller import OBJECTIVE_SPEED
+from uavmpc.agent.controller import JOIN_MARGIN, OBJECTIVE_SPEED
 from uavmpc.agent.estimation import EstimatorSettings, kalman_gain
+from uavmpc.agent.neighbourhood import JOINING_BOX_MARGIN
 from uavmpc.design import BOUNDED_STATES, SLACK_GROUPS, MpcDesign
 from uavmpc.model import NU, NX
 
@@ -36,11 +37,12 @@ CSRC_HEADERS = (
     "swarm.h",
     "plant.h",
 )
-#: the onboard agent (onboard) and its swarm batch (host): the paper's design only so far
+#: the onboard agent (onboard: its sample, the working regions, the joining cells) and its
+#: swarm batch (host)
 AGENT = {
-    "onboard": ("agent.c",),
+    "onboard": ("agent.c", "regions.c", "joining.c"),
     "host": ("agent_batch.c",),
-    "headers": ("agent.h", "agent_batch.h", "estimator.h"),
+    "headers": ("agent.h", "regions.h", "joining.h", "agent_batch.h", "estimator.h"),
 }
 CASADI_INT = "int"
 #: CasADi gives every function the same signature, used or not (clean under -Wextra)
@@ -171,6 +173,8 @@ class Generated:
             f"#define UAVMPC_THRUST_K {_c_number(pr.K)}",
             f"#define UAVMPC_INPUT_BOUND {_c_number(d.input_bound)}",
             f"#define UAVMPC_STATE_BOUNDS {{{bounds}}}",
+            f"#define UAVMPC_JOIN_MARGIN {_c_number(JOIN_MARGIN)}",
+            f"#define UAVMPC_JOINING_BOX_MARGIN {_c_number(JOINING_BOX_MARGIN)}",
             f"#define UAVMPC_CASADI_INT {CASADI_INT}",
             f'#define UAVMPC_DESIGN_DIGEST "{d.digest()}"',
             "",

@@ -13,9 +13,9 @@ from uavmpc.agent.controller import ControllerSettings, Mode
 from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
-from uavmpc.native import load_library
+from uavmpc.native import agent_limits, load_library
 from uavmpc.realism import Realism
-from uavmpc.scenarios import QBALL, builtin
+from uavmpc.scenarios import QBALL, AgentSpec, builtin
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
 from uavmpc.sim.simulator import simulate
@@ -90,14 +90,89 @@ def test_on_a_delayed_lossy_network_too(name: str, design: str, realism: Realism
     np.testing.assert_array_equal(c.realism.delivered, py.realism.delivered)
 
 
-def test_scope_names_what_only_the_python_agent_runs() -> None:
+def test_scope_is_every_rule_and_names_the_limit_it_has() -> None:
     lib = load_library()
     assert onboard_scope(builtin("deploy"), lib) is None
-    assert "regions" in onboard_scope(builtin("multi-outgoing"), lib)
+    assert onboard_scope(builtin("multi-outgoing"), lib) is None  # the working regions
+    assert onboard_scope(replace(builtin("incoming"), joining="cells"), lib) is None
     assert onboard_scope(builtin("noisy"), lib) is None  # the realism network included
     assert onboard_scope(builtin("qball"), load_library(design="flight")) is None
-    with pytest.raises(ValueError, match="onboard C agent cannot run this scenario.*regions"):
-        simulate(builtin("multi-outgoing").with_overrides(duration=30.0), onboard=True)
+    limit = agent_limits(lib)["max_outgoing"]
+    sc = builtin("multi-outgoing")
+    faults = tuple(replace(sc.faults[0], agent=i) for i in range(limit + 1))
+    more = tuple(AgentSpec((a.position[0] + 0.5, a.position[1] + 0.5)) for a in sc.agents)
+    many = replace(sc, agents=sc.agents + more, faults=faults)
+    reason = onboard_scope(many, lib)
+    assert f"-DUAVMPC_AGENT_MAX_OUTGOING={limit + 1}" in reason
+    with pytest.raises(ValueError, match="onboard C agent cannot run.*UAVMPC_AGENT_MAX_OUTGOING"):
+        simulate(many, onboard=True)  # refused before the first sample
+
+
+def compare(py, c, atol: float = 1e-9, samples: int | None = None) -> float:
+    """The C agents' run equals the Python agents' to ``atol`` (all of it: the same events
+    too; else the decisions of the first ``samples`` samples and the states they led to);
+    returns the largest position difference."""
+    k = len(py.t) if samples is None else samples
+    for field in ("u", "target", "cell_center"):
+        a, b = getattr(c, field)[:k], getattr(py, field)[:k]
+        np.testing.assert_allclose(a, b, rtol=0, atol=atol, err_msg=field)
+    np.testing.assert_allclose(c.x[: k + 1], py.x[: k + 1], rtol=0, atol=atol, err_msg="x")
+    np.testing.assert_array_equal(c.mode[:k], py.mode[:k])
+    if samples is None:
+        assert c.events == py.events
+        assert np.array_equal(c.qp_failures, py.qp_failures) and c.lp_failures == py.lp_failures
+    return float(np.nanmax(np.abs(c.x[: k + 1, :, :2] - py.x[: k + 1, :, :2])))
+
+
+@pytest.mark.parametrize(
+    ("name", "settings", "realism"),
+    [
+        ("outgoing", {"avoidance": "regions"}, None),
+        ("multi-outgoing", {}, None),
+        ("incoming", {"joining": "cells"}, None),
+        ("multi-outgoing", {}, Realism(delay=0.2, packet_loss=0.3)),
+        ("incoming", {"joining": "cells"}, Realism(delay=0.2, packet_loss=0.3)),
+        ("outgoing", {"avoidance": "regions", "design": "flight"}, "qball-no-noise"),
+        ("incoming", {"joining": "cells", "design": "flight"}, "qball-no-noise"),
+    ],
+)
+def test_working_regions_and_joining_cells_are_the_python_agents(name, settings, realism) -> None:
+    """The working regions (regions.c: one and several outgoing agents) and the joining cells
+    (joining.c) in the C agent fly the Python agents' trajectories to 1e-9 m, with the same
+    modes and events, on the perfect network, on a delayed lossy one (each agent's regions
+    from its own view: Neighbourhoods.own_regions) and on the Qball-X4's realism but its
+    sensor noise (the flight design; with the noise: the next test). Measured: 7.4e-12 m
+    (outgoing), 1.4e-10 (multi-outgoing), 1.4e-13 (incoming); on the network 3.5e-11 and
+    1.0e-10; on the Qball-X4 1.7e-10 and 2.9e-14."""
+    sc = replace(builtin(name), **settings)
+    if realism == "qball-no-noise":
+        realism = replace(QBALL, position_noise=0.0, velocity_noise=0.0)
+    if realism is not None:
+        sc = replace(sc, realism=realism)
+    py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
+    compare(py, c)
+    if realism is not None:
+        np.testing.assert_allclose(c.realism.seen, py.realism.seen, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(c.realism.delivered, py.realism.delivered)
+
+
+def test_working_regions_on_the_qball_x4_until_a_measurement_crosses_w() -> None:
+    """outgoing with the working regions on the Qball-X4 as it is (flight design, delayed
+    lossy network, noise, wind, rotor lag): the C agents fly the Python agents' trajectory
+    to 1e-9 m (measured 1e-12 m over the fault and 3.4 s of avoidance) up to the sample where
+    the faulty agent's measurement is still inside W and the truth is out. There the C agent
+    tells it from its measurement (it still leaves, the others still avoid it), the Python
+    harness from the truth; the runs part by design (and without the noise never do: the
+    test above)."""
+    sc = replace(builtin("outgoing"), avoidance="regions", design="flight", realism=QBALL)
+    py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
+    W, i = sc.workspace, sc.faults[0].agent
+    fault = int(np.ceil(sc.faults[0].time / (py.t[1] - py.t[0]) - 1e-9))
+    truth = W.contains(py.x[:, i, :2], tol=0.0)
+    measured = W.contains(py.realism.measured[:, i, :2], tol=0.0)
+    k = int(np.flatnonzero((truth != measured) & (np.arange(len(py.t)) >= fault))[0])
+    assert k > fault + 10  # more than 2 s of the regions compared
+    assert compare(py, c, samples=k) <= 1e-9  # up to x[k], the state both agents read
 
 
 def one_agent(**limits) -> tuple[OnboardSwarm, OnboardAgent]:
@@ -197,17 +272,29 @@ def test_two_agents_beyond_one_corner_drop_each_other_and_count_once_for_a_third
     assert sorted(owners[owners >= 0].tolist()) == [0]
 
 
-@pytest.mark.parametrize("name", ["deploy", "incoming", "outgoing"])
-def test_single_precision_agents_fly_the_paper_and_meet_the_criteria(name: str) -> None:
-    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's scenarios:
-    every criterion holds, no QP fails, and (but for outgoing, where the swarm may take
-    the other way around the faulty agent) the float swarm stays within 0.1 m of the
-    double one (measured: 0.054 and 0.088 m)."""
-    single = simulate(builtin(name), library=load_library(precision="single"), onboard=True)
+@pytest.mark.parametrize(
+    ("name", "settings"),
+    [
+        ("deploy", {}),
+        ("incoming", {}),
+        ("outgoing", {}),
+        ("multi-outgoing", {}),
+        ("incoming", {"joining": "cells"}),
+    ],
+)
+def test_single_precision_agents_fly_the_paper_and_meet_the_criteria(name: str, settings) -> None:
+    """The onboard sources built in float (as on a Cortex-M4F) fly the paper's scenarios and
+    the rules beyond it (the working regions of multi-outgoing, the joining cells): every
+    criterion holds, no QP fails, and the float swarm stays within 0.1 m of the double one
+    (measured: 0.054, 0.088 and 0.031 m), but for outgoing, where the swarm may take the
+    other way around the faulty agent, and the joining cells, where a cell that is a strip
+    has a segment of Chebyshev centers and float's LP picks another point of it (0.91 m)."""
+    sc = replace(builtin(name), **settings)
+    single = simulate(sc, library=load_library(precision="single"), onboard=True)
     assert check_success(single) == []
     assert single.qp_failures.sum() == 0
-    if name != "outgoing":
-        double = simulate(builtin(name), onboard=True)
+    if name != "outgoing" and not settings:
+        double = simulate(sc, onboard=True)
         assert np.nanmax(np.abs(single.x[..., :2] - double.x[..., :2])) <= 0.1
 
 

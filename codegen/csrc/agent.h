@@ -8,20 +8,25 @@
  *      exit target), and the message it sends (position, velocity, time, flags);
  *   2. uavmpc_agent_step: from the messages received, whether a faulty agent is inside W
  *      (DEPLOY <-> AVOID, IV-B), the cell, the LP, the objective (the Chebyshev center in
- *      DEPLOY, the weighted barycenter in AVOID, the closest point of W in INCOMING, the exit
- *      target when OUTGOING or LEFT), the QP and the rotor commands.
+ *      DEPLOY, the weighted barycenter in AVOID, or with the regions the closest point of its
+ *      contracted safety region, the closest point of W in INCOMING, or with the cells that
+ *      of its contracted joining cell in W, the exit target when OUTGOING or LEFT), the QP
+ *      and the rotor commands.
  * Scope: both designs (the flight design's estimate, estimator.h, and reference governor
- * included), the "barycenter" avoidance and "direct" joining, any W per sample
- * (time-varying workspaces) and any altitude, on any network (a message older than the
- * sample is taken where its sender has moved since). The simulator runs the "regions"
- * avoidance and "cells" joining with its Python agent (uavmpc.agent.controller).
+ * included), both avoidances of outgoing agents (IV-B's "barycenter" of the neighbours, or
+ * the "regions": corridors around every outgoing agent's path and the safety regions,
+ * regions.h), both ways of joining (IV-C's "direct" flight, or the joining "cells",
+ * joining.h), any W per sample (time-varying workspaces) and any altitude, on any network (a
+ * message older than the sample is taken where its sender has moved since).
  *
  * An agent may receive any number of messages. It clips W with the sites of the nearest
  * UAVMPC_AGENT_MAX_RECEIVED members, nearest first, until no farther site can cut its cell
  * (one farther than twice the cell's farthest vertex); if one it left out still could (a
  * large cell among many members), a second pass over the messages clips with each that
  * does. The cell is exact either way; the limit (-DUAVMPC_AGENT_MAX_RECEIVED=n) only sets
- * how often the second pass runs.
+ * how often the second pass runs. With the "regions" avoidance it keeps clear of at most
+ * UAVMPC_AGENT_MAX_OUTGOING outgoing agents at once (the first to fail; more are flagged
+ * UAVMPC_AGENT_TOO_MANY_OUTGOING: -DUAVMPC_AGENT_MAX_OUTGOING=n raises the limit).
  *
  * Memory: everything is in uavmpc_agent_work (no heap, no globals): one per agent and
  * thread.
@@ -30,7 +35,9 @@
 #define UAVMPC_AGENT_H
 
 #include "chebyshev_lp.h"
+#include "joining.h"
 #include "qp_solver.h"
+#include "regions.h"
 #include "voronoi_cell.h"
 
 #ifdef __cplusplus
@@ -51,6 +58,14 @@ extern "C" {
 /* Message flags */
 #define UAVMPC_MSG_MEMBER 1  /* in the tessellation: has a cell (a neighbour's face) */
 #define UAVMPC_MSG_LEAVING 2 /* faulty and inside W: the others avoid it (IV-B) */
+#define UAVMPC_MSG_JOINING 4 /* INCOMING: on its way into W (IV-C) */
+#define UAVMPC_MSG_LEFT 8    /* LEFT: out of W at its exit target, part of nothing */
+
+/* uavmpc_agent_config.avoidance and .joining (ControllerSettings.avoidance, .joining) */
+#define UAVMPC_AVOID_BARYCENTER 0 /* IV-B: the weighted barycenter of the neighbours */
+#define UAVMPC_AVOID_REGIONS 1    /* the working regions of several outgoing agents */
+#define UAVMPC_JOIN_DIRECT 0      /* IV-C: straight to the closest point of W */
+#define UAVMPC_JOIN_CELLS 1       /* each joining agent keeps to its own cell */
 
 /* Fallbacks (uavmpc.controllers.Fallback); -1: none, the QP's answer was applied */
 #define UAVMPC_FALLBACK_NONE (-1)
@@ -58,10 +73,14 @@ extern "C" {
 #define UAVMPC_FALLBACK_HOVER 1
 
 /* Step flags (uavmpc_agent_output.flags) */
-#define UAVMPC_AGENT_LP_FALLBACK 1    /* the LP failed: the center is the vertex mean */
-#define UAVMPC_AGENT_TOO_MANY_FACES 2 /* cell beyond UAVMPC_MAX_FACES: no cell this step */
-#define UAVMPC_AGENT_COINCIDENT 4     /* a received site at its own position: skipped */
-#define UAVMPC_AGENT_BAD_WORKSPACE 8  /* W with fewer than 3 or too many edges */
+#define UAVMPC_AGENT_LP_FALLBACK 1        /* the LP failed: the center is the vertex mean */
+#define UAVMPC_AGENT_TOO_MANY_FACES 2     /* cell beyond UAVMPC_MAX_FACES: no cell this step */
+#define UAVMPC_AGENT_COINCIDENT 4         /* a received site at its own position: skipped */
+#define UAVMPC_AGENT_BAD_WORKSPACE 8      /* W with fewer than 3 or too many edges */
+#define UAVMPC_AGENT_TOO_MANY_OUTGOING 16 /* over UAVMPC_AGENT_MAX_OUTGOING: the first avoided */
+#define UAVMPC_AGENT_NO_REGION 32 /* a side of a path without interior in W: own cell and W */
+#define UAVMPC_AGENT_BLOCKED 64   /* regions: no part of the cell in the working region */
+#define UAVMPC_AGENT_NO_JOINING_TARGET 128 /* cells: the contracted cell is empty */
 
 typedef struct {
     int id;
@@ -70,7 +89,7 @@ typedef struct {
     uavmpc_real position[2];    /* measured horizontal position [m] */
     uavmpc_real velocity[2];    /* measured horizontal velocity [m/s] */
     uavmpc_real site[2];        /* with UAVMPC_MSG_MEMBER: its site, position projected onto W */
-    uavmpc_real exit_target[2]; /* with UAVMPC_MSG_LEAVING: the line H of IV-B ends here */
+    uavmpc_real exit_target[2]; /* with UAVMPC_MSG_LEAVING: its line H (IV-B), its path */
     double fault_time;          /* with UAVMPC_MSG_LEAVING: when it failed (the first avoided) */
 } uavmpc_agent_message;
 
@@ -82,6 +101,10 @@ typedef struct {
     uavmpc_real exit_radius; /* a faulty agent this close to its exit target has left [m] */
     int max_iter;            /* QP iteration cap (uavmpc_qp_settings.max_iter) */
     double time_budget_s;    /* QP time budget, <= 0: none */
+    int avoidance;           /* UAVMPC_AVOID_* */
+    uavmpc_real corridor;    /* with UAVMPC_AVOID_REGIONS: half-width of the corridors, > 0 [m] */
+    int joining;             /* UAVMPC_JOIN_* */
+    uavmpc_real safety_distance; /* with UAVMPC_JOIN_CELLS: twice the buffer, >= 0 [m] */
 } uavmpc_agent_config;
 
 typedef struct {
@@ -138,6 +161,8 @@ typedef struct {
     int est_started;
     uavmpc_real objective[2]; /* the flight design's governed objective */
     int has_objective;
+    uavmpc_corridors corridors; /* the "regions" avoidance: the outgoing agents' paths */
+    uavmpc_safety safety;       /* and this agent's side of them and its regions */
     uavmpc_real p[UAVMPC_NP];
     uavmpc_real z[UAVMPC_NZ];
     uavmpc_qp_work qp;

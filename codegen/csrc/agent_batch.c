@@ -21,3 +21,8 @@ void uavmpc_agent_struct_sizes(size_t sizes[5]) {
     sizes[3] = sizeof(uavmpc_agent_output);
     sizes[4] = sizeof(uavmpc_agent_work);
 }
+
+void uavmpc_agent_limits(int limits[2]) {
+    limits[0] = UAVMPC_AGENT_MAX_RECEIVED;
+    limits[1] = UAVMPC_AGENT_MAX_OUTGOING;
+}

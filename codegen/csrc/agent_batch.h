@@ -20,6 +20,10 @@ int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
  * layouts against them. */
 void uavmpc_agent_struct_sizes(size_t sizes[5]);
 
+/* The limits the sources were compiled with: UAVMPC_AGENT_MAX_RECEIVED and
+ * UAVMPC_AGENT_MAX_OUTGOING. */
+void uavmpc_agent_limits(int limits[2]);
+
 #ifdef __cplusplus
 }
 #endif

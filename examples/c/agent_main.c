@@ -36,7 +36,13 @@ int main(void) {
 
     memset(x, 0, sizeof(x));
     for (int i = 0; i < N; ++i) {
-        uavmpc_agent_config config = {i, UAVMPC_MODE_DEPLOY, 0.9, 1.0, 3.0, 0.5, 1000, 0.0};
+        uavmpc_agent_config config = {.id = i,
+                                      .initial_mode = UAVMPC_MODE_DEPLOY,
+                                      .lam = 0.9,
+                                      .w = 1.0,
+                                      .kappa = 3.0,
+                                      .exit_radius = 0.5,
+                                      .max_iter = 1000}; /* the rest 0: IV-B and IV-C's rules */
         if (uavmpc_agent_init(&agents[i], &config) != 0) return 2;
         x[i][0] = start[i][0], x[i][1] = start[i][1], x[i][2] = UAVMPC_Z_BAR; /* hovering */
         for (int j = 0; j < UAVMPC_NU; ++j) eta[i][j] = 1.0;

@@ -16,9 +16,11 @@
 #define MAXF UAVMPC_MAX_FACES
 #define MAXW UAVMPC_MAX_WORKSPACE_EDGES
 #define NSLACK (UAVMPC_NZ - NU * UAVMPC_HORIZON)
-/* geometry tolerances of uavmpc.geometry: EDGE_TOL and ON_LINE_TOL x diam(W) */
+/* geometry tolerances of uavmpc.geometry: EDGE_TOL x diam(W), ON_LINE_TOL, and that of
+ * Workspace.contains (a working region holds the agent) */
 #define EDGE_TOL UAVMPC_EDGE_TOL
 #define ON_LINE_TOL UAVMPC_TOL(1e-9, 1e-5)
+#define CONTAINS_TOL UAVMPC_TOL(1e-9, 1e-5)
 
 static const uavmpc_real state_bounds[6] = UAVMPC_STATE_BOUNDS;
 
@@ -27,7 +29,11 @@ size_t uavmpc_agent_work_size(void) { return sizeof(uavmpc_agent_work); }
 int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config) {
     const uavmpc_agent_config *c = config;
     int mode_ok = c->initial_mode == UAVMPC_MODE_DEPLOY || c->initial_mode == UAVMPC_MODE_INCOMING;
-    if (!mode_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
+    int rules_ok = (c->avoidance == UAVMPC_AVOID_BARYCENTER ||
+                    (c->avoidance == UAVMPC_AVOID_REGIONS && c->corridor > 0)) &&
+                   (c->joining == UAVMPC_JOIN_DIRECT ||
+                    (c->joining == UAVMPC_JOIN_CELLS && c->safety_distance >= 0));
+    if (!mode_ok || !rules_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
         !(c->exit_radius > 0) || c->max_iter < 1)
         return -1;
     memset(work, 0, sizeof(*work));
@@ -53,9 +59,15 @@ static void closest_point(const uavmpc_agent_input *in, const uavmpc_real p[2], 
     uavmpc_polygon_closest_point(in->W_H, in->W_theta, in->W_v, in->m_W, p, q);
 }
 
-/* The largest distance between two vertices of W. */
-static uavmpc_real diameter(const uavmpc_agent_input *in) {
-    return uavmpc_polygon_diameter(in->W_v, in->m_W);
+/* A polygon the agent clips its cell from: W, or the joining agents' box. */
+typedef struct {
+    const uavmpc_real *v, *H, *theta;
+    int m;
+} polygon_ref;
+
+static polygon_ref workspace_of(const uavmpc_agent_input *in) {
+    polygon_ref W = {in->W_v, in->W_H, in->W_theta, in->m_W};
+    return W;
 }
 
 /* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
@@ -84,8 +96,10 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
     int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
     int leaving = work->mode == UAVMPC_MODE_OUTGOING && work->inside;
     msg->id = work->config.id;
-    msg->flags =
-        (cell_mode || leaving ? UAVMPC_MSG_MEMBER : 0) | (leaving ? UAVMPC_MSG_LEAVING : 0);
+    msg->flags = (cell_mode || leaving ? UAVMPC_MSG_MEMBER : 0) |
+                 (leaving ? UAVMPC_MSG_LEAVING : 0) |
+                 (work->mode == UAVMPC_MODE_INCOMING ? UAVMPC_MSG_JOINING : 0) |
+                 (work->mode == UAVMPC_MODE_LEFT ? UAVMPC_MSG_LEFT : 0);
     msg->stamp = in->t;
     msg->position[0] = x[0], msg->position[1] = x[1];
     closest_point(in, x, msg->site);
@@ -115,6 +129,41 @@ static void message_site(const uavmpc_agent_input *in, const uavmpc_agent_messag
     p[0] = p[0] + m->velocity[0] * age, p[1] = p[1] + m->velocity[1] * age;
 #endif
     closest_point(in, p, site);
+}
+
+/* Where the agent takes the sender of m to be, not projected: its position, with the flight
+ * design moved on at its velocity for the message's age (a path of the working regions). */
+static void message_position(const uavmpc_agent_input *in, const uavmpc_agent_message *m,
+                             uavmpc_real p[2]) {
+    p[0] = m->position[0], p[1] = m->position[1];
+#if UAVMPC_ESTIMATOR
+    if (m->stamp != in->t) {
+        uavmpc_real age = (uavmpc_real)(in->t - m->stamp);
+        p[0] = p[0] + m->velocity[0] * age, p[1] = p[1] + m->velocity[1] * age;
+    }
+#else
+    (void)in;
+#endif
+}
+
+/* Whose sites a cell is clipped with: the members (IV-A/B), the members but the outgoing
+ * agents (the working regions: they are in no tessellation), every agent not LEFT (the
+ * joining cells: where they are, not projected onto W). */
+enum { SITES_MEMBERS, SITES_COOPERATING, SITES_JOINING };
+
+/* Whether message m gives a site of a cell of this kind, and where. */
+static int site_of(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                   const uavmpc_agent_message *m, int kind, uavmpc_real site[2]) {
+    if (m->id == work->config.id) return 0;
+    if (kind == SITES_JOINING) {
+        if (m->flags & UAVMPC_MSG_LEFT) return 0;
+        site[0] = m->position[0], site[1] = m->position[1];
+        return 1;
+    }
+    if (!(m->flags & UAVMPC_MSG_MEMBER)) return 0;
+    if (kind == SITES_COOPERATING && (m->flags & UAVMPC_MSG_LEAVING)) return 0;
+    message_site(in, m, site);
+    return 1;
 }
 
 /* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
@@ -202,14 +251,11 @@ static int cuts(const uavmpc_agent_output *out, int f, const uavmpc_real self[2]
  * large cell, many members): each that does cuts it now, the cell standing in for W.
  * Returns the new face count. */
 static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                         const uavmpc_real self[2], int n, uavmpc_real tol,
+                         const uavmpc_real self[2], int kind, int n, uavmpc_real tol,
                          uavmpc_agent_output *out, int f) {
     for (int k = 0; k < in->n && f >= 3 && f <= MAXF; ++k) {
-        const uavmpc_agent_message *m = received(in, k);
-        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id || kept(work, n, k))
-            continue;
         uavmpc_real site[2];
-        message_site(in, m, site);
+        if (kept(work, n, k) || !site_of(work, in, received(in, k), kind, site)) continue;
         if (!cuts(out, f, self, site, tol)) continue;
         uavmpc_real H[2 * MAXF], theta[MAXF], V[2 * MAXF];
         int owner[MAXF], prev[MAXF];
@@ -223,18 +269,18 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     return f;
 }
 
-/* The cell (19) of the agent at self among the members it received, and its center (21).
- * The sites are the members' broadcast sites (their positions projected onto W, as the
- * agent's own), clipped nearest first until no farther one can cut the cell. */
-static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                            const uavmpc_real self[2], uavmpc_agent_output *out) {
+/* The cell (19) of the agent at self in the polygon P among the sites of this kind it
+ * received (the members' broadcast sites: their positions projected onto W, as the agent's
+ * own), clipped nearest first until no farther one can cut the cell. Returns its face count,
+ * 0 if it has none this step (flagged). */
+static int own_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                    const uavmpc_real self[2], int kind, const polygon_ref *P,
+                    uavmpc_agent_output *out) {
     int n = 0;
-    uavmpc_real tol = EDGE_TOL * diameter(in), left_out = UAVMPC_HUGE;
+    uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m), left_out = UAVMPC_HUGE;
     for (int k = 0; k < in->n; ++k) {
-        const uavmpc_agent_message *m = received(in, k);
-        if (!(m->flags & UAVMPC_MSG_MEMBER) || m->id == work->config.id) continue;
         uavmpc_real site[2];
-        message_site(in, m, site);
+        if (!site_of(work, in, received(in, k), kind, site)) continue;
         uavmpc_real dx = site[0] - self[0], dy = site[1] - self[1];
         uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
         if (d2 <= tol * tol) {              /* no bisector: skipped */
@@ -246,24 +292,29 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
     }
     sort_nearest(work, n);
     left_out = sqrt(left_out);
-    int f = uavmpc_voronoi_cell(self, n, work->sites, NULL, work->dist, in->W_v, in->W_H,
-                                in->W_theta, in->m_W, tol, out->cell_H, out->cell_theta,
-                                out->cell_vertices, out->cell_owner);
+    int f =
+        uavmpc_voronoi_cell(self, n, work->sites, NULL, work->dist, P->v, P->H, P->theta, P->m, tol,
+                            out->cell_H, out->cell_theta, out->cell_vertices, out->cell_owner);
     if (f < 3 || f > MAXF) {
         out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
         out->nfaces = f;
-        return;
+        return 0;
     }
     for (int j = 0; j < f; ++j) /* owners: from sites to messages */
         if (out->cell_owner[j] >= 0) out->cell_owner[j] = work->site_msg[out->cell_owner[j]];
     if (left_out <= 2 * uavmpc_polygon_reach(out->cell_vertices, f, self))
-        f = clip_left_out(work, in, self, n, tol, out, f);
+        f = clip_left_out(work, in, self, kind, n, tol, out, f);
+    out->nfaces = f;
     if (f < 3 || f > MAXF) {
         out->flags |= UAVMPC_AGENT_TOO_MANY_FACES;
-        out->nfaces = f;
-        return;
+        return 0;
     }
-    out->nfaces = f;
+    return f;
+}
+
+/* The Chebyshev center (21) of the cell in out; if the LP fails, the mean of its vertices. */
+static void center_of(uavmpc_agent_output *out) {
+    int f = out->nfaces;
     out->has_cell = 1;
     double t0 = uavmpc_clock_s();
     out->lp_status =
@@ -278,6 +329,91 @@ static void cell_and_center(uavmpc_agent_work *work, const uavmpc_agent_input *i
         }
         out->center[0] /= f, out->center[1] /= f;
     }
+}
+
+/* The next outgoing agent to keep clear of after (time, id) (fault time, then id), or NULL. */
+static const uavmpc_agent_message *next_leaving(const uavmpc_agent_input *in, double time, int id) {
+    const uavmpc_agent_message *best = NULL;
+    for (int k = 0; k < in->n; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (!(m->flags & UAVMPC_MSG_LEAVING)) continue;
+        if (m->fault_time < time || (m->fault_time == time && m->id <= id)) continue;
+        if (best == NULL || m->fault_time < best->fault_time ||
+            (m->fault_time == best->fault_time && m->id < best->id))
+            best = m;
+    }
+    return best;
+}
+
+/* The "regions" avoidance (regions.h): the agent's cell among the cooperating agents, cut by
+ * its working region into its safety region, with its center, its objective (out->target) and
+ * the polygon of (23d) (*ws, NULL: W). */
+static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                          const uavmpc_real self[2], uavmpc_agent_output *out,
+                          const uavmpc_region **ws) {
+    polygon_ref W = workspace_of(in);
+    int f = own_cell(work, in, self, SITES_COOPERATING, &W, out);
+    *ws = NULL;
+    if (f == 0) return;
+    uavmpc_corridors *c = &work->corridors;
+    uavmpc_corridors_init(c, work->config.corridor);
+    double time = -UAVMPC_HUGE;
+    int id = -1;
+    for (const uavmpc_agent_message *m; (m = next_leaving(in, time, id)) != NULL;) {
+        uavmpc_real p[2];
+        message_position(in, m, p);
+        if (uavmpc_corridors_add(c, p, m->exit_target) == -1) {
+            out->flags |= UAVMPC_AGENT_TOO_MANY_OUTGOING;
+            break;
+        }
+        time = m->fault_time, id = m->id;
+    }
+    uavmpc_real diam = uavmpc_polygon_diameter(in->W_v, in->m_W);
+    if (uavmpc_safety_region(c, self, in->W_v, in->W_H, in->W_theta, in->m_W, diam, out->cell_H,
+                             out->cell_theta, out->cell_vertices, out->cell_owner, &f,
+                             &work->safety) != 0) { /* hold the position in the cell and W */
+        out->flags |= UAVMPC_AGENT_NO_REGION;
+        center_of(out);
+        out->target[0] = self[0], out->target[1] = self[1];
+        return;
+    }
+    out->nfaces = f;
+    if (f > MAXF) {
+        out->flags |= UAVMPC_AGENT_TOO_MANY_FACES;
+        return;
+    }
+    if (work->safety.blocked) out->flags |= UAVMPC_AGENT_BLOCKED;
+    center_of(out);
+    uavmpc_safety_target(&work->safety, out->cell_H, out->cell_theta, out->cell_vertices, f,
+                         out->center, work->config.lam, self, out->target);
+    *ws = uavmpc_safety_workspace(&work->safety, self, CONTAINS_TOL);
+}
+
+/* The joining cells (joining.h): the agent's cell among every agent not LEFT, in the box
+ * around them and W (box), its shared faces buffered, and its center. */
+static void joining_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                         const uavmpc_real self[2], uavmpc_agent_output *out, uavmpc_real box[4]) {
+    uavmpc_real lo[2] = {self[0], self[1]}, hi[2] = {self[0], self[1]}, site[2];
+    for (int k = 0; k < in->n + in->m_W; ++k) {
+        const uavmpc_real *p = site;
+        if (k >= in->n) {
+            p = in->W_v + 2 * (k - in->n);
+        } else if (!site_of(work, in, received(in, k), SITES_JOINING, site)) {
+            continue;
+        }
+        for (int a = 0; a < 2; ++a) {
+            if (p[a] < lo[a]) lo[a] = p[a];
+            if (p[a] > hi[a]) hi[a] = p[a];
+        }
+    }
+    uavmpc_real v[8], H[8], theta[4];
+    uavmpc_joining_box(lo, hi, v, H, theta, box);
+    polygon_ref B = {v, H, theta, 4};
+    int f = own_cell(work, in, self, SITES_JOINING, &B, out);
+    if (f == 0) return;
+    uavmpc_joining_buffer(out->cell_theta, out->cell_owner, f,
+                          UAVMPC_R(0.5) * work->config.safety_distance);
+    center_of(out);
 }
 
 /* Section IV-B: the weighted barycenter of the neighbour points of Definition 1 (the
@@ -369,9 +505,8 @@ static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_rea
 #endif
 
 /* The parameters of (23) (MpcSolver.fill): model coordinates, effective inputs. */
-static void fill_qp(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                    const uavmpc_agent_output *out, const uavmpc_real *x0, const uavmpc_real *x_obj,
-                    int terminal, int in_workspace) {
+static void fill_qp(uavmpc_agent_work *work, const polygon_ref *ws, const uavmpc_agent_output *out,
+                    const uavmpc_real *x0, const uavmpc_real *x_obj, int terminal) {
     uavmpc_real *p = work->p;
     const uavmpc_real *eta = work->effectiveness;
     for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = x0[j], p[UAVMPC_P_X_OBJ + j] = x_obj[j];
@@ -384,8 +519,8 @@ static void fill_qp(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     }
     for (int j = 0; j < 6; ++j)
         p[UAVMPC_P_X_MIN + j] = -state_bounds[j], p[UAVMPC_P_X_MAX + j] = state_bounds[j];
-    fill_polygon(p + UAVMPC_P_WORKSPACE_H, p + UAVMPC_P_WORKSPACE_THETA, MAXW, in->W_H, in->W_theta,
-                 in_workspace ? in->m_W : 0);
+    fill_polygon(p + UAVMPC_P_WORKSPACE_H, p + UAVMPC_P_WORKSPACE_THETA, MAXW, ws->H, ws->theta,
+                 ws->m);
     fill_polygon(p + UAVMPC_P_CELL_H, p + UAVMPC_P_CELL_THETA, MAXF, out->cell_H, out->cell_theta,
                  terminal ? MAXF : 0);
     p[UAVMPC_P_CELL_CENTER] = terminal ? out->center[0] : 0;
@@ -424,16 +559,29 @@ static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out)
 int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                       uavmpc_agent_output *out) {
     const uavmpc_agent_message *lv = leaving_agent(in);
-    uavmpc_real self[2];
+    const uavmpc_agent_config *c = &work->config;
+    uavmpc_real self[2], box[4];
     memset(out, 0, sizeof(*out));
     if (work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID)
         work->mode = lv != NULL ? UAVMPC_MODE_AVOID : UAVMPC_MODE_DEPLOY;
     out->mode = work->mode;
     int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    int regions = work->mode == UAVMPC_MODE_AVOID && c->avoidance == UAVMPC_AVOID_REGIONS;
+    int joining = work->mode == UAVMPC_MODE_INCOMING && c->joining == UAVMPC_JOIN_CELLS;
+    polygon_ref W = workspace_of(in), ws = {NULL, NULL, NULL, 0}; /* (23d): none */
     closest_point(in, in->x, self);
-    if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside))
-        cell_and_center(work, in, self, out);
-    int terminal = cell_mode && out->has_cell;
+    if (cell_mode) ws = W;
+    if (regions) {
+        const uavmpc_region *r;
+        safety_region(work, in, self, out, &r);
+        if (r != NULL) ws.H = r->H, ws.theta = r->theta, ws.m = r->m;
+    } else if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside &&
+                             c->avoidance == UAVMPC_AVOID_BARYCENTER)) {
+        if (own_cell(work, in, self, SITES_MEMBERS, &W, out) > 0) center_of(out);
+    } else if (joining) {
+        joining_cell(work, in, in->x, out, box);
+    }
+    int terminal = (cell_mode || joining) && out->has_cell;
     uavmpc_real x0[NX], x_obj[NX]; /* the model's state: measured, or estimated */
     memset(x0, 0, sizeof(x0));
     memcpy(x0, in->x, UAVMPC_PLANT_NX * sizeof(uavmpc_real));
@@ -444,12 +592,18 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
 #endif
     if (work->mode == UAVMPC_MODE_DEPLOY && out->has_cell) {
         out->target[0] = out->center[0], out->target[1] = out->center[1];
+    } else if (regions && out->has_cell) { /* the safety region's objective, set above */
     } else if (work->mode == UAVMPC_MODE_AVOID && out->has_cell) {
         uavmpc_real lv_pos[2];
         message_site(in, lv, lv_pos);
         barycenter_target(work, in, out, self, lv, lv_pos, out->target);
     } else if (cell_mode) { /* no cell this step: hold the position */
         out->target[0] = self[0], out->target[1] = self[1];
+    } else if (joining && out->has_cell) {
+        if (uavmpc_joining_target(out->cell_H, out->cell_theta, out->nfaces, out->center, c->lam,
+                                  in->W_v, in->W_H, in->W_theta, in->m_W, box, x0,
+                                  out->target) != 0)
+            out->flags |= UAVMPC_AGENT_NO_JOINING_TARGET;
     } else if (work->mode == UAVMPC_MODE_INCOMING) {
         closest_point(in, x0, out->target);
     } else {
@@ -459,7 +613,7 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     govern(work, x0, out->target);
 #endif
     objective(work, in, out->target, x_obj);
-    fill_qp(work, in, out, x0, x_obj, terminal, cell_mode);
+    fill_qp(work, &ws, out, x0, x_obj, terminal);
     int status = uavmpc_qp_solve(&work->qp, work->p, work->z, NULL, &out->qp_info);
     out->qp_status = status;
     apply(work, status, out);

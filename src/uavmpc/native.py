@@ -406,6 +406,15 @@ def agent_struct_sizes(library: SolverLibrary) -> list[int]:
     return list(sizes)
 
 
+def agent_limits(library: SolverLibrary) -> dict[str, int]:
+    """The onboard agent's compiled limits: ``max_received`` (``UAVMPC_AGENT_MAX_RECEIVED``)
+    and ``max_outgoing`` (``UAVMPC_AGENT_MAX_OUTGOING``, the outgoing agents it keeps clear
+    of at once with the working regions)."""
+    limits = (ctypes.c_int * 2)()
+    library.lib.uavmpc_agent_limits(limits)
+    return {"max_received": limits[0], "max_outgoing": limits[1]}
+
+
 def agent_qp_params(library: SolverLibrary, work: int, n: int) -> np.ndarray:
     """A copy of the ``n`` parameters of the last QP of the agent whose workspace is at
     address ``work``."""

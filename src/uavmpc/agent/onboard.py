@@ -28,9 +28,14 @@ from uavmpc.native import agent_qp_params, agent_struct_sizes, call
 from uavmpc.voronoi import check_agents
 
 #: ``UAVMPC_MSG_*``
-MSG_MEMBER, MSG_LEAVING = 1, 2
+MSG_MEMBER, MSG_LEAVING, MSG_JOINING, MSG_LEFT = 1, 2, 4, 8
 #: ``UAVMPC_AGENT_*`` step flags
 LP_FALLBACK, TOO_MANY_FACES, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8
+TOO_MANY_OUTGOING, NO_REGION, BLOCKED, NO_JOINING_TARGET = 16, 32, 64, 128
+#: ``UAVMPC_AVOID_*``, ``UAVMPC_JOIN_*``: the C codes of ``ControllerSettings.avoidance`` and
+#: ``.joining``
+AVOIDANCE_CODES = {"barycenter": 0, "regions": 1}
+JOINING_CODES = {"direct": 0, "cells": 1}
 
 
 def _record(fields: list[tuple]) -> np.dtype:
@@ -65,6 +70,10 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("exit_radius", r),
                 ("max_iter", i4),
                 ("time_budget_s", f8),
+                ("avoidance", i4),
+                ("corridor", r),
+                ("joining", i4),
+                ("safety_distance", r),
             ]
         ),
         "input": _record(
@@ -127,10 +136,20 @@ class OnboardSwarm:
     time_budget_s : float
         The QP's time budget per solve [s]; 0: none. Past either the agent falls back to the
         rest of its last plan, then to hover.
+    safety_distance : float
+        With ``joining = "cells"`` the shared faces of a joining agent's cell move in by half
+        of it [m] (``Scenario.safety_distance``).
     """
 
     def __init__(
-        self, library, capacity: int, settings, *, max_iter: int = 1000, time_budget_s: float = 0.0
+        self,
+        library,
+        capacity: int,
+        settings,
+        *,
+        max_iter: int = 1000,
+        time_budget_s: float = 0.0,
+        safety_distance: float = 1.0,
     ) -> None:
         if "agent.c" not in library.manifest.get("onboard", []):
             raise ValueError(
@@ -152,6 +171,7 @@ class OnboardSwarm:
         self.capacity = capacity
         self.settings = settings
         self.limits = (max_iter, time_budget_s)
+        self.safety_distance = safety_distance
         self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
         self._np = dims["nparams"]
@@ -166,7 +186,9 @@ class OnboardSwarm:
         """Initialise agent ``slot`` (its id) in ``mode`` (DEPLOY or INCOMING)."""
         s = self.settings
         config = np.zeros(1, self.types["config"])
-        config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits)
+        rules = (AVOIDANCE_CODES[s.avoidance], s.corridor, JOINING_CODES[s.joining])
+        config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits, *rules,
+                     self.safety_distance)  # fmt: skip
         if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
 
@@ -274,7 +296,10 @@ class OnboardAgent:
 def check_distinct(msgs: np.ndarray, outs: np.ndarray, W: Workspace) -> None:
     """Stop the run as the Python agent's tessellation does when two members are at one
     point (ValueError naming them); two that only project onto one point of W (pushed beyond
-    one corner) each clip without the other, flagged ``COINCIDENT``."""
+    one corner) each clip without the other, flagged ``COINCIDENT``. Also stop it, as the
+    Python agent does, where a C agent had no working region, no joining target, or more
+    outgoing agents to avoid than it was built for (ValueError, :func:`check_rules`)."""
+    check_rules(msgs, outs)
     if not np.any(outs["flags"] & COINCIDENT):
         return
     members = np.flatnonzero(msgs["flags"] & MSG_MEMBER)
@@ -283,4 +308,29 @@ def check_distinct(msgs: np.ndarray, outs: np.ndarray, W: Workspace) -> None:
         check_agents(W.closest_point(raw), W)
 
 
-__all__ = ["OnboardAgent", "OnboardSwarm", "check_distinct", "layouts"]
+def check_rules(msgs: np.ndarray, outs: np.ndarray) -> None:
+    """ValueError where the working regions or the joining cells failed a C agent: a side of
+    an outgoing agent's path without interior in W and an empty contracted joining cell (the
+    Python agent stops there too), more outgoing agents at once than
+    ``UAVMPC_AGENT_MAX_OUTGOING`` (the message names the ``-D`` that raises it)."""
+    failed = np.flatnonzero(outs["flags"] & (TOO_MANY_OUTGOING | NO_REGION | NO_JOINING_TARGET))
+    if not failed.size:
+        return
+    agent, flags = int(msgs["id"][failed[0]]), int(outs["flags"][failed[0]])
+    if flags & TOO_MANY_OUTGOING:
+        leaving = int(np.count_nonzero(msgs["flags"] & MSG_LEAVING))
+        raise ValueError(
+            f"agent {agent} has {leaving} outgoing agents inside W to keep clear of, more than "
+            "the onboard agent was built for (UAVMPC_AGENT_MAX_OUTGOING); rebuild its sources "
+            f"with -DUAVMPC_AGENT_MAX_OUTGOING={leaving} (for the simulator: "
+            f"CC='cc -DUAVMPC_AGENT_MAX_OUTGOING={leaving}')"
+        )
+    if flags & NO_REGION:
+        raise ValueError(
+            f"safety_regions: agent {agent} lies on a side of an outgoing agent's path that "
+            "has no interior in W (a path along the border of W)"
+        )
+    raise ValueError(f"agent {agent}: its contracted joining cell has no interior")
+
+
+__all__ = ["OnboardAgent", "OnboardSwarm", "check_distinct", "check_rules", "layouts"]

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavmpc.agent.controller import SLACK_TOL, Fallback, Mode
+from uavmpc.agent.controller import SLACK_TOL, ControllerSettings, Fallback, Mode
 from uavmpc.agent.onboard import (
     LP_FALLBACK,
+    MSG_JOINING,
     MSG_LEAVING,
     MSG_MEMBER,
     TOO_MANY_FACES,
@@ -16,7 +17,7 @@ from uavmpc.agent.onboard import (
     OnboardSwarm,
 )
 from uavmpc.geometry import Workspace
-from uavmpc.native import SolverLibrary
+from uavmpc.native import SolverLibrary, agent_limits
 from uavmpc.scenarios import Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.recording import Recorder
@@ -26,11 +27,21 @@ from uavmpc.voronoi import check_faces
 
 def onboard_scope(scenario: Scenario, library: SolverLibrary) -> str | None:
     """Why the onboard C agent cannot run ``scenario``, or None if it can."""
-    s = scenario.controller_settings
-    if "agent.c" not in library.manifest.get("onboard", []):
+    s, onboard = scenario.controller_settings, library.manifest.get("onboard", [])
+    if "agent.c" not in onboard:
         return f"the {library.design.name!r} design's generated tree has no onboard agent"
-    if s.avoidance != "barycenter" or s.joining != "direct":
-        return f"avoidance {s.avoidance!r} and joining {s.joining!r} are the Python agent's"
+    if (s.avoidance != "barycenter" or s.joining != "direct") and "regions.c" not in onboard:
+        return (
+            f"the {library.design.name!r} design's generated tree has no working regions nor "
+            "joining cells (generated before they were onboard); run `uavmpc-codegen`"
+        )
+    faulty = len({f.agent for f in scenario.faults})
+    if s.avoidance == "regions" and faulty > (limit := agent_limits(library)["max_outgoing"]):
+        return (
+            f"{faulty} agents may be outgoing at once, but the onboard agent keeps clear of "
+            f"{limit} at most (UAVMPC_AGENT_MAX_OUTGOING): rebuild with "
+            f"-DUAVMPC_AGENT_MAX_OUTGOING={faulty} (CC='cc -DUAVMPC_AGENT_MAX_OUTGOING={faulty}')"
+        )
     return None
 
 
@@ -44,8 +55,10 @@ def onboard_swarm(
         onboard = onboard_scope(scenario, library) is None
     elif onboard and (reason := onboard_scope(scenario, library)) is not None:
         raise ValueError(f"the onboard C agent cannot run this scenario: {reason}")
-    n = len(scenario.agents)
-    return OnboardSwarm(library, n, scenario.controller_settings) if onboard else None
+    if not onboard:
+        return None
+    settings, n = scenario.controller_settings, len(scenario.agents)
+    return OnboardSwarm(library, n, settings, safety_distance=scenario.safety_distance)
 
 
 def account(
@@ -123,15 +136,21 @@ def network_delivery(
     present: list[int],
     W: Workspace,
     now: float,
-    predict: bool,
+    settings: ControllerSettings,
     message: np.dtype,
 ) -> Deliver:
     """The realism network (``Disturbances.network``: delay and loss) for the C agents'
     sample: every broadcast enters the network, and each agent's inbox holds the last message
-    it received from each agent it takes for a member, plus the fault alarm (reliable: the
+    it received from each agent it takes for a member, plus every fault alarm (reliable: the
     faulty agent's last received position, else its current one), as the Python agents'
-    ``Neighbourhoods.received``. ``rec.seen`` keeps where each member took the others to be
-    (``predict``: moved on at their velocity for their age, the flight design's rule)."""
+    ``Neighbourhoods.received``. With ``joining = "cells"`` a joining agent's inbox is every
+    broadcast of the sample, as the Python agents' ``Neighbourhoods.joining`` reads the
+    measured positions. ``rec.seen`` keeps where each member took the others to be (the
+    flight design moves them on at their velocity for their age; with the working regions
+    the outgoing agents, in no tessellation, take part in no view)."""
+    predict = settings.design == "flight"
+    regions = settings.avoidance == "regions"
+    joining = settings.joining == "cells"
 
     def deliver(msgs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         net, n, P = realism.network, len(xm), np.asarray(present)
@@ -139,10 +158,12 @@ def network_delivery(
         sent[present] = True
         member[msgs["id"][(msgs["flags"] & MSG_MEMBER) != 0]] = True
         realism.exchange(rec.k, xm, member, sent, now)
-        box, rows = _inboxes(net, P, xm, now, _first_leaving(msgs), message)
+        box, rows = _inboxes(net, P, xm, now, msgs[(msgs["flags"] & MSG_LEAVING) != 0], message)
         box["site"] = W.closest_point(box["position"])  # as each sender sent it
+        if joining:
+            box, rows = _joining_inboxes(box, rows, msgs)
         if rec.seen is not None:
-            _see(rec, P, msgs, box, rows, xm, W, now, predict)
+            _see(rec, P, msgs, box, rows, xm, W, now, predict, regions)
         count = np.bincount(rows, minlength=len(P)).astype(np.intc)
         start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
         return np.concatenate([box, np.zeros(1, message)]), start, count
@@ -150,24 +171,15 @@ def network_delivery(
     return deliver
 
 
-def _first_leaving(msgs: np.ndarray) -> np.ndarray | None:
-    """The faulty agent's message to avoid: the first to fail (then the lower id)."""
-    leaving = np.flatnonzero(msgs["flags"] & MSG_LEAVING)
-    if not leaving.size:
-        return None
-    return msgs[min(leaving, key=lambda j: (msgs["fault_time"][j], msgs["id"][j]))]
-
-
-def _inboxes(net, P: np.ndarray, xm, now: float, alarm, message: np.dtype):
+def _inboxes(net, P: np.ndarray, xm, now: float, alarms: np.ndarray, message: np.dtype):
     """Every receiver's inbox, in one array by receiver (``rows``) then sender: the last
-    message from each agent it takes for a member, and the alarm's sender (its last received
-    message, else where it is now)."""
+    message from each agent it takes for a member, and the alarms' senders (their last
+    received message, else where they are now)."""
     heard = net.known[P] & net.member[P]
     heard[np.arange(len(P)), P] = False
     listed = heard.copy()
-    if alarm is not None:
-        j = int(alarm["id"])
-        listed[:, j] = P != j
+    for alarm in alarms:
+        listed[:, int(alarm["id"])] = P != int(alarm["id"])
     rows, cols = np.nonzero(listed)
     box = np.zeros(len(rows), message)
     known = net.known[P[rows], cols]
@@ -175,21 +187,38 @@ def _inboxes(net, P: np.ndarray, xm, now: float, alarm, message: np.dtype):
     box["stamp"] = np.where(known, net.stamp[P[rows], cols], now)
     box["position"] = np.where(known[:, None], net.position[P[rows], cols], xm[cols, :2])
     box["velocity"] = np.where(known[:, None], net.velocity[P[rows], cols], xm[cols, 6:8])
-    if alarm is not None:
-        a = cols == j
+    for alarm in alarms:
+        a = cols == int(alarm["id"])
         box["flags"][a] |= MSG_LEAVING
         box["exit_target"][a], box["fault_time"][a] = alarm["exit_target"], alarm["fault_time"]
     return box, rows
 
 
-def _see(rec: Recorder, P, msgs, box, rows, xm, W: Workspace, now, predict) -> None:
-    """Where each member took the others (and itself) to be, as the Python agents record."""
-    receiver = (msgs["flags"][rows] & MSG_MEMBER) != 0
-    pick = receiver & ((box["flags"] & MSG_MEMBER) != 0)
+def _joining_inboxes(box: np.ndarray, rows: np.ndarray, msgs: np.ndarray):
+    """The inboxes with every joining agent's (``MSG_JOINING``) replaced by all of this
+    sample's broadcasts (its own among them: the C agent skips it)."""
+    joining = np.flatnonzero(msgs["flags"] & MSG_JOINING)
+    if not joining.size:
+        return box, rows
+    keep = ~np.isin(rows, joining)
+    rows = np.concatenate([rows[keep], np.repeat(joining, len(msgs))])
+    order = np.argsort(rows, kind="stable")
+    return np.concatenate([box[keep], np.tile(msgs, len(joining))])[order], rows[order]
+
+
+def _see(rec: Recorder, P, msgs, box, rows, xm, W: Workspace, now, predict, regions) -> None:
+    """Where each member took the others (and itself) to be, as the Python agents record;
+    with the working regions an outgoing agent neither sees nor is seen."""
+    viewer = (msgs["flags"] & MSG_MEMBER) != 0
+    seen = (box["flags"] & MSG_MEMBER) != 0
+    if regions and np.any(msgs["flags"] & MSG_LEAVING):
+        viewer &= (msgs["flags"] & MSG_LEAVING) == 0
+        seen &= (box["flags"] & MSG_LEAVING) == 0
+    pick = viewer[rows] & seen
     m = box[pick]
     p = m["position"] + m["velocity"] * (now - m["stamp"])[:, None] if predict else m["position"]
     if len(m):
         rec.seen[rec.k, P[rows[pick]], m["id"]] = W.closest_point(p)
-    own = P[(msgs["flags"] & MSG_MEMBER) != 0]
+    own = P[viewer]
     if len(own):
         rec.seen[rec.k, own, own] = W.closest_point(xm[own, :2])

@@ -268,10 +268,9 @@ class _Run:
         agents = [self.controllers[i] for i in present]
         now, deliver = float(self.t[k]), None
         if self.realism.network is not None:
-            flight = self.settings.design == "flight"
             types = self.onboard.types["message"]
             deliver = network_delivery(
-                self.realism, self.rec, self.xm, present, self.W, now, flight, types
+                self.realism, self.rec, self.xm, present, self.W, now, self.settings, types
             )
         xm = self.xm[present]
         _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver)
