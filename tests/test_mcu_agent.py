@@ -2,7 +2,8 @@
 objective, QP, fallback) on flight MCUs (issue 11 item 4): every sample of every agent of a
 recorded ``deploy`` (7 agents x 201 samples), replayed by ``mcu/agent_replay.c`` with one
 workspace per agent, on a Cortex-M4F (float) and a Cortex-M7 (double) under QEMU and on the
-host.
+host; and the rules beyond the paper's: the working regions (``multi-outgoing``, its first
+30 s: 10 s of three outgoing agents) and the joining cells (``incoming``, its first 10 s).
 
 Tolerances, for the reasons given in ``test_mcu.py``: the host replay equals the simulator's
 own answers bitwise, and QEMU equals the host build of its precision bitwise. Float against
@@ -12,6 +13,8 @@ enters its next QP, carries its rounding along: measured 1.1e-4 at most).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,6 +29,12 @@ from uavmpc.mcu.agent import (
     run_agent,
 )
 from uavmpc.scenarios import builtin
+
+#: the rules beyond the paper's, each in a recorded run
+RULES = {
+    "regions": lambda: builtin("multi-outgoing").with_overrides(duration=30.0),
+    "cells": lambda: replace(builtin("incoming").with_overrides(duration=10.0), joining="cells"),
+}
 
 VALUES = ("u", "u_tilde", "target", "center", "radius")
 
@@ -79,3 +88,42 @@ def test_float_agent_matches_double(replay) -> None:
     np.testing.assert_allclose(du, 0.0, rtol=0, atol=FLOAT_INPUT_ATOL)
     cell = d["has_cell"] == 1
     np.testing.assert_allclose(f["center"][cell], d["center"][cell], rtol=0, atol=FLOAT_LP_ATOL)
+
+
+@pytest.fixture(scope="module")
+def rule_replay(mcu_programs):
+    """``rule_replay(rule, target)``: the recorded samples of ``RULES[rule]`` and their replay
+    on ``target``, once each in this module."""
+    samples: dict[str, AgentSamples] = {}
+    results: dict[tuple[str, str], AgentReplay] = {}
+
+    def get(rule: str, target) -> tuple[AgentSamples, AgentReplay]:
+        if rule not in samples:
+            samples[rule] = record_agent_samples(RULES[rule]())
+        key = (rule, f"{target.name}-{target.precision}")
+        if key not in results:
+            prog = mcu_programs(target)["agent_replay"]
+            results[key] = run_agent(prog, samples[rule])
+        return samples[rule], results[key]
+
+    return get
+
+
+@pytest.mark.parametrize("rule", sorted(RULES))
+def test_host_replay_of_the_regions_and_cells_equals_the_simulator(rule, rule_replay) -> None:
+    samples, res = rule_replay(rule, host_target("gcc"))
+    assert len(res.out) == len(samples.inputs) >= 500
+    for field in (*OUTPUT_FIELDS, *VALUES):
+        np.testing.assert_array_equal(res.out[field], samples.answers[field], err_msg=field)
+
+
+@needs_mcu
+@pytest.mark.parametrize("rule", sorted(RULES))
+@pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
+def test_regions_and_cells_on_qemu_equal_the_host_build_bitwise(rule, target, rule_replay) -> None:
+    _, mcu = rule_replay(rule, target)
+    _, host = rule_replay(rule, host_target("gcc", target.single))
+    for field in mcu.out.dtype.names:
+        if field != "ticks":
+            np.testing.assert_array_equal(mcu.out[field], host.out[field], err_msg=field)
+    assert 0 < mcu.stack_used < 16 * 1024

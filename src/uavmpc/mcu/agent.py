@@ -18,12 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from uavmpc._build import generated_dir
-from uavmpc.agent.onboard import OnboardSwarm
+from uavmpc.agent.onboard import AVOIDANCE_CODES, JOINING_CODES, OnboardSwarm
 from uavmpc.mcu.build import Build, McuError, _dims, _real, execute
 from uavmpc.model import NX
 from uavmpc.sim.simulator import simulate
 
-MAGIC, VERSION = 0x47414D55, 1
+MAGIC, VERSION = 0x47414D55, 2
+#: the config's reals, in the replay's order (mcu/agent_replay.c)
+CONFIG_REALS = ("lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance")
 #: what the simulator's answers and the replay's outputs both hold
 OUTPUT_FIELDS = ("mode", "flags", "qp_status", "fallback", "has_cell", "lp_status")
 
@@ -35,7 +37,9 @@ class AgentSamples:
     Attributes
     ----------
     config : dict
-        ``lam``, ``w``, ``kappa``, ``exit_radius``, ``max_iter``, ``time_budget_s``.
+        ``lam``, ``w``, ``kappa``, ``exit_radius``, ``max_iter``, ``time_budget_s``, and the
+        rules: ``avoidance`` and ``joining`` (their ``agent.h`` codes), ``corridor``,
+        ``safety_distance``.
     inputs : structured array
         Per sample: ``agent``, ``mode0`` (its initial mode), ``fault``, ``m_W``, ``t``,
         ``x``, ``W_v``, ``W_H``, ``W_theta``, ``altitude``, ``effectiveness``,
@@ -141,6 +145,8 @@ def record_agent_samples(scenario) -> AgentSamples:
     config = dict(
         lam=s.lam, w=s.w, kappa=s.kappa, exit_radius=s.exit_radius,
         max_iter=max_iter, time_budget_s=budget,
+        avoidance=AVOIDANCE_CODES[s.avoidance], joining=JOINING_CODES[s.joining],
+        corridor=s.corridor, safety_distance=rec.swarm.safety_distance,
     )  # fmt: skip
     answers = np.concatenate(rec.answers)[order]
     return AgentSamples(config, inputs[order], [rec.messages[i] for i in order], answers)
@@ -154,10 +160,8 @@ def write_agent_input(path: Path, smp: AgentSamples, single: bool) -> None:
     c = smp.config
     parts = [
         np.array([MAGIC, VERSION, len(inp), nx, edges, real.itemsize, 0, 0], "<i4").tobytes(),
-        np.array(
-            [c["lam"], c["w"], c["kappa"], c["exit_radius"], c["time_budget_s"]], "<f8"
-        ).tobytes(),
-        np.array([c["max_iter"], 0], "<i4").tobytes(),
+        np.array([c[k] for k in CONFIG_REALS], "<f8").tobytes(),
+        np.array([c["max_iter"], c["avoidance"], c["joining"], 0], "<i4").tobytes(),
     ]
     for row, msgs in zip(inp, smp.messages, strict=True):
         head = [row["agent"], row["mode0"], row["fault"], row["m_W"], len(msgs), 0]
