@@ -290,10 +290,9 @@ class _Run:
         t0, c0 = time.perf_counter(), self.onboard.c_time
         present, agents, now, deliver = self.present, self._agents, float(self.t[k]), None
         if self.realism.network is not None:
-            flight = self.settings.design == "flight"
             types = self.onboard.types["message"]
             deliver = network_delivery(
-                self.realism, self.rec, self.xm, present, self.W, now, flight, types
+                self.realism, self.rec, self.xm, present, self.W, now, self.settings, types
             )
         xm = self.xm[self.rows]
         _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver)
