@@ -23,6 +23,11 @@
 extern "C" {
 #endif
 
+/* Rows a full violation check keeps as the next ones to try (see qp_solver.c). */
+#ifndef UAVMPC_QP_CANDIDATES
+#define UAVMPC_QP_CANDIDATES 8
+#endif
+
 /* Solver status, also in uavmpc_qp_info.status. */
 #define UAVMPC_QP_OPTIMAL 0
 #define UAVMPC_QP_INFEASIBLE 1 /* the (hard) constraints admit no solution */
@@ -72,6 +77,12 @@ typedef struct {
     signed char in_ws[UAVMPC_NROWS];
     signed char excluded[UAVMPC_NROWS];  /* set aside for this solve against cycling */
     unsigned char entered[UAVMPC_NROWS]; /* times each row entered W in this solve */
+    /* partial pricing: the most violated rows of the last full check, tried first */
+    int ncand;
+    int cand[UAVMPC_QP_CANDIDATES];
+    uavmpc_real cand_dist[UAVMPC_QP_CANDIDATES];
+    signed char cand_formed[UAVMPC_QP_CANDIDATES];        /* cand_m holds its M-row */
+    uavmpc_real cand_m[UAVMPC_QP_CANDIDATES * UAVMPC_NZ]; /* their rows of M = A R^-1 */
     uavmpc_real Mw[UAVMPC_NZ * UAVMPC_NZ];
     uavmpc_real L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
     uavmpc_real D[UAVMPC_NZ + 1];

@@ -9,6 +9,9 @@
  * multiplier blocks that step the constraints are infeasible. The violation check works
  * in z-space: w = R^-1 u, then the basis values by simulating the dynamics (generated
  * straight-line code over the nonzeros of F and G), far fewer flops than forming M.
+ * That full check keeps its most violated rows as candidates; while one of them is still
+ * violated at the next points (tested by its row of M, M_i u), it joins W without a new
+ * full check (partial pricing), and only a full check declares a point optimal.
  */
 #include "qp_solver.h"
 
@@ -120,6 +123,7 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     memset(work->shifted, 0, sizeof(work->shifted));
     memset(work->excluded, 0, sizeof(work->excluded));
     memset(work->entered, 0, sizeof(work->entered));
+    work->ncand = 0;
     for (int i = 0; i < NR; ++i) work->nrm[i] = -1.0;
     return UAVMPC_QP_OPTIMAL;
 }
@@ -257,23 +261,49 @@ static int bound_is_finite(const uavmpc_qp_work *work, int row, int side) {
 
 /* ---- primal check ---------------------------------------------------------------------- */
 
-static void primal_point(uavmpc_qp_work *work) {
+/* u = -M_W' lam, the least-distance point of the current multipliers */
+static void primal_u(uavmpc_qp_work *work) {
     memset(work->u, 0, NZ * sizeof(uavmpc_real));
     for (int k = 0; k < work->nw; ++k) {
         const uavmpc_real *m = work->Mw + k * NZ;
         uavmpc_real lk = work->lam[k];
         for (int j = 0; j < NZ; ++j) work->u[j] -= lk * m[j];
     }
+}
+
+/* w = R^-1 u and the basis values y = y0 + dy of the point */
+static void primal_basis(uavmpc_qp_work *work) {
     /* w = R^-1 u (upper triangular) */
     for (int i = 0; i < NZ; ++i) work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, NZ - i);
     basis_values(work, work->w, NULL, work->dy);
     for (int b = 0; b < NB; ++b) work->y[b] = work->y0[b] + work->dy[b];
 }
 
-/* Most violated row not in W; returns its index (side in *side) or -1 if none. */
+/* Keep row i, at distance dist, among the UAVMPC_QP_CANDIDATES most violated (sorted, the
+ * first of equals first). */
+static void keep_candidate(uavmpc_qp_work *work, int i, uavmpc_real dist) {
+    int q;
+    if (work->ncand < UAVMPC_QP_CANDIDATES)
+        q = work->ncand++;
+    else if (dist > work->cand_dist[UAVMPC_QP_CANDIDATES - 1])
+        q = UAVMPC_QP_CANDIDATES - 1;
+    else
+        return;
+    for (; q > 0 && work->cand_dist[q - 1] < dist; --q) {
+        work->cand[q] = work->cand[q - 1];
+        work->cand_dist[q] = work->cand_dist[q - 1];
+        work->cand_formed[q] = 0;
+    }
+    work->cand[q] = i;
+    work->cand_dist[q] = dist;
+    work->cand_formed[q] = 0;
+}
+
+/* Most violated row not in W, checked on every row; returns its index (side in *side) or
+ * -1 if none. The most violated ones are kept as candidates for the next iterations. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
-    int best = -1;
-    uavmpc_real best_dist = 0.0, tol = work->settings.primal_tol;
+    uavmpc_real tol = work->settings.primal_tol;
+    work->ncand = 0;
     for (int i = 0; i < NR; ++i) { /* disabled rows have infinite bounds: never violated */
         if (work->in_ws[i] || work->excluded[i]) continue;
         uavmpc_real v = row_value(work, i, work->y);
@@ -282,10 +312,45 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
         if (viol <= tol) continue;
         uavmpc_real nrm = row_norm(work, i);
         if (nrm <= 0) continue;
-        uavmpc_real dist = viol / nrm;
+        keep_candidate(work, i, viol / nrm);
+    }
+    if (work->ncand == 0) return -1;
+    int best = work->cand[0];
+    uavmpc_real v = row_value(work, best, work->y);
+    *side = v - work->hi[best] > work->lo[best] - v ? 1 : -1;
+    return best;
+}
+
+/* Candidate q's row of M, formed when first needed after the full check that found it */
+static const uavmpc_real *candidate_row(uavmpc_qp_work *work, int q) {
+    uavmpc_real *m = work->cand_m + q * NZ;
+    if (!work->cand_formed[q]) {
+        form_row(work, work->cand[q], m);
+        work->cand_formed[q] = 1;
+    }
+    return m;
+}
+
+/* Partial pricing (the candidate lists of the simplex method, e.g. Maros 2003, ch. 9): the
+ * most violated of the candidates of the last full check, by their rows of M at u; -1 if
+ * none is violated, and a full check follows. Any violated row gives a dual step (Goldfarb
+ * and Idnani 1983), and optimality is only declared after a full check. Returns the
+ * candidate's place in the list (its row in work->cand). */
+static int violated_candidate(uavmpc_qp_work *work, int *side) {
+    int best = -1;
+    uavmpc_real best_dist = 0.0, tol = work->settings.primal_tol;
+    for (int q = 0; q < work->ncand; ++q) {
+        int i = work->cand[q];
+        if (work->in_ws[i] || work->excluded[i]) continue;
+        uavmpc_real mu = dot(candidate_row(work, q), work->u, NZ);
+        uavmpc_real viol_hi = mu - active_bound(work, i, 1),
+                    viol_lo = active_bound(work, i, -1) - mu;
+        uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
+        if (viol <= tol) continue;
+        uavmpc_real dist = viol / work->nrm[i];
         if (dist > best_dist) {
             best_dist = dist;
-            best = i;
+            best = q;
             *side = viol_hi > viol_lo ? 1 : -1;
         }
     }
@@ -444,9 +509,14 @@ static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double dead
             continue;
         }
         memcpy(work->lam, work->lam_star, n * sizeof(uavmpc_real));
-        primal_point(work);
-        int side = 0, row = most_violated(work, &side);
-        if (row < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
+        primal_u(work);
+        int side = 0, q = violated_candidate(work, &side);
+        if (q < 0) {
+            primal_basis(work);
+            q = most_violated(work, &side) >= 0 ? 0 : -1;
+        }
+        if (q < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
+        int row = work->cand[q];
         /* a row entering W a seventh time is cycling on rounding (in float, of the z-space
          * prediction): it is set aside for this solve, and must hold to
          * feasibility_check_tol at the end (working_set_holds) */
@@ -454,7 +524,7 @@ static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double dead
             work->excluded[row] = 1;
             continue;
         }
-        form_row(work, row, work->mnew);
+        memcpy(work->mnew, candidate_row(work, q), NZ * sizeof(uavmpc_real));
         int status = add_row(work, row, side);
         if (status != UAVMPC_QP_OPTIMAL) return status;
     }
