@@ -215,10 +215,10 @@ static void ws_remove(uavmpc_qp_work *work, int j) {
 
 /* x = L'^-1 x in place, for the current working set */
 static void ldl_back(const uavmpc_qp_work *work, uavmpc_real *x) {
-    for (int k = work->nw - 1; k >= 0; --k) {
-        uavmpc_real s = x[k];
-        for (int r = k + 1; r < work->nw; ++r) s -= work->L[r * NZ + k] * x[r];
-        x[k] = s;
+    /* by rows of L (contiguous), each finished x[r] subtracted from the ones before it */
+    for (int r = work->nw - 1; r > 0; --r) {
+        const uavmpc_real *Lr = work->L + r * NZ, xr = x[r];
+        for (int c = 0; c < r; ++c) x[c] -= Lr[c] * xr;
     }
 }
 
@@ -262,11 +262,12 @@ static int bound_is_finite(const uavmpc_qp_work *work, int row, int side) {
 
 /* u = -M_W' lam, the least-distance point of the current multipliers */
 static void primal_u(uavmpc_qp_work *work) {
-    memset(work->u, 0, NZ * sizeof(uavmpc_real));
-    for (int k = 0; k < work->nw; ++k) {
-        const uavmpc_real *m = work->Mw + k * NZ;
+    uavmpc_real *restrict u = work->u;
+    const uavmpc_real *restrict m = work->Mw;
+    memset(u, 0, NZ * sizeof(uavmpc_real));
+    for (int k = 0; k < work->nw; ++k, m += NZ) {
         uavmpc_real lk = work->lam[k];
-        for (int j = 0; j < NZ; ++j) work->u[j] -= lk * m[j];
+        for (int j = 0; j < NZ; ++j) u[j] -= lk * m[j];
     }
 }
 
@@ -301,17 +302,19 @@ static void keep_candidate(uavmpc_qp_work *work, int i, uavmpc_real dist) {
 /* Most violated row not in W, checked on every row; returns its index (side in *side) or
  * -1 if none. The most violated ones are kept as candidates for the next iterations. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
-    uavmpc_real tol = work->settings.primal_tol;
+    const uavmpc_real tol = work->settings.primal_tol, *y = work->y, *c = work->coef;
+    const int *b = uavmpc_qp_row_basis;
     work->ncand = 0;
-    for (int i = 0; i < NR; ++i) { /* disabled rows have infinite bounds: never violated */
-        if (work->in_ws[i] || work->excluded[i]) continue;
-        uavmpc_real v = row_value(work, i, work->y);
+    /* every row, branch-free but for the rare violated one (disabled rows have infinite
+     * bounds and are never violated; the rows of W are screened out after the test) */
+    for (int i = 0; i < NR; ++i, c += NT, b += NT) {
+        uavmpc_real v = c[0] * y[b[0]];
+        for (int t = 1; t < NT; ++t) v += c[t] * y[b[t]];
         uavmpc_real viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
         uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
-        if (viol <= tol) continue;
+        if (viol <= tol || work->in_ws[i] || work->excluded[i]) continue;
         uavmpc_real nrm = row_norm(work, i);
-        if (nrm <= 0) continue;
-        keep_candidate(work, i, viol / nrm);
+        if (nrm > 0) keep_candidate(work, i, viol / nrm);
     }
     if (work->ncand == 0) return -1;
     int best = work->cand[0];
@@ -379,7 +382,10 @@ static int working_set_holds(const uavmpc_qp_work *work) {
 static int dual_ray(uavmpc_qp_work *work) {
     int n = work->nw;
     uavmpc_real lmax = 0.0, bmax = 0.0, mmax = 0.0, blam = 0.0, rmax = 0.0;
-    for (int k = 0; k < n; ++k) lmax = fmax(lmax, fabs(work->lam[k]));
+    for (int k = 0; k < n; ++k) {
+        uavmpc_real a = fabs(work->lam[k]);
+        lmax = a > lmax ? a : lmax;
+    }
     if (lmax < UAVMPC_R(1e10)) return 0;
     for (int k = 0; k < n; ++k) {
         uavmpc_real b = active_bound(work, work->ws_row[k], work->ws_side[k]);
