@@ -496,6 +496,22 @@ static void hot_start(uavmpc_qp_work *work) {
     }
 }
 
+/* The first working set of a stream (or after a reset): the slacks at their lower bound 0,
+ * where the L1 penalty keeps them unless a soft row must give (z* has every slack < 0,
+ * so a cold start adds these rows first, one full check each). */
+static void first_working_set(uavmpc_qp_work *work) {
+    const int first = (UAVMPC_NX + UAVMPC_NU) * UAVMPC_HORIZON; /* basis index of slack 0 */
+    work->prev_nw = 0;
+    for (int i = 0; i < NR; ++i) {
+        const int *b = uavmpc_qp_row_basis + i * NT;
+        int slack = b[0] >= first && b[0] < first + NZ - UAVMPC_NU * UAVMPC_HORIZON;
+        for (int t = 1; t < NT; ++t) slack = slack && b[t] == b[0];
+        if (!slack || work->prev_nw == NZ) continue;
+        work->prev_row[work->prev_nw] = i;
+        work->prev_side[work->prev_nw++] = -1;
+    }
+}
+
 /* deadline: uavmpc_clock_s() past which the solve gives up, if timed (an int: a float build
  * then does no double arithmetic per iteration unless it has a budget) */
 static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double deadline) {
@@ -557,10 +573,12 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, 
     int iterations = 0;
     int status = setup(work, p);
     if (status == UAVMPC_QP_OPTIMAL) {
-        if (work->settings.hot_start && work->prev_nw > 0)
+        if (work->settings.hot_start) {
+            if (work->prev_nw == 0) first_working_set(work);
             hot_start(work);
-        else
+        } else {
             work->nw = 0;
+        }
         status = iterate(work, &iterations, budget > 0, t0 + budget);
     }
     if (status == UAVMPC_QP_OPTIMAL) {
