@@ -223,7 +223,7 @@ class OnboardSwarm:
             raise ValueError(f"x must be ({len(agents)}, 12): one state per agent, got {x.shape}")
         np.copyto(b.x, x, casting="same_kind")
         inp = b.inp
-        inp["t"] = t
+        b.t.fill(t)
         if workspace is not b.W:  # the same object while W does not change
             b.set_workspace(workspace, self.real)
         if altitude != b.altitude:
@@ -279,6 +279,7 @@ class _Batch:
         self.x = np.zeros((n, 12), swarm.real)
         self.inp = np.zeros(n, t["input"])
         self.inp["x"] = _addr(self.x) + np.arange(n, dtype=np.uintp) * self.x.strides[0]
+        self.t = self.inp["t"]  # a view, set every sample
         self.msgs, self.outs = np.zeros(n, t["message"]), np.zeros(n, t["output"])
         base = Address(swarm.work(0))
         self.broadcast = swarm._bind("broadcast", n, base, self.slots, self.inp, self.msgs)

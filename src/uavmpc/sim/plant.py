@@ -240,7 +240,7 @@ class PlantStep:
         disturbed: bool = False,
         rotor_tau: float = 0.0,
     ) -> None:
-        self.rows, self._all = rows, (x, peak, effectiveness)
+        self.rows, self._all, self.disturbed = rows, (x, peak, effectiveness), disturbed
         self.x, self.peak, self.eta = x[rows], peak[rows], effectiveness[rows]
         for name, a in (("x", self.x), ("peak", self.peak), ("effectiveness", self.eta)):
             if a.dtype != float or not a.flags.c_contiguous:
@@ -263,7 +263,7 @@ class PlantStep:
         :attr:`closest` then holds ``[distance, sub-step, row a, row b]`` (rows -1: none
         closer); the disturbed plant reads and updates :attr:`rotor` and reads :attr:`accel`."""
         np.copyto(self.u, u)
-        self.closest[:] = (closest, 0.0, -1.0, -1.0)
+        self.closest[0], self.closest[2] = closest, -1.0
         gathered = not isinstance(self.rows, slice)
         if gathered:
             x, peak, eta = self._all

@@ -313,8 +313,9 @@ class _Run:
             step = self._plant_step = PlantStep(
                 self.plant, self.rows, self.x, rec.peak, self.eta, h, self.substeps, disturbed, tau
             )
-        disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
-        if disturbance:
+        disturbance = {}
+        if step.disturbed:
+            disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
             step.rotor[:], step.accel[:] = disturbance["rotor"], disturbance["accel"]
         bad = step.advance(rec.rec["u"][k, self.rows], rec.closest[0])
         if disturbance:
