@@ -263,7 +263,8 @@ class PlantStep:
         :attr:`closest` then holds ``[distance, sub-step, row a, row b]`` (rows -1: none
         closer); the disturbed plant reads and updates :attr:`rotor` and reads :attr:`accel`."""
         np.copyto(self.u, u)
-        self.closest[0], self.closest[2] = closest, -1.0
+        c = self.closest
+        c[0], c[1], c[2], c[3] = closest, 0.0, -1.0, -1.0  # by element: a slice costs 1 us
         gathered = not isinstance(self.rows, slice)
         if gathered:
             x, peak, eta = self._all
