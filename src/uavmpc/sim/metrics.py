@@ -22,6 +22,7 @@ import numpy as np
 from uavmpc.agent.controller import MODE_NAMES, SLACK_NAMES, Fallback, Mode
 
 if TYPE_CHECKING:
+    from uavmpc.realism import Realism
     from uavmpc.trajectory import Trajectory
 
 # --- the numbers of the summary ----------------------------------------------------------
@@ -43,12 +44,21 @@ def _trailing_mean(a: np.ndarray, samples: int) -> np.ndarray:
 def rest_window(traj: Trajectory) -> float:
     """``REST_WINDOW`` when the run's realism options excite the agents at random (sensor
     noise, wind gusts), else 0 (the criteria read the last sample)."""
-    r = traj.scenario.realism
-    return REST_WINDOW if (r.sensor_noise or r.wind_gust > 0) else 0.0
+    return realism_rest_window(traj.scenario.realism)
+
+
+def realism_rest_window(realism: Realism) -> float:
+    """:func:`rest_window` of a run with these realism options."""
+    return REST_WINDOW if (realism.sensor_noise or realism.wind_gust > 0) else 0.0
+
+
+def window_samples(window: float, Ts: float) -> int:
+    """Samples of a ``window`` [s] at the sampling time ``Ts`` (at least 1)."""
+    return max(int(round(window / Ts)), 1)
 
 
 def _samples(traj: Trajectory, window: float) -> int:
-    return max(int(round(window / (traj.t[1] - traj.t[0]))), 1) if len(traj.t) > 1 else 1
+    return window_samples(window, traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1
 
 
 def distance_to_centers(traj: Trajectory, window: float = 0.0) -> np.ndarray:

@@ -172,16 +172,24 @@ class Recorder(Probe):
         self.t = self.t[:T]
         self.rec = {name: a[:T] for name, a in self.rec.items()}
 
-    def at_rest(self, k: int, tol: float, speed: float) -> bool:
+    def at_rest(self, k: int, tol: float, speed: float, samples: int = 1) -> bool:
         """Every present agent at sample k is LEFT or in DEPLOY within ``tol`` of its
-        Chebyshev center and slower than ``speed``."""
+        Chebyshev center and slower than ``speed``; with ``samples`` > 1, in DEPLOY over the
+        last ``samples`` samples, and the mean of (position - center) and of the velocity
+        over them within ``tol`` and ``speed``: the rest criteria of ``check_success``
+        under random excitation (``metrics.rest_window``)."""
         mode = self.rec["mode"][k]
         deploy = mode == Mode.DEPLOY
         if np.any((mode >= 0) & ~deploy & (mode != Mode.LEFT)):
             return False
-        x = self.rec["x"][k, deploy]
-        gap = np.linalg.norm(x[:, :2] - self.rec["cell_center"][k, deploy], axis=1)
-        v = np.linalg.norm(x[:, 6:9], axis=1)
+        if k + 1 < samples:
+            return False
+        window = slice(k + 1 - samples, k + 1)
+        if np.any(self.rec["mode"][window, deploy] != Mode.DEPLOY):
+            return False
+        x = self.rec["x"][window, deploy]
+        gap = np.linalg.norm((x[..., :2] - self.rec["cell_center"][window, deploy]).mean(0), axis=1)
+        v = np.linalg.norm(x[..., 6:9].mean(0), axis=1)
         return bool(np.all(gap <= tol) and np.all(v <= speed))
 
 

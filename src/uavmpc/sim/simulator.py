@@ -49,7 +49,12 @@ from uavmpc.model import NU, NX, hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
-from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
+from uavmpc.sim.metrics import (
+    CONVERGENCE_TOL,
+    FIXED_POINT_SPEED,
+    realism_rest_window,
+    window_samples,
+)
 from uavmpc.sim.onboard import account, network_delivery, onboard_swarm
 from uavmpc.sim.plant import Plant
 from uavmpc.sim.recording import Recorder, cell_centers
@@ -98,6 +103,7 @@ class _Run:
         for f in sc.faults:
             self.faults.setdefault(self._step_of(f.time), []).append(f)
         self.last_event = max([*self.joins, *self.faults], default=0)
+        self.rest_samples = window_samples(realism_rest_window(sc.realism), p.Ts)
         self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
         self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
         seen = self.realism.rec.get("seen")
@@ -309,10 +315,11 @@ class _Run:
 
     def settled(self, k: int) -> bool:
         """Every scheduled event is past and every present agent is LEFT or in DEPLOY at
-        rest on its Chebyshev center (the tolerances of ``uavmpc.sim.metrics``)."""
+        rest on its Chebyshev center: the rest criteria of ``uavmpc.sim.metrics``, with
+        their tolerances and, under random excitation, their window (``rest_window``)."""
         if k < self.last_event:
             return False
-        return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED)
+        return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, self.rest_samples)
 
     def run(self, progress: Callable[[int], None] | None, settle: float | None) -> Trajectory:
         start = time.perf_counter()

@@ -77,14 +77,30 @@ SIDE_NAMES = ("+x", "+y", "-x", "-y")
 #: largest inscribed balls are nearly equal, where Assumption 5 nearly fails, as in the
 #: built-ins): deploy seed 40 (N = 19) is within 0.03 m of its centers from t = 20 s, then
 #: a center jumps by 0.19 m at t ~ 100 s and 0.18 m at t ~ 125 s, and it settles at 130 s.
-#: The durations keep the largest observed time at <= 78 % of the run, and cost little:
-#: the simulator ran an N = 30 trial at ~140x real time (1.1 s for 150 s) when this was
-#: written.
-DURATIONS = {"deploy": (60.0, 180.0), "outgoing": (90.0, 240.0), "incoming": (120.0, 300.0)}
+#:
+#: The flight design under the Qball-X4 realism (``examples/qball-realism.toml``) is
+#: slower for small swarms: its retuned MPC answers more gently (deploy seed 389, N = 9,
+#: converges at 42 s with the paper's design, 54 s with the flight design on the same
+#: ideal plant, 61 s under the realism), and the random excitation flips the centers of
+#: near-degenerate cells (deploy seed 42, N = 7: a 3.5 m jump at t = 20 s, settled at
+#: 62 s; 30 s on the ideal plant). Measured with the settle test (below), seeds 0-79 at
+#: 400-500 s, the time at which the run stopped, largest for N = 5..10: deploy 72.0 s,
+#: outgoing 72.2 s, incoming 105.2 s (N = 11..30: 89.6, 114.4, 93.2 s), and over 300 more
+#: trials with N = 5..10 each (seeds 1000-1299), deploy 85.0 s (7 after 60 s) and incoming
+#: 95.6 s. So deploy's and incoming's short durations are 120 and 150 s (they were 60 and
+#: 120 s, which cut off 2 % of the small deploy trials while they still converged), and
+#: the largest observed convergence time (the stop less SETTLE) stays at <= 78 % of the
+#: run again. The durations cost little: the simulator ran an N = 30 trial at ~140x real
+#: time (1.1 s for 150 s) when this was written, and a trial stops once settled.
+DURATIONS = {"deploy": (120.0, 180.0), "outgoing": (90.0, 240.0), "incoming": (150.0, 300.0)}
 #: A trial stops once every event is past and the swarm has rested on its Chebyshev
-#: centers for this long [s] (``simulate(settle=...)``): the durations above are then only
-#: upper bounds, and a campaign costs what its transients cost. A late re-organisation
-#: after 10 s at rest (the center jumps described above) is then not simulated.
+#: centers for this long [s] (``simulate(settle=...)``), by the rest criteria of
+#: ``check_success`` (under random excitation, their means over ``metrics.REST_WINDOW``):
+#: the durations above are then only upper bounds, and a campaign costs what its transients
+#: cost. A late re-organisation after 10 s at rest (the center jumps described above) is
+#: then not simulated; under the Qball-X4 realism they come about once per swarm-hour
+#: (deploy seeds 0-39 flown on to 300 s: 3 re-organisations, an agent's 5 s mean more than
+#: 0.25 m from its center, in 2.8 swarm-hours after the first 10 s at rest).
 SETTLE = 10.0
 #: The N up to which a trial gets the short duration, and from which the long one.
 DURATION_RAMP = (10, 15)
