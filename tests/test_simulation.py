@@ -311,6 +311,35 @@ def test_settle_stops_a_run_once_the_swarm_rests_and_keeps_its_prefix(runs) -> N
         simulate(full.scenario, settle=-1.0)
 
 
+def test_rest_of_the_settle_test_is_the_criteria_windowed_rest() -> None:
+    """A hand-made record: agent 1 jitters +-0.08 m and +-0.1 m/s about its center at every
+    sample (at rest on average), agent 2 has LEFT. The instantaneous test (one sample) sees
+    it moving, the 25-sample means (0.0032 m, 0.004 m/s) see it at rest; a constant 0.06 m
+    offset fails both; a sample outside DEPLOY in the window, or a window longer than the
+    record, is not at rest."""
+    from uavmpc.sim.recording import Recorder
+
+    T = 30
+    rec = Recorder(np.arange(T) * 0.2, 2, False, 16, None)
+    sign = (-1.0) ** np.arange(T)
+    center = np.array([3.0, -2.0])
+    rec.rec["mode"][:] = [Mode.DEPLOY, Mode.LEFT]
+    rec.rec["cell_center"][:, 0] = center
+    rec.rec["x"][:, 0] = 0.0
+    rec.rec["x"][:, 0, :2] = center + np.outer(0.08 * sign, [1.0, 0.0])
+    rec.rec["x"][:, 0, 7] = 0.1 * sign
+    rec.rec["x"][:, 1] = 99.0  # LEFT: not looked at
+    k = T - 1
+    assert not rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED)
+    assert rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, samples=25)
+    assert not rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, samples=T + 1)
+    rec.rec["mode"][10, 0] = Mode.AVOID
+    assert not rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, samples=25)  # 5..29
+    assert rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, samples=19)  # 11..29
+    rec.rec["x"][:, 0, :2] = center + [0.0, 0.06]
+    assert not rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, samples=19)
+
+
 def test_criteria_cover_every_bound_of_x_psi_and_vz_included(runs) -> None:
     """psi and vz count too, with the tolerances of sim.metrics (PSI_TOL, VZ_TOL): the
     paper's deploy keeps within them (measured excess 0.052 rad, 0.036 m/s), and a peak

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ import pandas as pd
 import pytest
 
 from uavmpc import sweep
-from uavmpc.scenarios import Scenario
+from uavmpc.scenarios import QBALL, Scenario
 from uavmpc.sim.metrics import check_success, convergence_time
 from uavmpc.sim.simulator import SimulationError, simulate
 from uavmpc.sweep import table as trial_table
@@ -253,6 +254,60 @@ def test_worker_death_is_recorded_and_others_survive():
     assert sorted(by_seed) == [0, 1, 2, 3, 4] and len(rows) == 5
     assert "worker process died" in by_seed[2]["error"]
     assert all(by_seed[s]["min_separation"] == s for s in (0, 1, 3, 4))
+
+
+# --- the flight design on the Qball-X4: trials of the 500-trial campaigns ------------------
+def _qball_trial(kind: str, seed: int, duration: float | None = None) -> Scenario:
+    """Trial ``seed`` of ``uavmpc-sweep --agents 5:30 --design flight --realism
+    examples/qball-realism.toml``."""
+    sc = trials.trial_scenario(kind, trials.n_agents_of(seed, 5, 30), seed)
+    return replace(sc.with_overrides(duration=duration), design="flight", realism=QBALL)
+
+
+def _windowed_rest(traj, samples: int) -> np.ndarray:
+    """(T,) every agent in DEPLOY over the last ``samples`` samples with its mean distance
+    to its center and its mean speed over them within 0.05: computed here from the
+    trajectory alone, with cumulative sums."""
+
+    def trailing_mean(a):
+        c = np.cumsum(np.concatenate([np.zeros((1, *a.shape[1:])), a]), axis=0)
+        out = np.full(a.shape, np.inf)
+        out[samples - 1 :] = (c[samples:] - c[:-samples]) / samples
+        return out
+
+    deploy = traj.mode == 0  # Mode.DEPLOY
+    e = np.where(deploy[..., None], traj.x[..., :2] - traj.cell_center, np.inf)
+    gap = np.linalg.norm(trailing_mean(np.nan_to_num(e, nan=np.inf)), axis=-1)
+    speed = np.linalg.norm(trailing_mean(traj.x[..., 6:9]), axis=-1)
+    return np.all((gap <= 0.05) & (speed <= 0.05), axis=1)
+
+
+def test_a_noisy_trial_stops_once_the_criteria_windowed_rest_held_for_settle_seconds():
+    """deploy seed 47 (N = 7) under the Qball-X4 realism never rests at a single sample
+    (gusts and noise), so a settle test that read the last sample ran it to its end, and
+    at the 60 s it had then it failed: a Chebyshev center flipped by 5 m at 48 s. The
+    settle test now reads the 5 s means of the criteria: the run stops at the first
+    sample after which they held for SETTLE seconds (found here from the full run), and
+    meets every criterion."""
+    sc = _qball_trial("deploy", 47)
+    full, early = simulate(sc), simulate(sc, settle=trials.SETTLE)
+    rest = _windowed_rest(full, 25)
+    streak = np.convolve(rest, np.ones(51), mode="valid")  # 51 samples: 10 s at Ts = 0.2
+    stop = int(np.flatnonzero(streak == 51)[0]) + 50
+    assert len(early.t) == stop + 1 and early.t[-1] < sc.duration
+    np.testing.assert_array_equal(early.x, full.x[: stop + 1])
+    assert check_success(early) == []
+    cut = simulate(sc.with_overrides(duration=60.0))  # the old run: to its end
+    assert any("from its Chebyshev center" in f for f in check_success(cut))
+
+
+def test_a_small_flight_swarm_settles_within_its_duration():
+    """deploy seed 389 (N = 9) under the Qball-X4 realism still closed on its centers at
+    0.06 m/s at 60 s, the old duration; it settles at ~61 s, within the 120 s it has now."""
+    sc = _qball_trial("deploy", 389)
+    traj = simulate(sc, settle=trials.SETTLE)
+    assert 60.0 < traj.t[-1] < sc.duration == 120.0
+    assert check_success(traj) == []
 
 
 # --- the table: incremental, resumable, two formats ------------------------------------------
