@@ -387,8 +387,10 @@ def simulate(
         Keep every QP and LP instance solved (``Trajectory.recorded``).
     settle : float, optional
         Stop early once the swarm has been settled for ``settle`` seconds: every event past,
-        every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center
-        (for campaigns; a late re-organisation after that is not seen).
+        every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center, by
+        the rest criteria of ``check_success`` (under sensor noise or gusts, their means
+        over ``metrics.REST_WINDOW``; for campaigns; a late re-organisation after that is
+        not seen).
     onboard : bool, optional
         Whether the agents are the generated C agent (``uavmpc.agent.onboard``) or the Python
         one (``uavmpc.agent.controller``); default: the C agent wherever it has the
