@@ -18,8 +18,9 @@ import pandas as pd
 import pytest
 
 from uavmpc import sweep
+from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, Scenario
-from uavmpc.sim.metrics import check_success, convergence_time
+from uavmpc.sim.metrics import bound_tolerances, check_success, convergence_time
 from uavmpc.sim.simulator import SimulationError, simulate
 from uavmpc.sweep import table as trial_table
 from uavmpc.sweep import trials
@@ -308,6 +309,29 @@ def test_a_small_flight_swarm_settles_within_its_duration():
     traj = simulate(sc, settle=trials.SETTLE)
     assert 60.0 < traj.t[-1] < sc.duration == 120.0
     assert check_success(traj) == []
+
+
+def test_bound_violations_count_beyond_the_tolerances_of_check_success():
+    """The ``bound_violations`` column uses the tolerances of ``check_success``, the noise's
+    share included: outgoing seed 339 (N = 5) under the Qball-X4 realism takes the faulty
+    agent 0.034 m/s over its 5 m/s, within 0.03 + 4 x 0.02 m/s (it counted as a violation
+    of a trial that met every criterion)."""
+    tol = bound_tolerances(QBALL)
+    assert tol == pytest.approx(
+        {
+            "u_tilde": 1e-9,
+            "phi": 0.03,
+            "theta": 0.03,
+            "psi": 0.15,
+            "vx": 0.11,
+            "vy": 0.11,
+            "vz": 0.24,
+        }
+    )
+    assert bound_tolerances(Realism())["vx"] == 0.03 and bound_tolerances(Realism())["vz"] == 0.16
+    row = trials.measure(simulate(_qball_trial("outgoing", 339), settle=trials.SETTLE))
+    assert row["success"] and 0.03 < row["speed_excess"] < 0.11
+    assert row["bound_violations"] == 0
 
 
 # --- the table: incremental, resumable, two formats ------------------------------------------

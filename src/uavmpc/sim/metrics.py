@@ -274,6 +274,23 @@ REST_WINDOW = 5.0
 NOISE_SIGMAS = 4.0
 
 
+def bound_tolerances(realism: Realism) -> dict[str, float]:
+    """How far each bound of :func:`bound_excess` may be exceeded in ``check_success``, for
+    a run with these realism options: the tolerances above, the speeds' grown by
+    ``NOISE_SIGMAS`` times the velocity noise."""
+    noise = NOISE_SIGMAS * realism.velocity_noise
+    speed_tol = SPEED_TOL + noise
+    return {
+        "u_tilde": INPUT_TOL,
+        "phi": ANGLE_TOL,
+        "theta": ANGLE_TOL,
+        "psi": PSI_TOL,
+        "vx": speed_tol,
+        "vy": speed_tol,
+        "vz": VZ_TOL + noise,
+    }
+
+
 def check_success(traj: Trajectory) -> list[str]:
     """The success criteria of the run's scenario; returns what failed (empty: success).
 
@@ -326,11 +343,7 @@ def check_success(traj: Trajectory) -> list[str]:
             f"(safety distance {sc.safety_distance} m)"
         )
     excess = bound_excess(traj)
-    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL, "psi": PSI_TOL}
-    noise = NOISE_SIGMAS * sc.realism.velocity_noise
-    speed_tol = SPEED_TOL + noise
-    tolerances |= {"vx": speed_tol, "vy": speed_tol, "vz": VZ_TOL + noise}
-    for name, tol in tolerances.items():
+    for name, tol in bound_tolerances(sc.realism).items():
         if excess[name] > tol:
             failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
     return failures

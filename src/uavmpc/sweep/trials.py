@@ -25,7 +25,7 @@ from uavmpc.scenarios import (
     Scenario,
     random_positions,
 )
-from uavmpc.sim.metrics import ANGLE_TOL, INPUT_TOL, SPEED_TOL, check_success, summarize
+from uavmpc.sim.metrics import bound_tolerances, check_success, summarize
 from uavmpc.sim.simulator import simulate
 from uavmpc.sweep.table import COLUMNS
 from uavmpc.trajectory import Trajectory
@@ -86,13 +86,16 @@ SIDE_NAMES = ("+x", "+y", "-x", "-y")
 #: 62 s; 30 s on the ideal plant). Measured with the settle test (below), seeds 0-79 at
 #: 400-500 s, the time at which the run stopped, largest for N = 5..10: deploy 72.0 s,
 #: outgoing 72.2 s, incoming 105.2 s (N = 11..30: 89.6, 114.4, 93.2 s), and over 300 more
-#: trials with N = 5..10 each (seeds 1000-1299), deploy 85.0 s (7 after 60 s) and incoming
-#: 95.6 s. So deploy's and incoming's short durations are 120 and 150 s (they were 60 and
-#: 120 s, which cut off 2 % of the small deploy trials while they still converged), and
-#: the largest observed convergence time (the stop less SETTLE) stays at <= 78 % of the
-#: run again. The durations cost little: the simulator ran an N = 30 trial at ~140x real
-#: time (1.1 s for 150 s) when this was written, and a trial stops once settled.
-DURATIONS = {"deploy": (120.0, 180.0), "outgoing": (90.0, 240.0), "incoming": (150.0, 300.0)}
+#: trials with N = 5..10 each (seeds 1000-1299), deploy 85.0 s (7 after 60 s), outgoing
+#: 107.8 s (3 after 90 s) and incoming 95.6 s; in the 500-trial outgoing campaign with the
+#: working regions one N = 10 trial (seed 425, fault at 24 s) was still converging at 90 s
+#: (it stops at 106.4 s). So the short durations are 120, 150 and 150 s (they were 60, 90
+#: and 120 s, which cut off 2 % of the small deploy trials and 1 % of the small outgoing
+#: ones while they still converged), and the largest observed convergence time (the stop
+#: less SETTLE) stays within 65 % of the run. The durations cost little: the simulator ran
+#: an N = 30 trial at ~140x real time (1.1 s for 150 s) when this was written, and a trial
+#: stops once settled.
+DURATIONS = {"deploy": (120.0, 180.0), "outgoing": (150.0, 240.0), "incoming": (150.0, 300.0)}
 #: A trial stops once every event is past and the swarm has rested on its Chebyshev
 #: centers for this long [s] (``simulate(settle=...)``), by the rest criteria of
 #: ``check_success`` (under random excitation, their means over ``metrics.REST_WINDOW``):
@@ -106,14 +109,6 @@ SETTLE = 10.0
 DURATION_RAMP = (10, 15)
 #: Seconds to wait for a Dask scheduler to answer.
 CONNECT_TIMEOUT = 10.0
-#: The tolerances of ``check_success`` on the bound excesses.
-BOUND_TOLERANCES = {
-    "u_tilde": INPUT_TOL,
-    "phi": ANGLE_TOL,
-    "theta": ANGLE_TOL,
-    "vx": SPEED_TOL,
-    "vy": SPEED_TOL,
-}
 
 
 # --- the trials ------------------------------------------------------------------------------
@@ -277,7 +272,9 @@ def measure(traj: Trajectory) -> dict[str, Any]:
         "min_separation": d_min["distance"],
         "min_separation_time": d_min["time"],
         "collision": d_min["distance"] < traj.scenario.safety_distance,
-        "bound_violations": sum(excess[n] > tol for n, tol in BOUND_TOLERANCES.items()),
+        "bound_violations": sum(
+            excess[n] > tol for n, tol in bound_tolerances(traj.scenario.realism).items()
+        ),
         "tilt_excess": max(excess["phi"], excess["theta"]),
         "speed_excess": max(excess["vx"], excess["vy"]),
         "input_excess": excess["u_tilde"],
