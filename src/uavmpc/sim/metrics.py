@@ -22,6 +22,7 @@ import numpy as np
 from uavmpc.agent.controller import MODE_NAMES, SLACK_NAMES, Fallback, Mode
 
 if TYPE_CHECKING:
+    from uavmpc.realism import Realism
     from uavmpc.trajectory import Trajectory
 
 # --- the numbers of the summary ----------------------------------------------------------
@@ -43,12 +44,21 @@ def _trailing_mean(a: np.ndarray, samples: int) -> np.ndarray:
 def rest_window(traj: Trajectory) -> float:
     """``REST_WINDOW`` when the run's realism options excite the agents at random (sensor
     noise, wind gusts), else 0 (the criteria read the last sample)."""
-    r = traj.scenario.realism
-    return REST_WINDOW if (r.sensor_noise or r.wind_gust > 0) else 0.0
+    return realism_rest_window(traj.scenario.realism)
+
+
+def realism_rest_window(realism: Realism) -> float:
+    """:func:`rest_window` of a run with these realism options."""
+    return REST_WINDOW if (realism.sensor_noise or realism.wind_gust > 0) else 0.0
+
+
+def window_samples(window: float, Ts: float) -> int:
+    """Samples of a ``window`` [s] at the sampling time ``Ts`` (at least 1)."""
+    return max(int(round(window / Ts)), 1)
 
 
 def _samples(traj: Trajectory, window: float) -> int:
-    return max(int(round(window / (traj.t[1] - traj.t[0]))), 1) if len(traj.t) > 1 else 1
+    return window_samples(window, traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1
 
 
 def distance_to_centers(traj: Trajectory, window: float = 0.0) -> np.ndarray:
@@ -264,6 +274,23 @@ REST_WINDOW = 5.0
 NOISE_SIGMAS = 4.0
 
 
+def bound_tolerances(realism: Realism) -> dict[str, float]:
+    """How far each bound of :func:`bound_excess` may be exceeded in ``check_success``, for
+    a run with these realism options: the tolerances above, the speeds' grown by
+    ``NOISE_SIGMAS`` times the velocity noise."""
+    noise = NOISE_SIGMAS * realism.velocity_noise
+    speed_tol = SPEED_TOL + noise
+    return {
+        "u_tilde": INPUT_TOL,
+        "phi": ANGLE_TOL,
+        "theta": ANGLE_TOL,
+        "psi": PSI_TOL,
+        "vx": speed_tol,
+        "vy": speed_tol,
+        "vz": VZ_TOL + noise,
+    }
+
+
 def check_success(traj: Trajectory) -> list[str]:
     """The success criteria of the run's scenario; returns what failed (empty: success).
 
@@ -316,11 +343,7 @@ def check_success(traj: Trajectory) -> list[str]:
             f"(safety distance {sc.safety_distance} m)"
         )
     excess = bound_excess(traj)
-    tolerances = {"u_tilde": INPUT_TOL, "phi": ANGLE_TOL, "theta": ANGLE_TOL, "psi": PSI_TOL}
-    noise = NOISE_SIGMAS * sc.realism.velocity_noise
-    speed_tol = SPEED_TOL + noise
-    tolerances |= {"vx": speed_tol, "vy": speed_tol, "vz": VZ_TOL + noise}
-    for name, tol in tolerances.items():
+    for name, tol in bound_tolerances(sc.realism).items():
         if excess[name] > tol:
             failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
     return failures

@@ -49,7 +49,12 @@ from uavmpc.model import NU, NX, hover_state
 from uavmpc.native import QpBatch, SolverLibrary, load_library
 from uavmpc.scenarios import FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
-from uavmpc.sim.metrics import CONVERGENCE_TOL, FIXED_POINT_SPEED
+from uavmpc.sim.metrics import (
+    CONVERGENCE_TOL,
+    FIXED_POINT_SPEED,
+    realism_rest_window,
+    window_samples,
+)
 from uavmpc.sim.onboard import Account, network_delivery, onboard_swarm
 from uavmpc.sim.plant import Plant, PlantStep
 from uavmpc.sim.recording import Recorder, cell_centers
@@ -99,6 +104,7 @@ class _Run:
         for f in sc.faults:
             self.faults.setdefault(self._step_of(f.time), []).append(f)
         self.last_event = max([*self.joins, *self.faults], default=0)
+        self.rest_samples = window_samples(realism_rest_window(sc.realism), p.Ts)
         self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
         self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
         seen = self.realism.rec.get("seen")
@@ -326,19 +332,19 @@ class _Run:
                 f"the state of agent {present[bad] + 1} diverged between t = {self.t[k]:g} s "
                 f"and {self.t[k + 1]:g} s"
             )
-        closest = step.closest
-        if closest[2] >= 0:
-            a, b = int(closest[2]), int(closest[3])
-            t = float(self.t[k] + closest[1] * self.params.Ts / self.substeps)
-            rec.closest = (float(closest[0]), t, (present[a], present[b]))
+        d, s, a, b = step.closest
+        if a >= 0:
+            t = float(self.t[k] + s * self.params.Ts / self.substeps)
+            rec.closest = (float(d), t, (present[int(a)], present[int(b)]))
         rec.phase["integrate"] += time.perf_counter() - t0
 
     def settled(self, k: int) -> bool:
         """Every scheduled event is past and every present agent is LEFT or in DEPLOY at
-        rest on its Chebyshev center (the tolerances of ``uavmpc.sim.metrics``)."""
+        rest on its Chebyshev center: the rest criteria of ``uavmpc.sim.metrics``, with
+        their tolerances and, under random excitation, their window (``rest_window``)."""
         if k < self.last_event:
             return False
-        return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED)
+        return self.rec.at_rest(k, CONVERGENCE_TOL, FIXED_POINT_SPEED, self.rest_samples)
 
     def run(self, progress: Callable[[int], None] | None, settle: float | None) -> Trajectory:
         start = time.perf_counter()
@@ -384,8 +390,10 @@ def simulate(
         Keep every QP and LP instance solved (``Trajectory.recorded``).
     settle : float, optional
         Stop early once the swarm has been settled for ``settle`` seconds: every event past,
-        every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center
-        (for campaigns; a late re-organisation after that is not seen).
+        every agent LEFT or at rest within ``CONVERGENCE_TOL`` of its Chebyshev center, by
+        the rest criteria of ``check_success`` (under sensor noise or gusts, their means
+        over ``metrics.REST_WINDOW``; for campaigns; a late re-organisation after that is
+        not seen).
     onboard : bool, optional
         Whether the agents are the generated C agent (``uavmpc.agent.onboard``) or the Python
         one (``uavmpc.agent.controller``); default: the C agent wherever it has the
