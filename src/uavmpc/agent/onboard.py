@@ -184,6 +184,7 @@ class OnboardSwarm:
         self.max_faces = dims["max_faces"]
         #: seconds spent inside the C agents' calls so far
         self.c_time = 0.0
+        self._last: _Batch | None = None  # the last sample's agents, buffers and calls
 
     def work(self, slot: int) -> int:
         """Address of agent ``slot``'s workspace."""
@@ -258,13 +259,10 @@ class OnboardSwarm:
     def _batch(self, agents: list[OnboardAgent]) -> _Batch:
         """The buffers and bound calls of the sample of ``agents`` (made again when the
         agents change: a join)."""
-        b = getattr(self, "_last", None)
+        b = self._last
         if b is None or b.agents != agents:
             b = self._last = _Batch(self, agents)
         return b
-
-    def _bind(self, name: str, *args: object):
-        return bind(self.library, f"agent_{name}_batch", *args)
 
 
 class _Batch:
@@ -281,9 +279,9 @@ class _Batch:
         self.inp["x"] = _addr(self.x) + np.arange(n, dtype=np.uintp) * self.x.strides[0]
         self.t = self.inp["t"]  # a view, set every sample
         self.msgs, self.outs = np.zeros(n, t["message"]), np.zeros(n, t["output"])
-        base = Address(swarm.work(0))
-        self.broadcast = swarm._bind("broadcast", n, base, self.slots, self.inp, self.msgs)
-        self.step = swarm._bind("step", n, base, self.slots, self.inp, self.outs)
+        lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
+        self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
+        self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)
         self.W: Workspace | None = None
         self.altitude: float | None | str = "unset"
         self.inbox: np.ndarray | None = None

@@ -221,11 +221,12 @@ class Disturbances:
             accel = self.rec["wind"][k, present]
         return {"rotor": rotor, "accel": accel, "rotor_tau": self.realism.rotor_tau}
 
-    def plant_moved(self, k: int, present: list[int], disturbance: dict) -> None:
-        """Keep the applied rotor inputs at ``t_{k+1}`` after :meth:`plant_inputs`."""
+    def plant_moved(self, k: int, present: list[int], rotor: np.ndarray) -> None:
+        """Keep the applied rotor inputs ``rotor`` (of the ``present`` agents) at ``t_{k+1}``
+        after :meth:`plant_inputs`."""
         if self.rotor is not None:
-            self.rotor[present] = disturbance["rotor"]
-            self.rec["rotor"][k + 1, present] = disturbance["rotor"]
+            self.rotor[present] = rotor
+            self.rec["rotor"][k + 1, present] = rotor
 
     def truncate(self, T: int) -> None:
         """Keep the first T samples (a run stopped early)."""

@@ -319,14 +319,12 @@ class _Run:
             step = self._plant_step = PlantStep(
                 self.plant, self.rows, self.x, rec.peak, self.eta, h, self.substeps, disturbed, tau
             )
-        disturbance = {}
         if step.disturbed:
             disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
             step.rotor[:], step.accel[:] = disturbance["rotor"], disturbance["accel"]
         bad = step.advance(rec.rec["u"][k, self.rows], rec.closest[0])
-        if disturbance:
-            disturbance["rotor"][:] = step.rotor
-        self.realism.plant_moved(k, present, disturbance)
+        if step.disturbed:  # the applied rotor inputs at t_{k+1}
+            self.realism.plant_moved(k, present, step.rotor)
         if bad >= 0:
             raise SimulationError(
                 f"the state of agent {present[bad] + 1} diverged between t = {self.t[k]:g} s "
