@@ -151,19 +151,21 @@ static void message_position(const uavmpc_agent_input *in, const uavmpc_agent_me
  * joining cells: where they are, not projected onto W). */
 enum { SITES_MEMBERS, SITES_COOPERATING, SITES_JOINING };
 
-/* Whether message m gives a site of a cell of this kind, and where. */
-static int site_of(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                   const uavmpc_agent_message *m, int kind, uavmpc_real site[2]) {
-    if (m->id == work->config.id) return 0;
-    if (kind == SITES_JOINING) {
-        if (m->flags & UAVMPC_MSG_LEFT) return 0;
-        site[0] = m->position[0], site[1] = m->position[1];
-        return 1;
-    }
-    if (!(m->flags & UAVMPC_MSG_MEMBER)) return 0;
-    if (kind == SITES_COOPERATING && (m->flags & UAVMPC_MSG_LEAVING)) return 0;
-    message_site(in, m, site);
-    return 1;
+/* The flags a message needs to give a site of each kind (mask, value): a member, a member
+ * not leaving, any agent not LEFT. */
+static const int site_mask[3] = {UAVMPC_MSG_MEMBER, UAVMPC_MSG_MEMBER | UAVMPC_MSG_LEAVING,
+                                 UAVMPC_MSG_LEFT};
+static const int site_flags[3] = {UAVMPC_MSG_MEMBER, UAVMPC_MSG_MEMBER, 0};
+
+/* Where the sender of m is a site of a cell of this kind (the message's own site or
+ * position where it can, else buf), or NULL if it is none. */
+static const uavmpc_real *site_of(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                                  const uavmpc_agent_message *m, int kind, uavmpc_real buf[2]) {
+    if ((m->flags & site_mask[kind]) != site_flags[kind] || m->id == work->config.id) return NULL;
+    if (kind == SITES_JOINING) return m->position;
+    if (m->stamp == in->t) return m->site;
+    message_site(in, m, buf);
+    return buf;
 }
 
 /* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
@@ -254,8 +256,10 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                          const uavmpc_real self[2], int kind, int n, uavmpc_real tol,
                          uavmpc_agent_output *out, int f) {
     for (int k = 0; k < in->n && f >= 3 && f <= MAXF; ++k) {
-        uavmpc_real site[2];
-        if (kept(work, n, k) || !site_of(work, in, received(in, k), kind, site)) continue;
+        uavmpc_real buf[2];
+        const uavmpc_real *site;
+        if (kept(work, n, k) || (site = site_of(work, in, received(in, k), kind, buf)) == NULL)
+            continue;
         if (!cuts(out, f, self, site, tol)) continue;
         uavmpc_real H[2 * MAXF], theta[MAXF], V[2 * MAXF];
         int owner[MAXF], prev[MAXF];
@@ -282,12 +286,15 @@ static int own_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     int n = 0;
     uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m), left_out = UAVMPC_HUGE;
     uavmpc_real keep2 = work->reach > 0 ? 9 * work->reach * work->reach : UAVMPC_HUGE;
-    for (int k = 0; k < in->n; ++k) {
-        uavmpc_real site[2];
-        if (!site_of(work, in, received(in, k), kind, site)) continue;
-        uavmpc_real dx = site[0] - self[0], dy = site[1] - self[1];
+    const uavmpc_real x0 = self[0], y0 = self[1], tol2 = tol * tol;
+    const int n_in = in->n; /* locals: the stores into the heap below may alias in and self */
+    for (int k = 0; k < n_in; ++k) {
+        uavmpc_real buf[2];
+        const uavmpc_real *site = site_of(work, in, received(in, k), kind, buf);
+        if (site == NULL) continue;
+        uavmpc_real dx = site[0] - x0, dy = site[1] - y0;
         uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
-        if (d2 <= tol * tol) {              /* no bisector: skipped */
+        if (d2 <= tol2) {                   /* no bisector: skipped */
             out->flags |= UAVMPC_AGENT_COINCIDENT;
             continue;
         }
@@ -403,14 +410,11 @@ static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
  * around them and W (box), its shared faces buffered, and its center. */
 static void joining_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                          const uavmpc_real self[2], uavmpc_agent_output *out, uavmpc_real box[4]) {
-    uavmpc_real lo[2] = {self[0], self[1]}, hi[2] = {self[0], self[1]}, site[2];
+    uavmpc_real lo[2] = {self[0], self[1]}, hi[2] = {self[0], self[1]}, buf[2];
     for (int k = 0; k < in->n + in->m_W; ++k) {
-        const uavmpc_real *p = site;
-        if (k >= in->n) {
-            p = in->W_v + 2 * (k - in->n);
-        } else if (!site_of(work, in, received(in, k), SITES_JOINING, site)) {
-            continue;
-        }
+        const uavmpc_real *p = k >= in->n ? in->W_v + 2 * (k - in->n)
+                                          : site_of(work, in, received(in, k), SITES_JOINING, buf);
+        if (p == NULL) continue;
         for (int a = 0; a < 2; ++a) {
             if (p[a] < lo[a]) lo[a] = p[a];
             if (p[a] > hi[a]) hi[a] = p[a];

@@ -22,15 +22,20 @@ int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
  * column agent[i]: u, target and cell_center (NaN outside DEPLOY and AVOID), mode, and, of
  * all agents, x_all (row k of x) and u_bar_all (row k of u_bar); qp_time[i] and the solved
  * LPs' times lp_time[0..*n_lp); slack_counts[agent[i]][s] counts slacks[s] > slack_tol.
- * known[agent[i]] is the mode the caller knew, updated. Returns UAVMPC_RECORD_* bits. */
+ * known[agent[i]] is the mode the caller knew, updated; inside[agent[i]] whether x_all's
+ * agent is in W (W_H w <= W_theta, m_W edges), updated, with crossed[i] set where it
+ * changed. Returns UAVMPC_RECORD_* bits. */
 #define UAVMPC_RECORD_FLAGS 1    /* an output has flags */
 #define UAVMPC_RECORD_FALLBACK 2 /* an agent fell back */
 #define UAVMPC_RECORD_MODE 4     /* an agent changed mode */
+#define UAVMPC_RECORD_BORDER 8   /* an agent entered or left W */
 int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_all,
                               const double *u_bar_all, double *x, double *u_bar, double *u,
                               double *target, double *cell_center, signed char *mode,
                               double *qp_time, double *lp_time, int *n_lp, long long *slack_counts,
-                              double slack_tol, int *known, const uavmpc_agent_output *outs, int k);
+                              double slack_tol, int *known, const double *W_H,
+                              const double *W_theta, int m_W, unsigned char *inside,
+                              unsigned char *crossed, const uavmpc_agent_output *outs, int k);
 
 /* sizeof of uavmpc_agent_message, _config, _input, _output, _work: a binding checks its
  * layouts against them. */

@@ -187,6 +187,28 @@ def test_plant_advance_equals_rk4_steps_and_watches_every_substep() -> None:
     assert tuple(closest[1:]) == best[1:] or tuple(closest[1:]) == (best[1], best[3], best[2])
 
 
+def test_plant_advance_watches_a_crowded_band_as_all_pairs() -> None:
+    """The sweep's band along x holds every agent (a column): the pairs it skips by their
+    distance along y leave its closest pair that of all pairs at every sub-step."""
+    plant = Plant()
+    p = plant.params
+    rng = np.random.default_rng(8)
+    n, substeps, h = 150, 4, p.Ts / 4
+    x = np.array([hover_state(np.array([rng.uniform(0, 0.3), y]), p) for y in range(n)])
+    x[:, 6:8] = rng.uniform(-1, 1, (n, 2))
+    u, eta = np.tile(p.hover_input(), (n, 1)), np.ones((n, 4))
+    ref, best, upper = x.copy(), (np.inf, -1, -1, -1), np.triu_indices(n, 1)
+    for s in range(1, substeps + 1):
+        ref = plant.rk4_step(ref, u, eta, h)
+        d = np.linalg.norm(ref[:, None, :2] - ref[None, :, :2], axis=-1)[upper]
+        if d.min() < best[0]:
+            best = (d.min(), s, upper[0][d.argmin()], upper[1][d.argmin()])
+    peak, closest = np.full((n, 12), np.nan), np.array([np.inf, 0, -1, -1])
+    assert plant.advance(x, u, eta, h, substeps, peak, closest) == -1
+    assert closest[0] == pytest.approx(best[0], abs=1e-12) and best[0] < 1.0
+    assert closest[1] == best[1] and {closest[2], closest[3]} == {best[2], best[3]}
+
+
 def test_plant_advance_reports_divergence() -> None:
     plant = Plant()
     x = np.array([hover_state(np.zeros(2), plant.params), hover_state(np.ones(2), plant.params)])

@@ -343,3 +343,20 @@ def test_a_sample_returns_its_own_arrays_and_checks_the_states() -> None:
     assert not np.array_equal(second["u"], first["u"])
     with pytest.raises(ValueError, match=r"x must be \(1, 12\).*got \(2, 12\)"):
         swarm.sample(0.4, np.vstack([x, x]), [agent], SQUARE)
+
+
+def test_a_sample_without_copies_gives_read_only_views_of_the_next_samples_too() -> None:
+    """``copy=False`` (the simulator's way) returns the swarm's own buffers, read-only: the
+    same values as the copies, overwritten by the next sample."""
+    swarm, agent = one_agent()
+    x = hover_state(np.array([2.0, 3.0]), agent.params)[None]
+    msgs, outs = swarm.sample(0.0, x, [agent], SQUARE, copy=False)
+    twin_swarm, twin = one_agent()
+    msgs_copy, outs_copy = twin_swarm.sample(0.0, x, [twin], SQUARE)
+    assert msgs.tobytes() == msgs_copy.tobytes() and outs.tobytes() == outs_copy.tobytes()
+    with pytest.raises(ValueError, match="read-only"):
+        outs["u"][0] = 0.0
+    x[0, :2] = [7.0, 8.0]
+    later_msgs, later = swarm.sample(0.2, x, [agent], SQUARE, copy=False)
+    assert later is outs and later_msgs is msgs
+    assert msgs["stamp"][0] == 0.2 and not np.array_equal(outs["u"], outs_copy["u"])

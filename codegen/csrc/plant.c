@@ -68,8 +68,10 @@ static void closest_pair(int n, const double *x, int *order, double *best, int *
         const double *p = x + order[k] * UAVMPC_PLANT_NX;
         for (int l = k + 1; l < n; ++l) {
             const double *q = x + order[l] * UAVMPC_PLANT_NX;
-            if (q[0] - p[0] >= *best) break;
-            double d = hypot(q[0] - p[0], q[1] - p[1]);
+            double dx = q[0] - p[0], dy = q[1] - p[1];
+            if (dx >= *best) break;
+            if (fabs(dy) >= *best) continue; /* most pairs of the band: no hypot (slow) */
+            double d = hypot(dx, dy);
             if (d < *best) *best = d, *a = order[k], *b = order[l];
         }
     }

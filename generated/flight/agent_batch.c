@@ -21,8 +21,9 @@ int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_al
                               const double *u_bar_all, double *x, double *u_bar, double *u,
                               double *target, double *cell_center, signed char *mode,
                               double *qp_time, double *lp_time, int *n_lp, long long *slack_counts,
-                              double slack_tol, int *known, const uavmpc_agent_output *outs,
-                              int k) {
+                              double slack_tol, int *known, const double *W_H,
+                              const double *W_theta, int m_W, unsigned char *inside,
+                              unsigned char *crossed, const uavmpc_agent_output *outs, int k) {
     int bits = 0;
     size_t row = (size_t)k * (size_t)N;
     *n_lp = 0;
@@ -47,6 +48,12 @@ int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_al
         bits |=
             (o->flags ? UAVMPC_RECORD_FLAGS : 0) | (o->fallback >= 0 ? UAVMPC_RECORD_FALLBACK : 0);
         if (known[a] != o->mode) bits |= UAVMPC_RECORD_MODE, known[a] = o->mode;
+        const double *p = x_all + a * UAVMPC_PLANT_NX;
+        int in = 1; /* Workspace.contains_finite: H p <= theta */
+        for (int e = 0; e < m_W && in; ++e)
+            in = W_H[2 * e] * p[0] + W_H[2 * e + 1] * p[1] <= W_theta[e];
+        crossed[i] = in != inside[a];
+        if (crossed[i]) bits |= UAVMPC_RECORD_BORDER, inside[a] = (unsigned char)in;
     }
     return bits;
 }

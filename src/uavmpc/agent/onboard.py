@@ -212,12 +212,15 @@ class OnboardSwarm:
         workspace: Workspace,
         altitude: float | None = None,
         deliver: Deliver | None = None,
+        *,
+        copy: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sample of ``agents`` at their measured states ``x`` (n, 12) in W: the messages
-        they broadcast and their outputs (read-only copies); ``altitude`` [m] to hold, None:
-        ``z_bar``. The network is ``deliver(messages)``: each agent's inbox; None, a perfect
-        one (every agent receives every broadcast of this sample; each clips its cell with
-        the nearest ones it needs)."""
+        they broadcast and their outputs (read-only copies; with ``copy=False`` read-only
+        views of the swarm's own buffers, valid until its next sample); ``altitude`` [m] to
+        hold, None: ``z_bar``. The network is ``deliver(messages)``: each agent's inbox (it
+        copies what it keeps); None, a perfect one (every agent receives every broadcast of
+        this sample; each clips its cell with the nearest ones it needs)."""
         b = self._batch(agents)
         x = x if isinstance(x, np.ndarray) else np.asarray(x, dtype=float)
         if x.shape != (len(agents), 12):
@@ -237,7 +240,7 @@ class OnboardSwarm:
         self._timed(b.broadcast)
         if faulty:
             inp["fault"][faulty] = 0
-        msgs = _frozen_copy(b.msgs)
+        msgs = _frozen_copy(b.msgs) if copy else b.views[0]
         if deliver is None:
             if b.inbox is not b.msgs:
                 b.inbox, inp["inbox"], inp["n"] = b.msgs, _addr(b.msgs), len(agents)  # all hear all
@@ -247,7 +250,7 @@ class OnboardSwarm:
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
             inp["n"] = count
         self._timed(b.step)
-        outs = _frozen_copy(b.outs)
+        outs = _frozen_copy(b.outs) if copy else b.views[1]
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 
@@ -279,6 +282,10 @@ class _Batch:
         self.inp["x"] = _addr(self.x) + np.arange(n, dtype=np.uintp) * self.x.strides[0]
         self.t = self.inp["t"]  # a view, set every sample
         self.msgs, self.outs = np.zeros(n, t["message"]), np.zeros(n, t["output"])
+        self.views = (self.msgs.view(), self.outs.view())  # for sample(copy=False)
+        for v in self.views:
+            v.flags.writeable = False
+        self._works = swarm._works  # alive while its calls point into it
         lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
         self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
         self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)

@@ -72,38 +72,51 @@ class Account:
     library : SolverLibrary
     x, u_bar : (N, 12), (N, 4) float arrays
         Every agent's true state and hover input, read at every sample.
+    inside : (N,) bool array
+        Whether each agent is in W, updated at every sample (from ``x``, as
+        ``Workspace.contains_finite``) and logged where it changes.
     """
 
-    def __init__(self, rec: Recorder, library: SolverLibrary, x: np.ndarray, u_bar: np.ndarray):
-        self.rec, self.library, self._all = rec, library, (x, u_bar)
+    def __init__(
+        self, rec: Recorder, library: SolverLibrary, x: np.ndarray, u_bar: np.ndarray,
+        inside: np.ndarray,
+    ) -> None:  # fmt: skip
+        self.rec, self.library, self._all, self.inside = rec, library, (x, u_bar), inside
         self.known = np.full(len(x), -1, dtype=np.intc)  # the modes the harness knows
-        self._present: list[int] | None = None
+        self._bound: tuple = ()  # what the record call is bound to: present, outputs, W
 
-    def _bind(self, present: list[int], output: np.dtype) -> None:
+    def _bind(self, present: list[int], outs: np.ndarray, W: Workspace) -> None:
         n, r = len(present), self.rec
-        self._present, self.agent = present, np.asarray(present, dtype=np.intc)
+        self._bound, self.agent = (present, outs, W), np.asarray(present, dtype=np.intc)
         self.qp_time, self.lp_time, self.n_lp = np.zeros(n), np.zeros(n), np.zeros(1, np.intc)
-        self.outs = np.zeros(n, output)  # the sample's outputs, copied: the call reads them
-        self._out_bytes = self.outs.view(np.uint8)  # copied as bytes: numpy's record copy is slow
+        self.crossed = np.zeros(n, np.uint8)
+        self._W = [np.ascontiguousarray(a, dtype=float) for a in (W.H, W.theta)]
         arrays = [r.rec[k] for k in ("x", "u_bar", "u", "target", "cell_center", "mode")]
         self._record = bind(
             self.library, "agent_record_batch", n, self.agent, len(self.known), *self._all,
             *arrays, self.qp_time, self.lp_time, self.n_lp, r.slack_counts, SLACK_TOL, self.known,
-            self.outs,
+            *self._W, len(W.theta), self.inside, self.crossed, outs,
         )  # fmt: skip
 
-    def __call__(self, present: list[int], agents: list, outs: np.ndarray, swarm) -> None:
-        """Sample ``rec.k`` of the C agents ``agents`` (of the ``present`` agents) from their
-        outputs ``outs``: a cell beyond ``max_faces`` stops the run (``ValueError``); the
-        mode changes, the LPs, the QPs and their fallbacks are logged and counted."""
-        if present is not self._present:
-            self._bind(present, outs.dtype)
+    def __call__(
+        self, present: list[int], agents: list, outs: np.ndarray, swarm, W: Workspace
+    ) -> None:
+        """Sample ``rec.k`` of the C agents ``agents`` (of the ``present`` agents) in W from
+        their outputs ``outs`` (the swarm's buffer, read in place: ``sample(copy=False)``):
+        the agents that entered or left W, their mode changes, the LPs, the QPs and their
+        fallbacks are logged and counted; a cell beyond ``max_faces`` stops the run
+        (``ValueError``)."""
+        bound = self._bound
+        if not bound or present is not bound[0] or outs is not bound[1] or W is not bound[2]:
+            self._bind(present, outs, W)
         rec = self.rec
-        np.copyto(self._out_bytes, outs.view(np.uint8))
         bits = self._record(rec.k)
         flags = outs["flags"] if bits & RECORD_FLAGS else None
         if flags is not None and np.any(flags & TOO_MANY_FACES):
             check_faces(np.where(flags & TOO_MANY_FACES, outs["nfaces"], 0), swarm.max_faces)
+        if bits & RECORD_BORDER:
+            for j in np.flatnonzero(self.crossed):
+                rec.log(present[j], "enter_w" if self.inside[present[j]] else "exit_w", "")
         if bits & RECORD_MODE:
             for j in np.flatnonzero(outs["mode"] != [a.mode for a in agents]):
                 a, mode = agents[j], Mode(int(outs["mode"][j]))
@@ -122,7 +135,7 @@ class Account:
 
 
 #: ``UAVMPC_RECORD_*`` of ``uavmpc_agent_record_batch``
-RECORD_FLAGS, RECORD_FALLBACK, RECORD_MODE = 1, 2, 4
+RECORD_FLAGS, RECORD_FALLBACK, RECORD_MODE, RECORD_BORDER = 1, 2, 4, 8
 
 
 def _lp_failures(rec: Recorder, present: list[int], outs: np.ndarray) -> None:

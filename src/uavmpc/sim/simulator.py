@@ -113,7 +113,9 @@ class _Run:
         self.onboard = onboard_swarm(sc, library, onboard)
         self.qp = QpBatch(N, library) if self.onboard is None else None
         self.account = (
-            None if self.onboard is None else Account(self.rec, library, self.x, self.u_bar)
+            None
+            if self.onboard is None
+            else Account(self.rec, library, self.x, self.u_bar, self.inside)
         )
         self._plant_step: PlantStep | None = None
 
@@ -210,6 +212,10 @@ class _Run:
         self.rec.log(i, "fault", detail)
 
     def update_modes(self) -> None:
+        """Who entered or left W, and the Python agents' modes (the C agents switch their
+        own, and ``Account`` logs their crossings of W's border from the same states)."""
+        if self.onboard is not None:
+            return
         present, rows = self.present, self.rows
         inside = self.W.contains_finite(self.x[rows, :2])
         changed = inside != self.inside[rows]
@@ -217,8 +223,6 @@ class _Run:
             for j in np.flatnonzero(changed):
                 self.rec.log(present[j], "enter_w" if inside[j] else "exit_w", "")
             self.inside[rows] = inside
-        if self.onboard is not None:  # each C agent switches its own modes
-            return
         avoiding = bool(self.leaving_agents())
         for i in present:
             c = self.controllers[i]
@@ -301,8 +305,8 @@ class _Run:
                 self.realism, self.rec, self.xm, present, self.W, now, self.settings, types
             )
         xm = self.xm[self.rows]
-        _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver)
-        self.account(present, agents, outs, self.onboard)
+        _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver, copy=False)
+        self.account(present, agents, outs, self.onboard, self.W)
         inside = self.onboard.c_time - c0
         self.rec.phase["agents"] += inside
         self.rec.phase["qp"] += time.perf_counter() - t0 - inside
