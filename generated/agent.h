@@ -106,6 +106,7 @@ typedef struct {
     uavmpc_real corridor;    /* with UAVMPC_AVOID_REGIONS: half-width of the corridors, > 0 [m] */
     int joining;             /* UAVMPC_JOIN_* */
     uavmpc_real safety_distance; /* with UAVMPC_JOIN_CELLS: twice the buffer, >= 0 [m] */
+    uavmpc_real side_margin;     /* with UAVMPC_AVOID_REGIONS: hysteresis of the sides, >= 0 [m] */
 } uavmpc_agent_config;
 
 typedef struct {
@@ -164,7 +165,7 @@ typedef struct {
     uavmpc_real objective[2]; /* the flight design's governed objective */
     int has_objective;
     uavmpc_corridors corridors; /* the "regions" avoidance: the outgoing agents' paths */
-    uavmpc_safety safety;       /* and this agent's side of them and its regions */
+    uavmpc_safety safety;       /* this agent's side of them (kept between samples), regions */
     uavmpc_real p[UAVMPC_NP];
     uavmpc_real z[UAVMPC_NZ];
     uavmpc_qp_work qp;

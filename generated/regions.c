@@ -11,33 +11,45 @@
 /* uavmpc.geometry.ON_LINE_TOL: an outgoing agent this close to its exit target has no path */
 #define ON_LINE_TOL UAVMPC_TOL(1e-9, 1e-5)
 
-void uavmpc_corridors_init(uavmpc_corridors *c, uavmpc_real d) {
+void uavmpc_corridors_init(uavmpc_corridors *c, uavmpc_real d, uavmpc_real margin) {
     memset(c, 0, sizeof(*c));
-    c->d = d;
+    c->d = d, c->margin = margin;
 }
 
-int uavmpc_corridors_add(uavmpc_corridors *c, const uavmpc_real p[2], const uavmpc_real target[2]) {
+int uavmpc_corridors_add(uavmpc_corridors *c, int id, const uavmpc_real p[2],
+                         const uavmpc_real target[2]) {
     if (c->n >= MAXO) return -1;
     uavmpc_real ux = target[0] - p[0], uy = target[1] - p[1], len = sqrt(ux * ux + uy * uy);
     if (len <= ON_LINE_TOL) return -2;
+    c->id[c->n] = id;
     c->start[2 * c->n] = p[0], c->start[2 * c->n + 1] = p[1];
     c->dir[2 * c->n] = ux / len, c->dir[2 * c->n + 1] = uy / len;
     ++c->n;
     return 0;
 }
 
-/* The side of every path that x lies deepest in (Corridors.sides): the largest of s - d,
- * -s - d and -t - d, the first on a tie. */
-static void sides_of(const uavmpc_corridors *c, const uavmpc_real x[2], int *sides) {
+void uavmpc_safety_forget(uavmpc_safety *s) { s->kept = 0; }
+
+/* The side of every path that x lies deepest in (Corridors.sides): the largest of the depths
+ * s - d, -s - d and -t - d, the first on a tie; but the side kept of that path's agent at the
+ * previous sample unless the deepest is deeper by more than the margin. Then they are the
+ * sides kept. */
+static void sides_of(const uavmpc_corridors *c, const uavmpc_real x[2], uavmpc_safety *sf) {
+    int *sides = sf->sides;
     for (int j = 0; j < c->n; ++j) {
         const uavmpc_real *p = c->start + 2 * j, *u = c->dir + 2 * j;
         uavmpc_real r0 = x[0] - p[0], r1 = x[1] - p[1];
         uavmpc_real s = r0 * -u[1] + r1 * u[0], t = r0 * u[0] + r1 * u[1], d = c->d;
-        uavmpc_real best = s - d;
-        sides[j] = UAVMPC_SIDE_LEFT;
-        if (-s - d > best) best = -s - d, sides[j] = UAVMPC_SIDE_RIGHT;
-        if (-t - d > best) sides[j] = UAVMPC_SIDE_BEHIND;
+        uavmpc_real depth[3] = {s - d, -s - d, -t - d};
+        int best = UAVMPC_SIDE_LEFT, kept = -1;
+        if (depth[UAVMPC_SIDE_RIGHT] > depth[best]) best = UAVMPC_SIDE_RIGHT;
+        if (depth[UAVMPC_SIDE_BEHIND] > depth[best]) best = UAVMPC_SIDE_BEHIND;
+        for (int k = 0; k < sf->kept; ++k)
+            if (sf->kept_id[k] == c->id[j]) kept = sf->kept_side[k];
+        sides[j] = kept >= 0 && depth[best] - depth[kept] <= c->margin ? kept : best;
     }
+    for (int j = 0; j < c->n; ++j) sf->kept_id[j] = c->id[j], sf->kept_side[j] = sides[j];
+    sf->kept = c->n;
 }
 
 /* Row j of the given sides, margin from path j (Corridors.half_planes): left -n_j, right n_j,
@@ -91,7 +103,7 @@ int uavmpc_safety_region(const uavmpc_corridors *c, const uavmpc_real self[2],
                          int m_W, uavmpc_real diam, uavmpc_real *H, uavmpc_real *theta,
                          uavmpc_real *V, int *owner, int *f, uavmpc_safety *s) {
     uavmpc_real tol = UAVMPC_EDGE_TOL * diam;
-    sides_of(c, self, s->sides);
+    sides_of(c, self, s);
     region(c, s->sides, 0, W_v, W_H, W_theta, m_W, diam, &s->clear);
     s->blocked = 0;
     if (s->clear.m == 0) return -1;

@@ -29,7 +29,8 @@ int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config
     const uavmpc_agent_config *c = config;
     int mode_ok = c->initial_mode == UAVMPC_MODE_DEPLOY || c->initial_mode == UAVMPC_MODE_INCOMING;
     int rules_ok = (c->avoidance == UAVMPC_AVOID_BARYCENTER ||
-                    (c->avoidance == UAVMPC_AVOID_REGIONS && c->corridor > 0)) &&
+                    (c->avoidance == UAVMPC_AVOID_REGIONS && c->corridor > 0 &&
+                     c->side_margin >= 0 && c->side_margin < UAVMPC_HUGE)) &&
                    (c->joining == UAVMPC_JOIN_DIRECT ||
                     (c->joining == UAVMPC_JOIN_CELLS && c->safety_distance >= 0));
     if (!mode_ok || !rules_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
@@ -363,15 +364,18 @@ static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     polygon_ref W = workspace_of(in);
     int f = own_cell(work, in, self, SITES_COOPERATING, &W, out);
     *ws = NULL;
-    if (f == 0) return;
+    if (f == 0) { /* no sides this sample */
+        uavmpc_safety_forget(&work->safety);
+        return;
+    }
     uavmpc_corridors *c = &work->corridors;
-    uavmpc_corridors_init(c, work->config.corridor);
+    uavmpc_corridors_init(c, work->config.corridor, work->config.side_margin);
     double time = -UAVMPC_HUGE;
     int id = -1;
     for (const uavmpc_agent_message *m; (m = next_leaving(in, time, id)) != NULL;) {
         uavmpc_real p[2];
         message_position(in, m, p);
-        if (uavmpc_corridors_add(c, p, m->exit_target) == -1) {
+        if (uavmpc_corridors_add(c, m->id, p, m->exit_target) == -1) {
             out->flags |= UAVMPC_AGENT_TOO_MANY_OUTGOING;
             break;
         }
@@ -580,6 +584,7 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     polygon_ref W = workspace_of(in), ws = {NULL, NULL, NULL, 0}; /* (23d): none */
     closest_point(in, in->x, self);
     if (cell_mode) ws = W;
+    if (!regions) uavmpc_safety_forget(&work->safety); /* no paths, no sides kept of them */
     if (regions) {
         const uavmpc_region *r;
         safety_region(work, in, self, out, &r);

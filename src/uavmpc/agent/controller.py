@@ -144,6 +144,8 @@ class ControllerSettings:
         margin. Measured (``outgoing`` and ``multi-outgoing``, seeds 0-19): the cooperating
         agents come no closer than about ``corridor`` + 0.1 m to an outgoing one (1.13,
         1.61, 2.08 m for 1.0, 1.5, 2.0), every run meeting its criteria.
+    side_margin : float
+        Hysteresis of ``"regions"``' sides [m] (0.25: ``uavmpc.agent.regions`` says why).
     """
 
     #: Contraction factor of the terminal set V_lambda (23f); not in the paper's text. The
@@ -165,6 +167,7 @@ class ControllerSettings:
     corridor: float = 1.5
     joining: str = "direct"
     design: str = "paper"
+    side_margin: float = 0.25
 
     def __post_init__(self) -> None:
         for name, (ok, allowed) in SETTING_RULES.items():
@@ -189,6 +192,7 @@ SETTING_RULES = {
     "corridor": (lambda v: v > 0, "a positive number"),
     "joining": (lambda v: v in JOINING, " or ".join(map(repr, JOINING))),
     "design": (lambda v: v in DESIGNS, " or ".join(map(repr, DESIGNS))),
+    "side_margin": (lambda v: 0 <= v < float("inf"), "a number >= 0"),
 }
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
 from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood, uses_cell
-from uavmpc.agent.regions import Corridors, safety_regions
+from uavmpc.agent.regions import Corridors, SideMemory, safety_regions
 from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary
 from uavmpc.solvers import LpStatus, chebyshev_centers
@@ -71,6 +71,13 @@ class Neighbourhoods:
     safety_distance : float
         The buffer of the joining agents' shared faces is half of it [m].
     probe : Probe, optional
+
+    Attributes
+    ----------
+    memory : SideMemory
+        With the ``"regions"`` avoidance, the side of every path each agent kept at the last
+        sample (the hysteresis of ``uavmpc.agent.regions``); forgotten at a sample without
+        the working regions.
     """
 
     def __init__(
@@ -84,6 +91,7 @@ class Neighbourhoods:
         self.settings = settings
         self.safety_distance = safety_distance
         self.probe = probe or Probe()
+        self.memory = SideMemory()
 
     def chebyshev(self, members: Sequence[int], cells: Tessellation) -> np.ndarray:
         """The Chebyshev centers (21) of all cells; a failed LP falls back to the mean of the
@@ -116,6 +124,8 @@ class Neighbourhoods:
         constraint let drift out takes part with its projection onto W; if two projections
         coincide, each member computes its cell without the points on its own
         (:meth:`own`)."""
+        if not (members and regions):
+            self.memory.keep({})
         if not members:
             return {}
         t0 = time.perf_counter()
@@ -136,7 +146,10 @@ class Neighbourhoods:
         if regions:
             targets = [exit_targets[j] for j in leaving]
             corridors = Corridors.through(xm[leaving], targets, self.settings.corridor)
-            found = safety_regions(positions, W, corridors, self.library)
+            kept = np.array([self.memory.previous(i, leaving) for i in members])
+            margin = self.settings.side_margin
+            found = safety_regions(positions, W, corridors, self.library, kept, margin)
+            self.memory.keep({i: (leaving, found.sides[n]) for n, i in enumerate(members)})
             cells = found.cells
         else:
             cells = tessellate(positions, W, self.library)
@@ -202,6 +215,7 @@ class Neighbourhoods:
             return self.own_regions(
                 members, measured[:, :2], W, view, leaving_position, exit_targets
             )
+        self.memory.keep({})
         return self.own(members, measured[:, :2], W, view, leaving_position, leaving, exit_targets)
 
     def own_regions(
@@ -217,9 +231,10 @@ class Neighbourhoods:
         working region from its own view (:meth:`own`): the members it received but the
         faulty ones, which lie in no tessellation, and the corridors of the faulty agents
         where it takes them to be (their last received positions, else where they are: the
-        alarm is reliable)."""
+        alarm is reliable). Each keeps its own sides with the hysteresis (``memory``); the
+        other sites of its view are assigned afresh (it does not know what they kept)."""
         leaving, edges = list(exit_targets), self.library.design.max_workspace_edges
-        views = {}
+        views, kept = {}, {}
         for i in (i for i in members if i not in exit_targets):
             senders, received = view(i)
             keep = ~np.isin(senders, leaving)
@@ -228,13 +243,18 @@ class Neighbourhoods:
             paths = np.array([leaving_position(i, j) for j in leaving])
             targets = [exit_targets[j] for j in leaving]
             corridors = Corridors.through(paths, targets, self.settings.corridor)
-            found = safety_regions(sites, W, corridors, self.library)
+            previous = np.full((len(sites), len(leaving)), -1, dtype=np.int8)
+            previous[index] = self.memory.previous(i, leaving)
+            margin = self.settings.side_margin
+            found = safety_regions(sites, W, corridors, self.library, previous, margin)
+            kept[i] = (leaving, found.sides[index])
             self.probe.sites([i], local)
             own = Tessellation.from_cells([found.cells.cell(index)], self.library.dims["max_faces"])
             center = self._timed_centers([i], own)[0]
             objective = found.target(index, sites[index], center, self.settings.lam)
             region = found.workspace(index, sites[index], W, edges)
             views[i] = Neighbourhood(index, sites, found.cells, center, None, objective, region)
+        self.memory.keep(kept)
         return views
 
     def own(

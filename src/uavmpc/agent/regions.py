@@ -35,9 +35,26 @@ module's choices:
   lines, 1.45 m apart, and so does a partition into pieces whose "behind" is only the strip
   ``|s_j| <= d`` behind the agent (at ``d = 1``); agent 2 passed it at 0.55 m and 0.54 m.
 * **Assignment.** For every path a cooperating agent keeps to the side it lies deepest in
-  (the largest of ``s_j - d``, ``-s_j - d``, ``-t_j - d``; the first of left, right, behind on
-  a tie); inside a corridor that is the side nearest to it, so it leaves the corridor by
-  the shortest way, sideways or backwards.
+  (the largest of the *depths* ``s_j - d``, ``-s_j - d``, ``-t_j - d``; the first of left,
+  right, behind on a tie); inside a corridor that is the side nearest to it, so it leaves
+  the corridor by the shortest way, sideways or backwards.
+* **Hysteresis.** Once it has chosen a side of path ``j`` the agent keeps it (the side it
+  kept at the previous sample) unless another side is deeper by more than ``m =
+  ControllerSettings.side_margin`` (default 0.25 m); a path it did not keep clear of at the
+  previous sample (a new outgoing agent, or none the sample before) is assigned afresh, and
+  a path gone (its agent out of W) is forgotten (:class:`SideMemory`). Without it an agent
+  lying on a path's line (in the Qball-X4 campaign of ``uavmpc-sweep``, seeds 120 and 444:
+  0.04 m and 0.01 m from it, 5.5 m and 3.9 m ahead of the faulty agent) took its side
+  afresh from noisy, delayed positions at every sample, went back and forth between left
+  and right for 1-2 s and left the corridor too late: the faulty agent came within 0.13 m
+  and 0.80 m. The margin is the uncertainty of the depths on the Qball-X4
+  (``examples/qball-realism.toml``): ``s_j`` is off by at most about 0.125 m (3 sigma of the
+  0.01 m noise on the agent's own position and on the faulty agent's, 0.03 m each; that
+  agent's broadcast predicted over its 0.2 s age with a velocity 3 x 0.02 m/s off, 0.012 m,
+  while it accelerates up to g tan(pi/12) = 2.6 m/s^2, 0.053 m), so the difference of two
+  depths (``2 s_j`` between left and right, ``-s_j - t_j`` between left and behind) by about
+  0.25 m. Its cost: an agent within ``m / 2`` = 0.125 m of a path's line may leave the
+  corridor by its far side, at most ``m`` further.
 * **Safety region.** ``Sigma_i = V_i ∩ R_i``: the agent's Voronoi cell (19) among all the
   cooperating agents in W (the outgoing ones are in no tessellation) cut by its working
   region. The safety regions are pairwise disjoint (the cells are), each at least ``d`` from
@@ -77,6 +94,7 @@ approach of a cooperating agent to an outgoing one is about ``d`` + 0.1 m (``d``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -170,12 +188,26 @@ class Corridors:
         r = _points(points, "Corridors.coordinates: points")[..., None, :] - self.starts
         return np.sum(r * self.normals, axis=-1), np.sum(r * self.directions, axis=-1)
 
-    def sides(self, points: ArrayLike) -> NDArray[np.int8]:
+    def sides(
+        self, points: ArrayLike, previous: ArrayLike | None = None, margin: float = 0.0
+    ) -> NDArray[np.int8]:
         """(..., L) side (``LEFT``, ``RIGHT``, ``BEHIND``) of each path that each point lies
-        deepest in, or, inside the corridor, nearest to."""
+        deepest in, or, inside the corridor, nearest to; with ``previous`` (..., L), the side
+        each point kept of each path at the previous sample (-1: none, a new path), that side
+        unless another is deeper by more than ``margin`` [m] (the hysteresis of the module
+        docstring)."""
         s, t = self.coordinates(points)
         d = self.half_width
-        return np.argmax(np.stack([s - d, -s - d, -t - d]), axis=0).astype(np.int8)
+        depth = np.stack([s - d, -s - d, -t - d], axis=-1)
+        best = np.argmax(depth, axis=-1)
+        if previous is None:
+            return best.astype(np.int8)
+        kept = np.broadcast_to(np.asarray(previous, dtype=np.intp), best.shape)
+        known = kept >= 0
+        at = np.where(known, kept, best)[..., None]
+        deepest = np.take_along_axis(depth, best[..., None], axis=-1)[..., 0]
+        stay = known & (deepest - np.take_along_axis(depth, at, axis=-1)[..., 0] <= margin)
+        return np.where(stay, kept, best).astype(np.int8)
 
     def half_planes(self, sides: ArrayLike, margin: float) -> tuple[FloatArray, FloatArray]:
         """Rows ``H x <= theta`` of the given side of every path, ``margin`` from it
@@ -194,6 +226,31 @@ class Corridors:
         u, n, p, d = self.directions[j], self.normals[j], self.starts[j], self.half_width
         H = np.array([n, -n, -u])
         return _intersect(workspace, H, H @ p + np.array([d, d, d]))
+
+
+class SideMemory:
+    """The side of every path each cooperating agent kept at the previous sample (the
+    hysteresis of the module docstring), by agent and by the outgoing agent of the path.
+
+    Every sample's sides replace the previous ones (:meth:`keep`): an agent that did not
+    choose its sides at a sample, and a path gone, are forgotten.
+    """
+
+    def __init__(self) -> None:
+        self.kept: dict[int, dict[int, int]] = {}
+
+    def previous(self, agent: int, paths: Sequence[int]) -> NDArray[np.int8]:
+        """(L,) the side ``agent`` kept of the paths of the outgoing agents ``paths`` at the
+        previous sample, -1 where it kept none."""
+        kept = self.kept.get(agent, {})
+        return np.array([kept.get(j, -1) for j in paths], dtype=np.int8).reshape(-1)
+
+    def keep(self, sides: dict[int, tuple[Sequence[int], ArrayLike]]) -> None:
+        """This sample's sides: agent -> (the outgoing agents of the paths, their sides)."""
+        self.kept = {
+            i: dict(zip(map(int, paths), np.asarray(k).tolist(), strict=True))
+            for i, (paths, k) in sides.items()
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,12 +306,18 @@ class SafetyRegions:
 
 
 def safety_regions(
-    positions: ArrayLike, workspace: Workspace, corridors: Corridors, library=None
+    positions: ArrayLike,
+    workspace: Workspace,
+    corridors: Corridors,
+    library=None,
+    previous: ArrayLike | None = None,
+    margin: float = 0.0,
 ) -> SafetyRegions:
     """The safety regions of the cooperating agents at ``positions`` (n, 2), inside W.
 
     One tessellation (19) of W in the generated C (:func:`~uavmpc.agent.cells.tessellate`),
-    then each cell cut by its agent's working region.
+    then each cell cut by its agent's working region. ``previous`` (n, L) and ``margin``:
+    the sides kept at the previous sample and the hysteresis (:meth:`Corridors.sides`).
 
     Raises
     ------
@@ -267,7 +330,7 @@ def safety_regions(
     m, E = lib.dims["max_faces"], len(workspace.theta)
     x = _points(positions, "safety_regions: positions").reshape(-1, 2)
     cells = tessellate(x, workspace, lib)
-    sides = corridors.sides(x)
+    sides = corridors.sides(x, previous, margin)
     keys, group = np.unique(sides, axis=0, return_inverse=True)
     group = group.reshape(len(x))
     c = m + len(corridors.starts)  # a cut adds at most one face; checked below

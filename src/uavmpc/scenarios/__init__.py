@@ -88,6 +88,8 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     corridor = 1.5                  # half-width of the corridor around each exit path [m]
     joining = "direct"              # or "cells": joining agents keep to their cells (IV-C)
     design = "paper"                # or "flight": motor lag, disturbance, estimator in the MPC
+    side_margin = 0.25              # "regions": a side of a path is kept unless another is
+                                    # deeper by more than this [m]
     safety_distance = 1.0           # [m]
     substeps = 10                   # RK4 steps per Ts
     # ts, horizon, q_diag, r1, r2: only the values the solver was generated for

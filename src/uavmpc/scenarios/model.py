@@ -40,7 +40,7 @@ class Scenario:
     faults : tuple of FaultSpec
     seed : int
         Seed of the random starts (recorded even when every start is explicit).
-    lam, w, kappa, exit_radius, corridor : float
+    lam, w, kappa, exit_radius, corridor, side_margin : float
         Controller settings (:class:`~uavmpc.agent.controller.ControllerSettings`).
     avoidance : str
         ``"barycenter"`` (IV-B) or ``"regions"`` (``ControllerSettings.avoidance``).
@@ -76,6 +76,7 @@ class Scenario:
     corridor: float = ControllerSettings.corridor
     joining: str = ControllerSettings.joining
     design: str = ControllerSettings.design
+    side_margin: float = ControllerSettings.side_margin
     safety_distance: float = DEFAULT_SAFETY_DISTANCE
     substeps: int = 10
     workspace_schedule: WorkspaceSchedule | None = None
@@ -163,6 +164,7 @@ class Scenario:
             self.corridor,
             self.joining,
             self.design,
+            self.side_margin,
         )
 
     def altitude_at(self, t: float) -> float | None:
