@@ -353,7 +353,10 @@ def test_a_sample_without_copies_gives_read_only_views_of_the_next_samples_too()
     msgs, outs = swarm.sample(0.0, x, [agent], SQUARE, copy=False)
     twin_swarm, twin = one_agent()
     msgs_copy, outs_copy = twin_swarm.sample(0.0, x, [twin], SQUARE)
-    assert msgs.tobytes() == msgs_copy.tobytes() and outs.tobytes() == outs_copy.tobytes()
+    assert msgs.tobytes() == msgs_copy.tobytes()
+    for name in set(outs.dtype.names) - {"lp_time_s", "qp_info"}:  # all but the timings
+        np.testing.assert_array_equal(outs[name], outs_copy[name], err_msg=name)
+    assert outs["qp_info"]["iterations"] == outs_copy["qp_info"]["iterations"]
     with pytest.raises(ValueError, match="read-only"):
         outs["u"][0] = 0.0
     x[0, :2] = [7.0, 8.0]

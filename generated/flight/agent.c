@@ -169,15 +169,22 @@ static const uavmpc_real *site_of(const uavmpc_agent_work *work, const uavmpc_ag
     return buf;
 }
 
+/* Of two outgoing agents' messages (best NULL: none yet), the one that failed first (then
+ * the lower id). */
+static const uavmpc_agent_message *first_failed(const uavmpc_agent_message *best,
+                                                const uavmpc_agent_message *m) {
+    if (best == NULL || m->fault_time < best->fault_time ||
+        (m->fault_time == best->fault_time && m->id < best->id))
+        return m;
+    return best;
+}
+
 /* The faulty agent inside W to avoid: the one that failed first (then the lower id). */
 static const uavmpc_agent_message *leaving_agent(const uavmpc_agent_input *in) {
     const uavmpc_agent_message *best = NULL;
     for (int k = 0; k < in->n; ++k) {
         const uavmpc_agent_message *m = received(in, k);
-        if (!(m->flags & UAVMPC_MSG_LEAVING)) continue;
-        if (best == NULL || m->fault_time < best->fault_time ||
-            (m->fault_time == best->fault_time && m->id < best->id))
-            best = m;
+        if (m->flags & UAVMPC_MSG_LEAVING) best = first_failed(best, m);
     }
     return best;
 }
@@ -274,24 +281,34 @@ static int clip_left_out(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     return f;
 }
 
-/* The cell (19) of the agent at self in the polygon P among the sites of this kind it
- * received (the members' broadcast sites: their positions projected onto W, as the agent's
- * own), clipped nearest first until no farther one can cut the cell. Sites beyond three
- * times the last cell's reach are only left out, not kept (one comparison each for the far
- * members of a large swarm); the cell stays exact, as clip_left_out takes every left-out
- * site that can cut it (one can only when the cell grew by half since). Returns its face
- * count, 0 if it has none this step (flagged). */
-static int own_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                    const uavmpc_real self[2], int kind, const polygon_ref *P,
-                    uavmpc_agent_output *out) {
+/* A scan of the inbox for a cell (scan_sites): the sites kept in work (n of them), the
+ * tolerance and the squared distance of the nearest site left out. */
+typedef struct {
+    int n;
+    uavmpc_real tol, left_out;
+} site_scan;
+
+/* The sites of this kind the agent at self received in the polygon P (the members'
+ * broadcast sites: their positions projected onto W, as the agent's own), the nearest kept
+ * in work by increasing distance; sites beyond three times the last cell's reach are only
+ * left out, not kept (one comparison each for the far members of a large swarm). In the
+ * same pass (a large swarm's inbox is read from memory once per pass), the outgoing agent
+ * to keep clear of (leaving_agent), returned. */
+static const uavmpc_agent_message *scan_sites(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                                              const uavmpc_real self[2], int kind,
+                                              const polygon_ref *P, uavmpc_agent_output *out,
+                                              site_scan *s) {
+    const uavmpc_agent_message *lv = NULL;
     int n = 0;
     uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m), left_out = UAVMPC_HUGE;
     uavmpc_real keep2 = work->reach > 0 ? 9 * work->reach * work->reach : UAVMPC_HUGE;
     const uavmpc_real x0 = self[0], y0 = self[1], tol2 = tol * tol;
     const int n_in = in->n; /* locals: the stores into the heap below may alias in and self */
     for (int k = 0; k < n_in; ++k) {
+        const uavmpc_agent_message *m = received(in, k);
+        if (m->flags & UAVMPC_MSG_LEAVING) lv = first_failed(lv, m);
         uavmpc_real buf[2];
-        const uavmpc_real *site = site_of(work, in, received(in, k), kind, buf);
+        const uavmpc_real *site = site_of(work, in, m, kind, buf);
         if (site == NULL) continue;
         uavmpc_real dx = site[0] - x0, dy = site[1] - y0;
         uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
@@ -307,10 +324,20 @@ static int own_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
         if (d2 < left_out) left_out = d2;
     }
     sort_nearest(work, n);
-    left_out = sqrt(left_out);
-    int f =
-        uavmpc_voronoi_cell(self, n, work->sites, NULL, work->dist, P->v, P->H, P->theta, P->m, tol,
-                            out->cell_H, out->cell_theta, out->cell_vertices, out->cell_owner);
+    s->n = n, s->tol = tol, s->left_out = left_out;
+    return lv;
+}
+
+/* The cell (19) of the agent at self in P from the scan s, clipped nearest first until no
+ * farther site can cut it; it stays exact, as clip_left_out takes every left-out site that
+ * can cut it (one can only when the cell grew by half since). Returns its face count, 0 if
+ * it has none this step (flagged). */
+static int clip_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                     const uavmpc_real self[2], int kind, const polygon_ref *P, const site_scan *s,
+                     uavmpc_agent_output *out) {
+    int f = uavmpc_voronoi_cell(self, s->n, work->sites, NULL, work->dist, P->v, P->H, P->theta,
+                                P->m, s->tol, out->cell_H, out->cell_theta, out->cell_vertices,
+                                out->cell_owner);
     work->reach = 0;
     if (f < 3 || f > MAXF) {
         out->flags |= f < 0 ? UAVMPC_AGENT_BAD_WORKSPACE : UAVMPC_AGENT_TOO_MANY_FACES;
@@ -319,8 +346,8 @@ static int own_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     }
     for (int j = 0; j < f; ++j) /* owners: from sites to messages */
         if (out->cell_owner[j] >= 0) out->cell_owner[j] = work->site_msg[out->cell_owner[j]];
-    if (left_out <= 2 * uavmpc_polygon_reach(out->cell_vertices, f, self))
-        f = clip_left_out(work, in, self, kind, n, tol, out, f);
+    if (sqrt(s->left_out) <= 2 * uavmpc_polygon_reach(out->cell_vertices, f, self))
+        f = clip_left_out(work, in, self, kind, s->n, s->tol, out, f);
     out->nfaces = f;
     if (f < 3 || f > MAXF) {
         out->flags |= UAVMPC_AGENT_TOO_MANY_FACES;
@@ -367,10 +394,10 @@ static const uavmpc_agent_message *next_leaving(const uavmpc_agent_input *in, do
  * its working region into its safety region, with its center, its objective (out->target) and
  * the polygon of (23d) (*ws, NULL: W). */
 static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                          const uavmpc_real self[2], uavmpc_agent_output *out,
-                          const uavmpc_region **ws) {
+                          const uavmpc_real self[2], const site_scan *scan,
+                          uavmpc_agent_output *out, const uavmpc_region **ws) {
     polygon_ref W = workspace_of(in);
-    int f = own_cell(work, in, self, SITES_COOPERATING, &W, out);
+    int f = clip_cell(work, in, self, SITES_COOPERATING, &W, scan, out);
     *ws = NULL;
     if (f == 0) { /* no sides this sample */
         uavmpc_safety_forget(&work->safety);
@@ -427,7 +454,9 @@ static void joining_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     uavmpc_real v[8], H[8], theta[4];
     uavmpc_joining_box(lo, hi, v, H, theta, box);
     polygon_ref B = {v, H, theta, 4};
-    int f = own_cell(work, in, self, SITES_JOINING, &B, out);
+    site_scan scan;
+    scan_sites(work, in, self, SITES_JOINING, &B, out, &scan);
+    int f = clip_cell(work, in, self, SITES_JOINING, &B, &scan, out);
     if (f == 0) return;
     uavmpc_joining_buffer(out->cell_theta, out->cell_owner, f,
                           UAVMPC_R(0.5) * work->config.safety_distance);
@@ -576,27 +605,34 @@ static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out)
 
 int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                       uavmpc_agent_output *out) {
-    const uavmpc_agent_message *lv = leaving_agent(in);
     const uavmpc_agent_config *c = &work->config;
     uavmpc_real self[2], box[4];
     memset(out, 0, sizeof(*out));
-    if (work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID)
-        work->mode = lv != NULL ? UAVMPC_MODE_AVOID : UAVMPC_MODE_DEPLOY;
-    out->mode = work->mode;
+    /* The cell modes (the switch below keeps them) and the outgoing agent inside W with the
+     * barycenter rule clip a cell; the kind of its sites is known before the switch, as the
+     * cooperating agents (the working regions) are the members while none is leaving. */
     int cell_mode = work->mode == UAVMPC_MODE_DEPLOY || work->mode == UAVMPC_MODE_AVOID;
+    int clips = cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside &&
+                              c->avoidance == UAVMPC_AVOID_BARYCENTER);
+    int kind =
+        cell_mode && c->avoidance == UAVMPC_AVOID_REGIONS ? SITES_COOPERATING : SITES_MEMBERS;
+    polygon_ref W = workspace_of(in), ws = {NULL, NULL, NULL, 0}; /* (23d): none */
+    site_scan scan;
+    closest_point(in, in->x, self);
+    const uavmpc_agent_message *lv =
+        clips ? scan_sites(work, in, self, kind, &W, out, &scan) : leaving_agent(in);
+    if (cell_mode) work->mode = lv != NULL ? UAVMPC_MODE_AVOID : UAVMPC_MODE_DEPLOY;
+    out->mode = work->mode;
     int regions = work->mode == UAVMPC_MODE_AVOID && c->avoidance == UAVMPC_AVOID_REGIONS;
     int joining = work->mode == UAVMPC_MODE_INCOMING && c->joining == UAVMPC_JOIN_CELLS;
-    polygon_ref W = workspace_of(in), ws = {NULL, NULL, NULL, 0}; /* (23d): none */
-    closest_point(in, in->x, self);
     if (cell_mode) ws = W;
     if (!regions) uavmpc_safety_forget(&work->safety); /* no paths, no sides kept of them */
     if (regions) {
         const uavmpc_region *r;
-        safety_region(work, in, self, out, &r);
+        safety_region(work, in, self, &scan, out, &r);
         if (r != NULL) ws.H = r->H, ws.theta = r->theta, ws.m = r->m;
-    } else if (cell_mode || (work->mode == UAVMPC_MODE_OUTGOING && work->inside &&
-                             c->avoidance == UAVMPC_AVOID_BARYCENTER)) {
-        if (own_cell(work, in, self, SITES_MEMBERS, &W, out) > 0) center_of(out);
+    } else if (clips) {
+        if (clip_cell(work, in, self, kind, &W, &scan, out) > 0) center_of(out);
     } else if (joining) {
         joining_cell(work, in, in->x, out, box);
     }

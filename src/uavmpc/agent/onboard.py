@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import cache
 
 import numpy as np
 
@@ -42,6 +43,7 @@ def _record(fields: list[tuple]) -> np.dtype:
     return np.dtype(fields, align=True)
 
 
+@cache  # a swarm's set-up: making the record types costs more than ten agents' sample
 def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str, np.dtype]:
     """The record types of ``agent.h`` for the generated sizes; ``real`` is
     ``uavmpc_real`` (float32 in a single-precision build). Times stay double."""

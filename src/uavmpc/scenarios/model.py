@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -153,7 +154,7 @@ class Scenario:
                 + ("" if W is self.workspace else ", at every time from the fault on"),
             )
 
-    @property
+    @cached_property  # made once: its checks cost a run's set-up more than a sample
     def controller_settings(self) -> ControllerSettings:
         return ControllerSettings(
             self.lam,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from functools import cache
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -232,10 +233,20 @@ def closest_pair(positions: np.ndarray) -> tuple[float, int, int]:
         i = int(np.argmin(d[:, 1]))
         j = int(nearest[i, 1] if nearest[i, 1] != i else nearest[i, 0])
         return float(d[i, 1]), min(i, j), max(i, j)
-    i, j = np.triu_indices(n, 1)
+    i, j = _pairs(n)
     d = np.linalg.norm(positions[i] - positions[j], axis=-1)
     m = int(np.argmin(d))
     return float(d[m]), int(i[m]), int(j[m])
+
+
+@cache
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair ``i < j`` of n points, in order (made once per n: ``np.triu_indices``
+    costs more than the distances); read-only."""
+    pairs = np.triu_indices(n, 1)
+    for a in pairs:
+        a.flags.writeable = False
+    return pairs
 
 
 def cell_centers(views: dict, controllers: list) -> dict[int, np.ndarray]:
