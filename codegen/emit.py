@@ -93,6 +93,41 @@ def _first_nonzero(S: np.ndarray) -> np.ndarray:
     return np.array([np.flatnonzero(row)[0] if row.any() else S.shape[1] for row in S])
 
 
+def _check_blocks(pb: QpProblem) -> np.ndarray:
+    """Runs of rows that the violation check can take together: rows ``[first, first + n)``
+    with the same number of terms (the trailing coefficients structurally zero), the same
+    basis values for terms 1 and 2, all one-sided (lo = -inf) or not, their coefficients
+    all constant or not. One row per block: first, n, terms, one-sided, coefficients that
+    depend on p, basis of term 1, of term 2 (-1 where the block has no such term)."""
+
+    def term_count(i: int) -> int:
+        c = [pb.row_coef[i * TERMS + t] for t in range(TERMS)]
+        n = TERMS
+        while n > 1 and c[n - 1].is_zero():
+            n -= 1
+        return n
+
+    def key(i: int) -> tuple[int, ...]:
+        n = term_count(i)
+        lo = pb.row_lo[i]
+        one_sided = int(lo.is_constant() and float(ca.evalf(lo)) == -np.inf)
+        coefs = [pb.row_coef[i * TERMS + t] for t in range(n)]
+        varying = int(not all(c.is_constant() for c in coefs))
+        b = [int(pb.row_basis[i, t]) if t < n else -1 for t in (1, 2)]
+        return (n, one_sided, varying, *b)
+
+    blocks: list[list[int]] = []
+    last = None
+    for i in range(pb.nrows):
+        k = key(i)
+        if k == last:
+            blocks[-1][1] += 1
+        else:
+            blocks.append([i, 1, *k])
+            last = k
+    return np.array(blocks, dtype=np.int32)
+
+
 class Generated:
     """Everything ``uavmpc-codegen`` writes, computed from one ``MpcDesign``."""
 
@@ -113,6 +148,7 @@ class Generated:
             self.kz0 = maps["kz0"]
             rb = pb.row_basis
             self.row_gram = np.einsum("ian,ibn->iab", self.B[rb], self.B[rb])
+            self.check_blocks = _check_blocks(pb)
         with stage("kernels (rows, one prediction step) and the RK4 plants as CasADi functions"):
             self.kernels = [pb.row_data_function(), pb.step_function(), pb.midpoint_function()]
             # the paper's plant, and the one with rotor lag and wind (uavmpc.realism)
@@ -146,6 +182,7 @@ class Generated:
             "UAVMPC_NMID": pb.n_mid,
             "UAVMPC_NP": pb.p.shape[0],
             "UAVMPC_NKP": len(self.Kz_params),
+            "UAVMPC_NBLOCKS": len(self.check_blocks),
             "UAVMPC_MAX_FACES": d.max_faces,
             "UAVMPC_MAX_WORKSPACE_EDGES": d.max_workspace_edges,
         }
@@ -193,6 +230,7 @@ class Generated:
             (REAL, "uavmpc_qp_kz0"),
             ("int", "uavmpc_qp_row_basis"),
             (REAL, "uavmpc_qp_row_gram"),
+            ("int", "uavmpc_qp_blocks"),
         ]
         decls = "\n".join(f"extern const {t} {n}[];" for t, n in names)
         guard = "#ifndef UAVMPC_QP_DATA_H\n#define UAVMPC_QP_DATA_H\n"
@@ -215,6 +253,12 @@ class Generated:
         parts.append("/* rows: basis indices and the Gram matrices of their basis rows */")
         parts.append(_c_array("int", "uavmpc_qp_row_basis", self.problem.row_basis))
         parts.append(_c_array(REAL, "uavmpc_qp_row_gram", self.row_gram))
+        parts.append(
+            "/* blocks of rows for the violation check: first row, rows, terms (the others'\n"
+            " * coefficients are structurally zero), one-sided (lo = -inf), coefficients that\n"
+            " * depend on p, and the basis of terms 1 and 2 (-1: none), shared by the block */"
+        )
+        parts.append(_c_array("int", "uavmpc_qp_blocks", self.check_blocks))
         return "\n".join(parts)
 
     def casadi_sources(self, tmp: Path) -> dict[str, str]:

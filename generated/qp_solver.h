@@ -77,6 +77,7 @@ typedef struct {
     uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
     signed char excluded[UAVMPC_NROWS];  /* set aside for this solve against cycling */
+    int nexcluded;                       /* rows set aside in this solve */
     unsigned char entered[UAVMPC_NROWS]; /* times each row entered W in this solve */
     /* partial pricing: the most violated rows of the last full check, tried first */
     int ncand;

@@ -2811,3 +2811,26 @@ const uavmpc_real uavmpc_qp_row_gram[3060] = {
     0.0, 0.0, 0.0001, 0.007137309120913641, 6.417426130526019e-17, 0.0,
     6.417426130526019e-17, 0.007137309120914312, 0.0, 0.0, 0.0, 0.0001
 };
+
+/* blocks of rows for the violation check: first row, rows, terms (the others'
+ * coefficients are structurally zero), one-sided (lo = -inf), coefficients that
+ * depend on p, and the basis of terms 1 and 2 (-1: none), shared by the block */
+const int uavmpc_qp_blocks[98] = {
+    0, 44, 1, 0, 0, -1,
+    -1, 44, 100, 2, 1, 0,
+    160, -1, 144, 100, 2, 1,
+    0, 161, -1, 244, 8, 3,
+    1, 1, 1, 162, 252, 8,
+    3, 1, 1, 13, 162, 260,
+    8, 3, 1, 1, 25, 162,
+    268, 8, 3, 1, 1, 37,
+    162, 276, 8, 3, 1, 1,
+    49, 162, 284, 8, 3, 1,
+    1, 61, 162, 292, 8, 3,
+    1, 1, 73, 162, 300, 8,
+    3, 1, 1, 85, 162, 308,
+    8, 3, 1, 1, 97, 162,
+    316, 8, 3, 1, 1, 109,
+    162, 324, 16, 3, 1, 1,
+    109, 163
+};

@@ -26,6 +26,15 @@
 #define NT UAVMPC_TERMS
 #define MID (UAVMPC_HORIZON * UAVMPC_NX + NZ) /* first mid-interval basis value */
 #define MAX_ENTRIES 6                         /* times a row may enter W in one solve */
+/* uavmpc_qp_blocks, one row per block of rows (see uavmpc_qp_data.c) */
+#define BLK_FIRST 0
+#define BLK_ROWS 1
+#define BLK_TERMS 2
+#define BLK_ONE_SIDED 3
+#define BLK_VARYING 4
+#define BLK_B1 5
+#define BLK_B2 6
+#define BLK_SIZE 7
 
 size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
 
@@ -38,6 +47,7 @@ void uavmpc_qp_reset(uavmpc_qp_work *work) {
 
 void uavmpc_qp_init(uavmpc_qp_work *work) {
     memset(work, 0, sizeof(*work));
+    for (int i = 0; i < NR; ++i) work->nrm[i] = -1.0; /* constant rows keep theirs */
     work->settings.max_iter = 1000; /* aggressive soft instances need up to ~250 */
     work->settings.time_budget_s = 0.0;
     /* float: of five settings tried, the fewest fallbacks in deploy, incoming, outgoing */
@@ -111,8 +121,17 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     for (int k = 0; k < UAVMPC_NP; ++k)
         if (isnan(p[k])) return UAVMPC_QP_INVALID;
     if (call_row_data(work, p) != 0) return UAVMPC_QP_INVALID;
-    for (int i = 0; i < NR; ++i)
-        if (!(work->lo[i] <= work->hi[i])) return UAVMPC_QP_INVALID;
+    /* lo <= hi on the two-sided rows (the full check finds a NaN hi of a one-sided row);
+     * the norms of rows whose coefficients depend on p are recomputed when needed */
+    for (const int *blk = uavmpc_qp_blocks; blk < uavmpc_qp_blocks + UAVMPC_NBLOCKS * BLK_SIZE;
+         blk += BLK_SIZE) {
+        const int first = blk[BLK_FIRST], end = first + blk[BLK_ROWS];
+        if (!blk[BLK_ONE_SIDED])
+            for (int i = first; i < end; ++i)
+                if (!(work->lo[i] <= work->hi[i])) return UAVMPC_QP_INVALID;
+        if (blk[BLK_VARYING])
+            for (int i = first; i < end; ++i) work->nrm[i] = -1.0;
+    }
     /* z* = Kz p[Kz_params] + kz0 */
     uavmpc_real pk[UAVMPC_NKP];
     for (int q = 0; q < UAVMPC_NKP; ++q) pk[q] = p[uavmpc_qp_Kz_params[q]];
@@ -123,8 +142,8 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     memset(work->shifted, 0, sizeof(work->shifted));
     memset(work->excluded, 0, sizeof(work->excluded));
     memset(work->entered, 0, sizeof(work->entered));
+    work->nexcluded = 0;
     work->ncand = 0;
-    for (int i = 0; i < NR; ++i) work->nrm[i] = -1.0;
     return UAVMPC_QP_OPTIMAL;
 }
 
@@ -300,22 +319,60 @@ static void keep_candidate(uavmpc_qp_work *work, int i, uavmpc_real dist) {
     work->cand_formed[q] = 0;
 }
 
-/* Most violated row not in W, checked on every row; returns its index (side in *side) or
- * -1 if none. The most violated ones are kept as candidates for the next iterations. */
+/* A row of the full check past primal_tol (viol NaN: a NaN bound of a one-sided row) */
+static int check_violated(uavmpc_qp_work *work, int i, uavmpc_real viol) {
+    if (isnan(viol)) return 1;
+    if (work->in_ws[i] || work->excluded[i]) return 0;
+    uavmpc_real nrm = row_norm(work, i);
+    if (nrm > 0) keep_candidate(work, i, viol / nrm);
+    return 0;
+}
+
+/* The rows of a block of the check: value v of row i (coefficients c, basis b of its term 0,
+ * y1, y2 the block's shared basis values of terms 1 and 2), then its violation. */
+#define CHECK_BLOCK(VALUE, VIOL)                                                                   \
+    for (int i = first; i < end; ++i) {                                                            \
+        const uavmpc_real *c = coef + i * NT, v = (VALUE);                                         \
+        uavmpc_real viol = (VIOL);                                                                 \
+        if (!(viol <= tol) && check_violated(work, i, viol)) return -2;                            \
+    }
+#define V1 (c[0] * y[b0[i * NT]])
+#define V2 (c[0] * y[b0[i * NT]] + c[1] * y1)
+#define V3 (c[0] * y[b0[i * NT]] + c[1] * y1 + c[2] * y2)
+#define ONE_SIDED (v - hi[i])
+#define TWO_SIDED (v - hi[i] > lo[i] - v ? v - hi[i] : lo[i] - v)
+
+/* Most violated row not in W, checked on every row by the blocks of uavmpc_qp_blocks (the
+ * basis values shared by a block loaded once, no work on structurally zero terms); returns
+ * its index (side in *side), -1 if none, -2 if a bound is NaN. The most violated ones are
+ * kept as candidates for the next iterations. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
-    const uavmpc_real tol = work->settings.primal_tol, *y = work->y, *c = work->coef;
-    const int *b = uavmpc_qp_row_basis;
+    const uavmpc_real tol = work->settings.primal_tol, *y = work->y, *coef = work->coef;
+    const uavmpc_real *lo = work->lo, *hi = work->hi;
+    const int *b0 = uavmpc_qp_row_basis;
     work->ncand = 0;
-    /* every row, branch-free but for the rare violated one (disabled rows have infinite
-     * bounds and are never violated; the rows of W are screened out after the test) */
-    for (int i = 0; i < NR; ++i, c += NT, b += NT) {
-        uavmpc_real v = c[0] * y[b[0]];
-        for (int t = 1; t < NT; ++t) v += c[t] * y[b[t]];
-        uavmpc_real viol_hi = v - work->hi[i], viol_lo = work->lo[i] - v;
-        uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
-        if (viol <= tol || work->in_ws[i] || work->excluded[i]) continue;
-        uavmpc_real nrm = row_norm(work, i);
-        if (nrm > 0) keep_candidate(work, i, viol / nrm);
+    /* branch-free but for the rare violated row (disabled rows have infinite bounds and are
+     * never violated; the rows of W are screened out after the test) */
+    for (const int *blk = uavmpc_qp_blocks; blk < uavmpc_qp_blocks + UAVMPC_NBLOCKS * BLK_SIZE;
+         blk += BLK_SIZE) {
+        const int first = blk[BLK_FIRST], end = first + blk[BLK_ROWS];
+        const uavmpc_real y1 = blk[BLK_B1] >= 0 ? y[blk[BLK_B1]] : 0;
+        const uavmpc_real y2 = blk[BLK_B2] >= 0 ? y[blk[BLK_B2]] : 0;
+        const int kind = 2 * blk[BLK_TERMS] + blk[BLK_ONE_SIDED];
+        switch (kind) {
+        case 2:
+            CHECK_BLOCK(V1, TWO_SIDED) break;
+        case 3:
+            CHECK_BLOCK(V1, ONE_SIDED) break;
+        case 4:
+            CHECK_BLOCK(V2, TWO_SIDED) break;
+        case 5:
+            CHECK_BLOCK(V2, ONE_SIDED) break;
+        case 6:
+            CHECK_BLOCK(V3, TWO_SIDED) break;
+        default:
+            CHECK_BLOCK(V3, ONE_SIDED) break;
+        }
     }
     if (work->ncand == 0) return -1;
     int best = work->cand[0];
@@ -323,6 +380,12 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
     *side = v - work->hi[best] > work->lo[best] - v ? 1 : -1;
     return best;
 }
+#undef CHECK_BLOCK
+#undef V1
+#undef V2
+#undef V3
+#undef ONE_SIDED
+#undef TWO_SIDED
 
 /* Candidate q's row of M, formed when first needed after the full check that found it */
 static const uavmpc_real *candidate_row(uavmpc_qp_work *work, int q) {
@@ -369,7 +432,7 @@ static int working_set_holds(const uavmpc_qp_work *work) {
         uavmpc_real v = row_value(work, i, work->y);
         if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
     }
-    for (int i = 0; i < NR; ++i) { /* and the rows set aside against cycling */
+    for (int i = 0; i < NR && work->nexcluded > 0; ++i) { /* and the rows set aside */
         if (!work->excluded[i]) continue;
         uavmpc_real v = row_value(work, i, work->y);
         if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
@@ -535,7 +598,9 @@ static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double dead
         int side = 0, q = violated_candidate(work, &side);
         if (q < 0) {
             primal_basis(work);
-            q = most_violated(work, &side) >= 0 ? 0 : -1;
+            int best = most_violated(work, &side);
+            if (best == -2) return UAVMPC_QP_INVALID;
+            q = best >= 0 ? 0 : -1;
         }
         if (q < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
         int row = work->cand[q];
@@ -544,6 +609,7 @@ static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double dead
          * feasibility_check_tol at the end (working_set_holds) */
         if (++work->entered[row] > MAX_ENTRIES) {
             work->excluded[row] = 1;
+            work->nexcluded++;
             continue;
         }
         memcpy(work->mnew, candidate_row(work, q), NZ * sizeof(uavmpc_real));

@@ -3335,3 +3335,26 @@ const uavmpc_real uavmpc_qp_row_gram[3060] = {
     0.0, 0.0, 0.0001, 0.0006469680042990015, -1.7552734822402078e-17, 0.0,
     -1.7552734822402078e-17, 0.0006469680042989896, 0.0, 0.0, 0.0, 0.0001
 };
+
+/* blocks of rows for the violation check: first row, rows, terms (the others'
+ * coefficients are structurally zero), one-sided (lo = -inf), coefficients that
+ * depend on p, and the basis of terms 1 and 2 (-1: none), shared by the block */
+const int uavmpc_qp_blocks[98] = {
+    0, 44, 1, 0, 0, -1,
+    -1, 44, 100, 2, 1, 0,
+    220, -1, 144, 100, 2, 1,
+    0, 221, -1, 244, 8, 3,
+    1, 1, 1, 222, 252, 8,
+    3, 1, 1, 19, 222, 260,
+    8, 3, 1, 1, 37, 222,
+    268, 8, 3, 1, 1, 55,
+    222, 276, 8, 3, 1, 1,
+    73, 222, 284, 8, 3, 1,
+    1, 91, 222, 292, 8, 3,
+    1, 1, 109, 222, 300, 8,
+    3, 1, 1, 127, 222, 308,
+    8, 3, 1, 1, 145, 222,
+    316, 8, 3, 1, 1, 163,
+    222, 324, 16, 3, 1, 1,
+    163, 223
+};
