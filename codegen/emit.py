@@ -87,6 +87,26 @@ def _used_columns(M: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.any(M != 0.0, axis=0))
 
 
+def _set_points_last(design: MpcDesign, columns: np.ndarray) -> tuple[np.ndarray, int]:
+    """``columns`` (parameter indices) reordered with the set points last: u_obj and x_obj but
+    its horizontal position, which a closed loop rarely changes (the solver keeps their
+    share of z* until one does); and how many come before them."""
+    offset, set_points = 0, set()
+    for name, shape in param_layout(design):
+        n = int(np.prod(shape))
+        first = {"u_obj": 0, "x_obj": 2}.get(name)
+        if first is not None:
+            set_points.update(range(offset + first, offset + n))
+        offset += n
+    moving = [int(c) for c in columns if c not in set_points]
+    return np.array(moving + [int(c) for c in columns if c in set_points]), len(moving)
+
+
+def _row_ends(M: np.ndarray) -> np.ndarray:
+    """One past the last nonzero column of each row (its first column if none)."""
+    return np.array([np.flatnonzero(row)[-1] + 1 if row.any() else 0 for row in M])
+
+
 def _first_nonzero(S: np.ndarray) -> np.ndarray:
     """First nonzero column of each row (rows of S R^-1 are zero before it: R^-1 is upper
     triangular)."""
@@ -143,8 +163,10 @@ class Generated:
             maps = pb.linear_maps(self.H)
             self.B = maps["S"] @ self.Rinv
             self.B_start = _first_nonzero(maps["S"])
-            self.Kz_params = _used_columns(maps["Kz"])
+            self.Kz_params, self.Kz_moving = _set_points_last(design, _used_columns(maps["Kz"]))
             self.Kz = maps["Kz"][:, self.Kz_params]
+            self.Kz_rows = int(_row_ends(self.Kz.T).max(initial=0))
+            self.Rinv_end = np.maximum(_row_ends(self.Rinv), np.arange(pb.nz) + 1)
             self.kz0 = maps["kz0"]
             rb = pb.row_basis
             self.row_gram = np.einsum("ian,ibn->iab", self.B[rb], self.B[rb])
@@ -182,6 +204,8 @@ class Generated:
             "UAVMPC_NMID": pb.n_mid,
             "UAVMPC_NP": pb.p.shape[0],
             "UAVMPC_NKP": len(self.Kz_params),
+            "UAVMPC_NKP_MOVING": self.Kz_moving,
+            "UAVMPC_KZ_ROWS": self.Kz_rows,
             "UAVMPC_NBLOCKS": len(self.check_blocks),
             "UAVMPC_MAX_FACES": d.max_faces,
             "UAVMPC_MAX_WORKSPACE_EDGES": d.max_workspace_edges,
@@ -223,6 +247,7 @@ class Generated:
     def data_header(self) -> str:
         names = [
             (REAL, "uavmpc_qp_Rinv"),
+            ("int", "uavmpc_qp_Rinv_end"),
             (REAL, "uavmpc_qp_B"),
             ("int", "uavmpc_qp_B_start"),
             (REAL, "uavmpc_qp_Kz"),
@@ -241,12 +266,18 @@ class Generated:
         parts = [HEADER, '#include "uavmpc_qp_data.h"\n']
         parts.append("/* R^-1 with H = R'R, the condensed Hessian (row-major, upper triangular) */")
         parts.append(_c_array(REAL, "uavmpc_qp_Rinv", self.Rinv))
+        parts.append("/* one past the last nonzero of each row of R^-1 */")
+        parts.append(_c_array("int", "uavmpc_qp_Rinv_end", self.Rinv_end))
         parts.append(
             "/* basis rows (x_1..x_Np, inputs, slacks) in the least-distance space: S R^-1 */"
         )
         parts.append(_c_array(REAL, "uavmpc_qp_B", self.B))
         parts.append(_c_array("int", "uavmpc_qp_B_start", self.B_start))
-        parts.append("/* unconstrained minimiser z* = Kz p[Kz_params] + kz0 */")
+        parts.append(
+            "/* unconstrained minimiser z* = Kz p[Kz_params] + kz0; the set points (u_obj, x_obj\n"
+            " * but its horizontal position) are the last columns, from UAVMPC_NKP_MOVING on;\n"
+            " * rows from UAVMPC_KZ_ROWS on are zero (the slacks') */"
+        )
         parts.append(_c_array(REAL, "uavmpc_qp_Kz", self.Kz))
         parts.append(_c_array("int", "uavmpc_qp_Kz_params", self.Kz_params))
         parts.append(_c_array(REAL, "uavmpc_qp_kz0", self.kz0))

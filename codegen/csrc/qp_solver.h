@@ -60,6 +60,10 @@ typedef struct {
     uavmpc_qp_settings settings;
     /* per-solve data */
     uavmpc_real zstar[UAVMPC_NZ];
+    /* kz0 + the set points' share of z*, for the set points in kz_set_p (if kz_set_valid) */
+    uavmpc_real kz_set[UAVMPC_NZ];
+    uavmpc_real kz_set_p[UAVMPC_NKP - UAVMPC_NKP_MOVING + 1];
+    int kz_set_valid;
     uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
     uavmpc_real dy[UAVMPC_NBASIS]; /* basis increments for the current u */
     uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */

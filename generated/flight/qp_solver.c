@@ -132,11 +132,24 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
         if (blk[BLK_VARYING])
             for (int i = first; i < end; ++i) work->nrm[i] = -1.0;
     }
-    /* z* = Kz p[Kz_params] + kz0 */
-    uavmpc_real pk[UAVMPC_NKP];
+    /* z* = Kz p[Kz_params] + kz0, the set points' share kept while they stay the same */
+    enum { MOVING = UAVMPC_NKP_MOVING, SET = UAVMPC_NKP - UAVMPC_NKP_MOVING };
+    uavmpc_real pk[UAVMPC_NKP + 1];
     for (int q = 0; q < UAVMPC_NKP; ++q) pk[q] = p[uavmpc_qp_Kz_params[q]];
-    for (int j = 0; j < NZ; ++j)
-        work->zstar[j] = uavmpc_qp_kz0[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, UAVMPC_NKP);
+    int same = work->kz_set_valid;
+    for (int q = 0; q < SET && same; ++q) same = pk[MOVING + q] == work->kz_set_p[q];
+    if (!same) {
+        for (int j = 0; j < NZ; ++j)
+            work->kz_set[j] =
+                uavmpc_qp_kz0[j] +
+                (j < UAVMPC_KZ_ROWS ? dot(uavmpc_qp_Kz + j * UAVMPC_NKP + MOVING, pk + MOVING, SET)
+                                    : 0);
+        memcpy(work->kz_set_p, pk + MOVING, SET * sizeof(pk[0]));
+        work->kz_set_valid = 1;
+    }
+    for (int j = 0; j < UAVMPC_KZ_ROWS; ++j)
+        work->zstar[j] = work->kz_set[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, MOVING);
+    for (int j = UAVMPC_KZ_ROWS; j < NZ; ++j) work->zstar[j] = work->kz_set[j];
     basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
     memset(work->in_ws, 0, sizeof(work->in_ws));
     memset(work->shifted, 0, sizeof(work->shifted));
@@ -294,7 +307,8 @@ static void primal_u(uavmpc_qp_work *work) {
 /* w = R^-1 u and the basis values y = y0 + dy of the point */
 static void primal_basis(uavmpc_qp_work *work) {
     /* w = R^-1 u (upper triangular) */
-    for (int i = 0; i < NZ; ++i) work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, NZ - i);
+    for (int i = 0; i < NZ; ++i)
+        work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, uavmpc_qp_Rinv_end[i] - i);
     basis_values(work, work->w, NULL, work->dy);
     for (int b = 0; b < NB; ++b) work->y[b] = work->y0[b] + work->dy[b];
 }

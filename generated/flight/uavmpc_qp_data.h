@@ -5,6 +5,7 @@
 #include "uavmpc_platform.h"
 
 extern const uavmpc_real uavmpc_qp_Rinv[];
+extern const int uavmpc_qp_Rinv_end[];
 extern const uavmpc_real uavmpc_qp_B[];
 extern const int uavmpc_qp_B_start[];
 extern const uavmpc_real uavmpc_qp_Kz[];
