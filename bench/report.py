@@ -301,6 +301,15 @@ IDEAS_MEASURED = [
     "| fixed responses of slack-only working sets (no R^-1, no simulation in 93 % of the "
     "checks) | median -3 %, +7.9 KB per workspace | no |",
     "| branch-free input checks | not measurable | no |",
+    "| violation check by generated blocks of rows (shared basis values loaded once, no "
+    "structurally zero terms, one-sided rows without their -inf side), lo <= hi only on the "
+    "two-sided rows, constant rows' norms kept across solves (issue 13, second round) | "
+    "Cortex-M7 median 47.5k -> 35.7k instructions (-25 %), p99 245k -> 217k; host -15 %; "
+    "bitwise the same | yes |",
+    "| z*: the set points' share of Kz p kept until one changes, Kz's zero slack rows and "
+    "R^-1's zero slack block skipped | M7 median 35.7k -> 32.7k (-8 %); host -7 % | yes |",
+    "| basis values of z* + w simulated from x0 in one pass instead of y0 + dy | M7 median "
+    "32.5k -> 31.5k (-3 %), host unchanged, -1.6 KB workspace | yes |",
 ]
 
 

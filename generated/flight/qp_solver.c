@@ -150,7 +150,8 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
     for (int j = 0; j < UAVMPC_KZ_ROWS; ++j)
         work->zstar[j] = work->kz_set[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, MOVING);
     for (int j = UAVMPC_KZ_ROWS; j < NZ; ++j) work->zstar[j] = work->kz_set[j];
-    basis_values(work, work->zstar, p + UAVMPC_P_X0, work->y0);
+    memcpy(work->x0, p + UAVMPC_P_X0, sizeof(work->x0));
+    basis_values(work, work->zstar, work->x0, work->y0);
     memset(work->in_ws, 0, sizeof(work->in_ws));
     memset(work->shifted, 0, sizeof(work->shifted));
     memset(work->excluded, 0, sizeof(work->excluded));
@@ -304,13 +305,15 @@ static void primal_u(uavmpc_qp_work *work) {
     }
 }
 
-/* w = R^-1 u and the basis values y = y0 + dy of the point */
+/* w = R^-1 u and the basis values y of the point z* + w, simulated from x0 (one pass,
+ * not y0 plus the increments of w) */
 static void primal_basis(uavmpc_qp_work *work) {
     /* w = R^-1 u (upper triangular) */
     for (int i = 0; i < NZ; ++i)
         work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, uavmpc_qp_Rinv_end[i] - i);
-    basis_values(work, work->w, NULL, work->dy);
-    for (int b = 0; b < NB; ++b) work->y[b] = work->y0[b] + work->dy[b];
+    uavmpc_real z[NZ];
+    for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
+    basis_values(work, z, work->x0, work->y);
 }
 
 /* Keep row i, at distance dist, among the UAVMPC_QP_CANDIDATES most violated (sorted, the

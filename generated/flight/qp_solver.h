@@ -66,7 +66,7 @@ typedef struct {
     uavmpc_real kz_set_p[UAVMPC_NKP - UAVMPC_NKP_MOVING + 1];
     int kz_set_valid;
     uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
-    uavmpc_real dy[UAVMPC_NBASIS]; /* basis increments for the current u */
+    uavmpc_real x0[UAVMPC_NX];     /* the initial state of this solve */
     uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */
     uavmpc_real coef[UAVMPC_NROWS * UAVMPC_TERMS];
     uavmpc_real lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
