@@ -61,8 +61,12 @@ typedef struct {
     uavmpc_qp_settings settings;
     /* per-solve data */
     uavmpc_real zstar[UAVMPC_NZ];
+    /* kz0 + the set points' share of z*, for the set points in kz_set_p (if kz_set_valid) */
+    uavmpc_real kz_set[UAVMPC_NZ];
+    uavmpc_real kz_set_p[UAVMPC_NKP - UAVMPC_NKP_MOVING + 1];
+    int kz_set_valid;
     uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
-    uavmpc_real dy[UAVMPC_NBASIS]; /* basis increments for the current u */
+    uavmpc_real x0[UAVMPC_NX];     /* the initial state of this solve */
     uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */
     uavmpc_real coef[UAVMPC_NROWS * UAVMPC_TERMS];
     uavmpc_real lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
@@ -77,6 +81,7 @@ typedef struct {
     uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
     signed char excluded[UAVMPC_NROWS];  /* set aside for this solve against cycling */
+    int nexcluded;                       /* rows set aside in this solve */
     unsigned char entered[UAVMPC_NROWS]; /* times each row entered W in this solve */
     /* partial pricing: the most violated rows of the last full check, tried first */
     int ncand;

@@ -5,6 +5,7 @@
 #include "uavmpc_platform.h"
 
 extern const uavmpc_real uavmpc_qp_Rinv[];
+extern const int uavmpc_qp_Rinv_end[];
 extern const uavmpc_real uavmpc_qp_B[];
 extern const int uavmpc_qp_B_start[];
 extern const uavmpc_real uavmpc_qp_Kz[];
@@ -12,5 +13,6 @@ extern const int uavmpc_qp_Kz_params[];
 extern const uavmpc_real uavmpc_qp_kz0[];
 extern const int uavmpc_qp_row_basis[];
 extern const uavmpc_real uavmpc_qp_row_gram[];
+extern const int uavmpc_qp_blocks[];
 
 #endif
