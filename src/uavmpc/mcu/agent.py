@@ -104,11 +104,11 @@ class _Recorder:
 def _recording(rec: _Recorder):
     sample, init = OnboardSwarm.sample, OnboardSwarm.init
 
-    def recorded_sample(self, t, x, agents, workspace, altitude=None, deliver=None):
+    def recorded_sample(self, t, x, agents, workspace, altitude=None, deliver=None, copy=True):
         if deliver is not None:  # the replay's inbox is the sample's messages, all of them
             raise ValueError("agent samples are recorded on the perfect network only")
         faults = rec.faults(agents)
-        msgs, outs = sample(self, t, x, agents, workspace, altitude)
+        msgs, outs = sample(self, t, x, agents, workspace, altitude)  # copies, as rec keeps them
         rec.sample(self, t, x, agents, workspace, altitude, faults, msgs, outs)
         return msgs, outs
 

@@ -112,11 +112,8 @@ class _Run:
         self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
         self.onboard = onboard_swarm(sc, library, onboard)
         self.qp = QpBatch(N, library) if self.onboard is None else None
-        self.account = (
-            None
-            if self.onboard is None
-            else Account(self.rec, library, self.x, self.u_bar, self.inside)
-        )
+        account = Account(self.rec, library, self.x, self.u_bar, self.inside)
+        self.account = None if self.onboard is None else account
         self._plant_step: PlantStep | None = None
 
     def _step_of(self, when: float) -> int:
@@ -212,8 +209,8 @@ class _Run:
         self.rec.log(i, "fault", detail)
 
     def update_modes(self) -> None:
-        """Who entered or left W, and the Python agents' modes (the C agents switch their
-        own, and ``Account`` logs their crossings of W's border from the same states)."""
+        """Who entered or left W and the Python agents' modes (the C agents switch their own;
+        ``Account`` logs their crossings of W's border from the same states)."""
         if self.onboard is not None:
             return
         present, rows = self.present, self.rows
