@@ -158,15 +158,21 @@ static const int site_mask[3] = {UAVMPC_MSG_MEMBER, UAVMPC_MSG_MEMBER | UAVMPC_M
                                  UAVMPC_MSG_LEFT};
 static const int site_flags[3] = {UAVMPC_MSG_MEMBER, UAVMPC_MSG_MEMBER, 0};
 
-/* Where the sender of m is a site of a cell of this kind (the message's own site or
- * position where it can, else buf), or NULL if it is none. */
-static const uavmpc_real *site_of(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
-                                  const uavmpc_agent_message *m, int kind, uavmpc_real buf[2]) {
-    if ((m->flags & site_mask[kind]) != site_flags[kind] || m->id == work->config.id) return NULL;
+/* Where the sender of m is a site (its position for the joining cells, else its broadcast
+ * site where the message is of this sample, else buf). */
+static const uavmpc_real *site_in(const uavmpc_agent_input *in, const uavmpc_agent_message *m,
+                                  int kind, uavmpc_real buf[2]) {
     if (kind == SITES_JOINING) return m->position;
     if (m->stamp == in->t) return m->site;
     message_site(in, m, buf);
     return buf;
+}
+
+/* Where the sender of m is a site of a cell of this kind (site_in), or NULL if it is none. */
+static const uavmpc_real *site_of(const uavmpc_agent_work *work, const uavmpc_agent_input *in,
+                                  const uavmpc_agent_message *m, int kind, uavmpc_real buf[2]) {
+    if ((m->flags & site_mask[kind]) != site_flags[kind] || m->id == work->config.id) return NULL;
+    return site_in(in, m, kind, buf);
 }
 
 /* Of two outgoing agents' messages (best NULL: none yet), the one that failed first (then
@@ -302,14 +308,16 @@ static const uavmpc_agent_message *scan_sites(uavmpc_agent_work *work, const uav
     int n = 0;
     uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m), left_out = UAVMPC_HUGE;
     uavmpc_real keep2 = work->reach > 0 ? 9 * work->reach * work->reach : UAVMPC_HUGE;
+    /* locals: the stores into the heap below may alias in, work and self */
     const uavmpc_real x0 = self[0], y0 = self[1], tol2 = tol * tol;
-    const int n_in = in->n; /* locals: the stores into the heap below may alias in and self */
+    const int n_in = in->n, mask = site_mask[kind], flags = site_flags[kind], id = work->config.id;
+    const uavmpc_agent_message *inbox = in->inbox;
     for (int k = 0; k < n_in; ++k) {
-        const uavmpc_agent_message *m = received(in, k);
+        const uavmpc_agent_message *m = inbox + k;
         if (m->flags & UAVMPC_MSG_LEAVING) lv = first_failed(lv, m);
+        if ((m->flags & mask) != flags || m->id == id) continue; /* site_of */
         uavmpc_real buf[2];
-        const uavmpc_real *site = site_of(work, in, m, kind, buf);
-        if (site == NULL) continue;
+        const uavmpc_real *site = site_in(in, m, kind, buf);
         uavmpc_real dx = site[0] - x0, dy = site[1] - y0;
         uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
         if (d2 <= tol2) {                   /* no bisector: skipped */
