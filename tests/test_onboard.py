@@ -3,11 +3,13 @@ worst-case guard falls back safely."""
 
 from __future__ import annotations
 
+import gc
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from uavmpc.agent import onboard
 from uavmpc.agent.cells import tessellate
 from uavmpc.agent.controller import ControllerSettings, Mode
 from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
@@ -350,6 +352,25 @@ def test_a_sample_returns_its_own_arrays_and_checks_the_states() -> None:
     assert not np.array_equal(second["u"], first["u"])
     with pytest.raises(ValueError, match=r"x must be \(1, 12\).*got \(2, 12\)"):
         swarm.sample(0.4, np.vstack([x, x]), [agent], SQUARE)
+
+
+def test_a_swarm_takes_over_the_workspaces_of_one_that_is_gone_and_flies_the_same(
+    monkeypatch,
+) -> None:
+    """The workspaces of a swarm that is gone serve the next of its size (no fresh mapping
+    of a large swarm's memory every run); the agents initialise them: the same run twice
+    gives the same trajectory, bit for bit."""
+    monkeypatch.setattr(onboard, "_SPARE", {})
+    scenario = builtin("deploy").with_overrides(duration=4.0)
+    first = simulate(scenario)
+    swarm, agent = one_agent()
+    buffer = swarm._works
+    del swarm, agent
+    gc.collect()
+    assert one_agent()[0]._works is buffer
+    again = simulate(scenario)
+    np.testing.assert_array_equal(again.x, first.x)
+    np.testing.assert_array_equal(again.u, first.u)
 
 
 def test_a_sample_without_copies_gives_read_only_views_of_the_next_samples_too() -> None:

@@ -16,6 +16,7 @@ foreign calls go through ``uavmpc.native``.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable
 from functools import cache
 
@@ -132,6 +133,24 @@ def _frozen_copy(a: np.ndarray) -> np.ndarray:
     return np.frombuffer(a.tobytes(), dtype=a.dtype)
 
 
+#: The workspace buffers of swarms that are gone, by size, for the next swarm of that size:
+#: a large swarm's (70 MB for 1000 agents) would otherwise be mapped and zeroed by the kernel
+#: anew every run, as the allocator returns blocks that large to it. Every agent's workspace
+#: is initialised by ``uavmpc_agent_init`` before its first step.
+_SPARE: dict[int, list[np.ndarray]] = {}
+
+
+def _workspace_buffer(nbytes: int) -> np.ndarray:
+    spare = _SPARE.get(nbytes)
+    return spare.pop() if spare else np.zeros(nbytes, np.uint8)
+
+
+def _spare(buffer: np.ndarray) -> None:
+    kept = _SPARE.setdefault(len(buffer), [])
+    if len(kept) < 2:  # two swarms of a size at once at most: a campaign's trial and a test
+        kept.append(buffer)
+
+
 class OnboardSwarm:
     """The C agents of up to ``capacity`` UAVs, one workspace each (no heap in the C).
 
@@ -182,7 +201,8 @@ class OnboardSwarm:
         self.settings = settings
         self.limits = (max_iter, time_budget_s)
         self.safety_distance = safety_distance
-        self._works = np.zeros(self.work_size * capacity + 64, np.uint8)
+        self._works = _workspace_buffer(self.work_size * capacity + 64)
+        weakref.finalize(self, _spare, self._works)
         self._base = _addr(self._works) + (-_addr(self._works)) % 64
         self._np = dims["nparams"]
         self.max_faces = dims["max_faces"]
@@ -289,7 +309,7 @@ class _Batch:
         self.views = (self.msgs.view(), self.outs.view())  # for sample(copy=False)
         for v in self.views:
             v.flags.writeable = False
-        self._works = swarm._works  # alive while its calls point into it
+        self._works = swarm._works  # its calls point into it (a batch lives in its swarm only)
         lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
         self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
         self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)
