@@ -162,3 +162,11 @@ def test_incoming_qball_seed_14_no_longer_reorganises_late() -> None:
     assert check_success(simulate(sc)) == []
     before = check_success(simulate(replace(sc, center_hold=0.0)))
     assert any("from its Chebyshev center" in f for f in before)
+
+
+def test_incoming_qball_seed_10_settles_again_within_twice_the_scenario() -> None:
+    """``incoming`` seed 10 on the Qball-X4 over twice its 50 s (as ``qball`` runs twice
+    ``deploy``'s 40 s): the corner cell whose near-optimal centers span 1.8 m jumps once at
+    71.8 s (0.74 m) and the swarm is at rest again, every criterion met, by 100 s."""
+    sc = load_scenario("incoming", seed=10).with_overrides(duration=100.0, design="flight")
+    assert check_success(simulate(replace(sc, realism=QBALL))) == []
