@@ -32,7 +32,6 @@ int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config
     int rules_ok = (c->avoidance == UAVMPC_AVOID_BARYCENTER ||
                     (c->avoidance == UAVMPC_AVOID_REGIONS && c->corridor > 0 &&
                      c->side_margin >= 0 && c->side_margin < UAVMPC_HUGE)) &&
-                   c->center_hold >= 0 && c->center_hold < UAVMPC_HUGE &&
                    (c->joining == UAVMPC_JOIN_DIRECT ||
                     (c->joining == UAVMPC_JOIN_CELLS && c->safety_distance >= 0));
     if (!mode_ok || !rules_ok || !(c->lam >= 0 && c->lam < 1) || !(c->w > 0) || !(c->kappa > 1) ||
@@ -366,37 +365,14 @@ static int clip_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     return f;
 }
 
-/* The tie-break of the LP (21) (ControllerSettings.center_hold, controller.held_center): the
- * center used at the last sample, p, is kept while its inscribed radius in the cell, the
- * least (theta_j - H_j p) / |H_j|, is at least the LP's radius minus min(hold, radius / 2). */
-static int keeps_center(const uavmpc_agent_output *out, const uavmpc_real p[2], uavmpc_real hold) {
-    uavmpc_real r = out->radius, margin = UAVMPC_HUGE;
-    if (!(hold > 0) || !(r > 0)) return 0;
-    for (int j = 0; j < out->nfaces; ++j) {
-        const uavmpc_real *h = out->cell_H + 2 * j;
-        uavmpc_real d =
-            (out->cell_theta[j] - (h[0] * p[0] + h[1] * p[1])) / sqrt(h[0] * h[0] + h[1] * h[1]);
-        if (d < margin) margin = d;
-    }
-    uavmpc_real half = UAVMPC_R(0.5) * r;
-    return margin >= r - (hold < half ? hold : half);
-}
-
-/* The Chebyshev center (21) of the cell in out; if the LP fails, the mean of its vertices.
- * With hold (DEPLOY, AVOID) the center of the last sample is kept within center_hold
- * (keeps_center) and remembered; without, or when the LP fails, it is forgotten. */
-static void center_of(uavmpc_agent_work *work, uavmpc_agent_output *out, int hold) {
+/* The Chebyshev center (21) of the cell in out; if the LP fails, the mean of its vertices. */
+static void center_of(uavmpc_agent_output *out) {
     int f = out->nfaces;
     out->has_cell = 1;
     double t0 = uavmpc_clock_s();
     out->lp_status =
         uavmpc_chebyshev_center(out->cell_H, out->cell_theta, f, out->center, &out->radius, NULL);
     out->lp_time_s = uavmpc_clock_s() - t0;
-    if (hold && out->lp_status == UAVMPC_LP_OPTIMAL) {
-        if (work->had_held && keeps_center(out, work->held, work->config.center_hold))
-            out->center[0] = work->held[0], out->center[1] = work->held[1];
-        work->held[0] = out->center[0], work->held[1] = out->center[1], work->has_held = 1;
-    }
     if (out->lp_status != UAVMPC_LP_OPTIMAL) { /* the mean of the cell's vertices */
         out->flags |= UAVMPC_AGENT_LP_FALLBACK;
         out->center[0] = out->center[1] = 0;
@@ -453,7 +429,7 @@ static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                              out->cell_theta, out->cell_vertices, out->cell_owner, &f,
                              &work->safety) != 0) { /* hold the position in the cell and W */
         out->flags |= UAVMPC_AGENT_NO_REGION;
-        center_of(work, out, 1);
+        center_of(out);
         out->target[0] = self[0], out->target[1] = self[1];
         return;
     }
@@ -463,7 +439,7 @@ static void safety_region(uavmpc_agent_work *work, const uavmpc_agent_input *in,
         return;
     }
     if (work->safety.blocked) out->flags |= UAVMPC_AGENT_BLOCKED;
-    center_of(work, out, 1);
+    center_of(out);
     uavmpc_safety_target(&work->safety, out->cell_H, out->cell_theta, out->cell_vertices, f,
                          out->center, work->config.lam, self, out->target);
     *ws = uavmpc_safety_workspace(&work->safety, self, CONTAINS_TOL);
@@ -492,7 +468,7 @@ static void joining_cell(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     if (f == 0) return;
     uavmpc_joining_buffer(out->cell_theta, out->cell_owner, f,
                           UAVMPC_R(0.5) * work->config.safety_distance);
-    center_of(work, out, 0);
+    center_of(out);
 }
 
 /* Section IV-B: the weighted barycenter of the neighbour points of Definition 1 (the
@@ -658,14 +634,13 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
     int regions = work->mode == UAVMPC_MODE_AVOID && c->avoidance == UAVMPC_AVOID_REGIONS;
     int joining = work->mode == UAVMPC_MODE_INCOMING && c->joining == UAVMPC_JOIN_CELLS;
     if (cell_mode) ws = W;
-    if (!regions) uavmpc_safety_forget(&work->safety);   /* no paths, no sides kept of them */
-    work->had_held = work->has_held, work->has_held = 0; /* kept only by center_of (hold) */
+    if (!regions) uavmpc_safety_forget(&work->safety); /* no paths, no sides kept of them */
     if (regions) {
         const uavmpc_region *r;
         safety_region(work, in, self, &scan, out, &r);
         if (r != NULL) ws.H = r->H, ws.theta = r->theta, ws.m = r->m;
     } else if (clips) {
-        if (clip_cell(work, in, self, kind, &W, &scan, out) > 0) center_of(work, out, cell_mode);
+        if (clip_cell(work, in, self, kind, &W, &scan, out) > 0) center_of(out);
     } else if (joining) {
         joining_cell(work, in, in->x, out, box);
     }

@@ -9,8 +9,8 @@
  *
  * IN:  header int32[8] = MAGIC, VERSION, n_samples, UAVMPC_PLANT_NX,
  *                        UAVMPC_MAX_WORKSPACE_EDGES (E), sizeof(uavmpc_real), 0, 0
- *      config double[9] = lam, w, kappa, exit_radius, time_budget_s, corridor,
- *                         safety_distance, side_margin, center_hold;
+ *      config double[8] = lam, w, kappa, exit_radius, time_budget_s, corridor,
+ *                         safety_distance, side_margin;
  *             int32[4] = max_iter, avoidance, joining, 0
  *      n_samples x {
  *          int32[6] = agent id, initial mode, fault, m_W, n received, 0
@@ -36,7 +36,7 @@
 #include "uavmpc_platform.h"
 
 #define MAGIC 0x47414d55 /* "UMAG" */
-#define VERSION 4
+#define VERSION 3
 #define E UAVMPC_MAX_WORKSPACE_EDGES
 #define NXP UAVMPC_PLANT_NX
 /* the most messages one sample may have received (the agent uses the nearest
@@ -59,7 +59,7 @@ typedef struct {
 
 static int read_header(replay_state *s, int32_t *n) {
     int32_t h[8], limits[4];
-    double c[9];
+    double c[8];
     if (replay_read(s->in, h, sizeof(h)) != 0 || replay_read(s->in, c, sizeof(c)) != 0 ||
         replay_read(s->in, limits, sizeof(limits)) != 0)
         return -1;
@@ -71,7 +71,7 @@ static int read_header(replay_state *s, int32_t *n) {
     s->config.kappa = (uavmpc_real)c[2], s->config.exit_radius = (uavmpc_real)c[3];
     s->config.time_budget_s = c[4], s->config.max_iter = limits[0];
     s->config.corridor = (uavmpc_real)c[5], s->config.safety_distance = (uavmpc_real)c[6];
-    s->config.side_margin = (uavmpc_real)c[7], s->config.center_hold = (uavmpc_real)c[8];
+    s->config.side_margin = (uavmpc_real)c[7];
     s->config.avoidance = limits[1], s->config.joining = limits[2];
     const int32_t size = (int32_t)uavmpc_agent_work_size(), real = (int32_t)sizeof(uavmpc_real);
     const int32_t out[8] = {MAGIC, VERSION, h[2], real, size, 0, 0, 0};

@@ -5,6 +5,7 @@ and the ``qball`` built-in."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
 from uavmpc.realism import ROTOR_TAU, Realism
-from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism
+from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism, load_scenario
 from uavmpc.sim.disturbances import Network
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
@@ -129,3 +130,12 @@ def test_qball_builtin_meets_its_criteria() -> None:
 def test_example_realism_file_is_the_qball_builtins() -> None:
     path = Path(__file__).resolve().parent.parent / "examples" / "qball-realism.toml"
     assert load_realism(path) == QBALL
+
+
+def test_incoming_on_the_qball_x4_is_at_rest_again_within_twice_its_duration() -> None:
+    """``incoming`` seed 14 on the Qball-X4 (flight design) over twice its 50 s, as ``qball``
+    runs twice ``deploy``'s 40 s: at rest from 38 s, a near-degenerate cell's Chebyshev
+    center moves by 0.13 m at 68 s under the noise, and the swarm is at rest again, every
+    criterion met, by 100 s."""
+    sc = load_scenario("incoming", seed=14).with_overrides(duration=100.0, design="flight")
+    assert check_success(simulate(replace(sc, realism=QBALL))) == []

@@ -149,27 +149,20 @@ def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
     --realism examples/qball-realism.toml --avoidance regions`` collided (0.13 m and 0.80 m)
     with the sides taken afresh at every sample; with the hysteresis they meet every
     criterion. Measured: 1.52 m and 1.54 m closest approach; side_margin = 0 (the rule
-    before) collides again. Both with the Chebyshev centers taken afresh at every sample
-    (center_hold = 0, as then): with the flight design's held centers (its default) these
-    two trials do not collide with side_margin = 0 either, so the rule is checked without
-    them; the defaults (both) meet every criterion."""
+    before) collides again."""
     spec = TrialSpec("outgoing", seed, n_agents_of(seed, 5, 30), None, CAMPAIGN)
     row = run_trial(spec)
     assert row["error"] == "" and not row["collision"] and row["success"], row["failures"]
-    fresh = (*CAMPAIGN, ("center_hold", 0.0))
-    row = run_trial(replace(spec, settings=fresh))
-    assert row["error"] == "" and not row["collision"] and row["success"], row["failures"]
-    before = run_trial(replace(spec, settings=(*fresh, ("side_margin", 0.0))))
+    before = run_trial(replace(spec, settings=(*CAMPAIGN, ("side_margin", 0.0))))
     assert before["collision"]
 
 
 @pytest.mark.parametrize("seed", [120, 444])
 def test_the_python_agents_fly_those_trials_as_the_c_agents_do(seed: int) -> None:
     """The same trials on the Python agents: the same collision without the hysteresis
-    (measured 0.13 m and 0.80 m), none with it (1.52 m and 1.54 m); the centers taken
-    afresh at every sample, as above."""
+    (measured 0.13 m and 0.80 m), none with it (1.52 m and 1.54 m)."""
     sc = trial_scenario("outgoing", n_agents_of(seed, 5, 30), seed)
-    sc = replace(sc, **dict(CAMPAIGN), center_hold=0.0)
+    sc = replace(sc, **dict(CAMPAIGN))
     closest = {
         m: simulate(replace(sc, side_margin=m), onboard=False, settle=SETTLE).closest[0]
         for m in (0.0, 0.25)

@@ -106,9 +106,6 @@ typedef struct {
     int joining;             /* UAVMPC_JOIN_* */
     uavmpc_real safety_distance; /* with UAVMPC_JOIN_CELLS: twice the buffer, >= 0 [m] */
     uavmpc_real side_margin;     /* with UAVMPC_AVOID_REGIONS: hysteresis of the sides, >= 0 [m] */
-    uavmpc_real center_hold;     /* DEPLOY/AVOID: keep the last Chebyshev center while its
-                                    inscribed radius is within this of the LP's, >= 0 [m];
-                                    0: the LP's center every sample (ControllerSettings) */
 } uavmpc_agent_config;
 
 typedef struct {
@@ -139,12 +136,11 @@ typedef struct {
     uavmpc_real cell_theta[UAVMPC_MAX_FACES];
     uavmpc_real cell_vertices[2 * UAVMPC_MAX_FACES];
     int cell_owner[UAVMPC_MAX_FACES]; /* the neighbour's id, or -(e+1) for edge e of W */
-    uavmpc_real center[2], radius;    /* the center used (the LP's, or the one held) and the
-                                         LP's optimal radius */
-    int lp_status;                    /* UAVMPC_LP_* (with has_cell) */
-    double lp_time_s;                 /* time in the LP, by uavmpc_clock_s() */
-    int qp_status;                    /* UAVMPC_QP_* */
-    int fallback;                     /* UAVMPC_FALLBACK_* */
+    uavmpc_real center[2], radius;
+    int lp_status;    /* UAVMPC_LP_* (with has_cell) */
+    double lp_time_s; /* time in the LP, by uavmpc_clock_s() */
+    int qp_status;    /* UAVMPC_QP_* */
+    int fallback;     /* UAVMPC_FALLBACK_* */
     uavmpc_real slacks[UAVMPC_NZ - UAVMPC_NU * UAVMPC_HORIZON]; /* NaN after a failure */
     uavmpc_qp_info qp_info;
 } uavmpc_agent_output;
@@ -169,8 +165,6 @@ typedef struct {
     int has_objective;
     uavmpc_corridors corridors; /* the "regions" avoidance: the outgoing agents' paths */
     uavmpc_safety safety;       /* this agent's side of them (kept between samples), regions */
-    uavmpc_real held[2];        /* the Chebyshev center used at the last sample (center_hold) */
-    int has_held, had_held;     /* held is set: after this step, at the step's start */
     uavmpc_real p[UAVMPC_NP];
     uavmpc_real z[UAVMPC_NZ];
     uavmpc_qp_work qp;

@@ -2,13 +2,9 @@
 (:func:`tessellate`, W clipped by the bisectors of each agent's Delaunay neighbours) and the
 tessellations of what each agent received (:func:`receiver_sites`,
 :func:`tessellate_views`). The numpy reference is :func:`uavmpc.voronoi.voronoi_cells`.
-And what an agent aims for in its cell: which Chebyshev center it uses
-(:func:`held_center`), a joining agent's objective (:func:`joining_target`).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,37 +18,6 @@ from uavmpc.voronoi import (
     delaunay_neighbours,
     voronoi_cells,
 )
-
-#: How far inside W a joining agent aims with ``joining = "cells"`` [m].
-JOIN_MARGIN = 0.2
-#: The default ``ControllerSettings.center_hold`` of each design [m]. The flight design's
-#: 0.02 m is the noise of a cell's inscribed radius at a fixed point on the Qball-X4 (1 cm
-#: position noise, the neighbours' 0.2 s old broadcasts predicted with 2 cm/s velocity
-#: noise): docs/design.md gives the numbers. The paper's design keeps its LP's center.
-CENTER_HOLD = {"paper": 0.0, "flight": 0.02}
-
-
-def held_center(
-    H: np.ndarray,
-    theta: np.ndarray,
-    nfaces: int,
-    previous: np.ndarray | None,
-    center: np.ndarray,
-    radius: float,
-    hold: float,
-) -> np.ndarray:
-    """The Chebyshev center an agent uses (``ControllerSettings.center_hold``): ``previous``,
-    the one it used at the last sample, while its inscribed radius in the cell ``H[:nfaces] w
-    <= theta[:nfaces]``, the smallest ``(theta_j - H_j previous) / |H_j|``, is at least the
-    LP's optimal ``radius`` minus ``min(hold, radius / 2)``; else the LP's ``center``. The
-    same arithmetic as ``center_of`` in the onboard C agent (``codegen/csrc/agent.c``)."""
-    if previous is None or not hold > 0 or not radius > 0:
-        return center
-    h = H[:nfaces]
-    norm = np.sqrt(h[:, 0] * h[:, 0] + h[:, 1] * h[:, 1])
-    margin = np.min((theta[:nfaces] - (h[:, 0] * previous[0] + h[:, 1] * previous[1])) / norm)
-    return previous if margin >= radius - min(hold, 0.5 * radius) else center
-
 
 #: A received position closer than this many ``COINCIDENT_TOL * L`` to one kept before is
 #: dropped from the receiver's tessellation (:func:`receiver_sites`).
@@ -220,24 +185,3 @@ def tessellate_views(views: list[np.ndarray], workspace: Workspace, library) -> 
         Tessellation(H[a:b], theta[a:b], V[a:b], owner[a:b], nfaces[a:b])
         for a, b in zip(bounds[:-1], bounds[1:], strict=True)
     ]
-
-
-def joining_target(position: np.ndarray, workspace: Workspace, view: Any, lam: float) -> np.ndarray:
-    """Objective of a joining agent with ``joining = "cells"``: the point closest to it of
-    its contracted cell (its terminal set) and of W shrunk by ``JOIN_MARGIN`` (so that it
-    ends inside W, not on its border); where the two do not meet, the point of the
-    contracted cell closest to W's closest point. The objective must lie in the terminal
-    set, or the receding horizon would keep postponing the move into it. ``view``: the
-    agent's ``uavmpc.agent.controller.Neighbourhood``."""
-    cells, j = view.cells, view.index
-    k = cells.nfaces[j]
-    H, theta = cells.H[j, :k], cells.theta[j, :k]
-    theta_lam = lam * theta + (1.0 - lam) * (H @ view.center)
-    try:
-        region = Workspace.from_halfspaces(
-            np.vstack([H, workspace.H]), np.concatenate([theta_lam, workspace.theta - JOIN_MARGIN])
-        )
-    except ValueError:  # empty: the cell does not reach into W yet
-        cell = Workspace.from_halfspaces(H, theta_lam)
-        return cell.closest_point(workspace.closest_point(position))
-    return region.closest_point(position)

@@ -64,7 +64,6 @@ from enum import IntEnum
 
 import numpy as np
 
-from uavmpc.agent.cells import CENTER_HOLD, JOIN_MARGIN, joining_target  # noqa: F401
 from uavmpc.agent.estimation import KalmanEstimator
 from uavmpc.design import SLACK_GROUPS
 from uavmpc.geometry import Workspace
@@ -72,6 +71,8 @@ from uavmpc.model import NU, NX, rotor_effectiveness
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
 from uavmpc.voronoi import Tessellation, VoronoiCell, barycenter_target
 
+#: How far inside W a joining agent aims with ``joining = "cells"`` [m].
+JOIN_MARGIN = 0.2
 #: Speed at which the flight design's objective may move towards its target [m/s] (a
 #: reference governor, after Bemporad 1998). When a Chebyshev center jumps (a cell changes
 #: its shape), the MPC's answer to the jump is saturated torque, and with a motor lag unlike
@@ -145,9 +146,6 @@ class ControllerSettings:
         1.61, 2.08 m for 1.0, 1.5, 2.0), every run meeting its criteria.
     side_margin : float
         Hysteresis of ``"regions"``' sides [m] (0.25: ``uavmpc.agent.regions`` says why).
-    center_hold : float or None
-        Tie-break of the Chebyshev LP (21) in DEPLOY and AVOID [m] (``uavmpc.agent.cells.
-        held_center``); 0: none; None: the design's (``cells.CENTER_HOLD``).
     """
 
     #: Contraction factor of the terminal set V_lambda (23f); not in the paper's text. The
@@ -170,11 +168,6 @@ class ControllerSettings:
     joining: str = "direct"
     design: str = "paper"
     side_margin: float = 0.25
-    center_hold: float | None = None
-
-    @property
-    def hold(self) -> float:  # center_hold in effect [m]
-        return CENTER_HOLD[self.design] if self.center_hold is None else self.center_hold
 
     def __post_init__(self) -> None:
         for name, (ok, allowed) in SETTING_RULES.items():
@@ -200,7 +193,6 @@ SETTING_RULES = {
     "joining": (lambda v: v in JOINING, " or ".join(map(repr, JOINING))),
     "design": (lambda v: v in DESIGNS, " or ".join(map(repr, DESIGNS))),
     "side_margin": (lambda v: 0 <= v < float("inf"), "a number >= 0"),
-    "center_hold": (lambda v: v is None or 0 <= v < float("inf"), "a number >= 0 or None"),
 }
 
 
@@ -479,6 +471,28 @@ class AgentController:
             self._next += 1
             return Fallback.SHIFTED_PLAN, self._plan[self._next - 1]
         return Fallback.HOVER, np.zeros(NU)
+
+
+def joining_target(
+    position: np.ndarray, workspace: Workspace, view: Neighbourhood, lam: float
+) -> np.ndarray:
+    """Objective of a joining agent with ``joining = "cells"``: the point closest to it of
+    its contracted cell (its terminal set) and of W shrunk by ``JOIN_MARGIN`` (so that it
+    ends inside W, not on its border); where the two do not meet, the point of the
+    contracted cell closest to W's closest point. The objective must lie in the terminal
+    set, or the receding horizon would keep postponing the move into it."""
+    cells, j = view.cells, view.index
+    k = cells.nfaces[j]
+    H, theta = cells.H[j, :k], cells.theta[j, :k]
+    theta_lam = lam * theta + (1.0 - lam) * (H @ view.center)
+    try:
+        region = Workspace.from_halfspaces(
+            np.vstack([H, workspace.H]), np.concatenate([theta_lam, workspace.theta - JOIN_MARGIN])
+        )
+    except ValueError:  # empty: the cell does not reach into W yet
+        cell = Workspace.from_halfspaces(H, theta_lam)
+        return cell.closest_point(workspace.closest_point(position))
+    return region.closest_point(position)
 
 
 def slack_activations(command: Command) -> np.ndarray:

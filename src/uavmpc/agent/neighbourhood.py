@@ -24,20 +24,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from uavmpc.agent.cells import (
-    coincident,
-    held_center,
-    receiver_sites,
-    tessellate,
-    tessellate_views,
-)
-from uavmpc.agent.controller import (
-    ControllerSettings,
-    Leaving,
-    Mode,
-    Neighbourhood,
-    uses_cell,
-)
+from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
+from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood, uses_cell
 from uavmpc.agent.regions import Corridors, SideMemory, safety_regions
 from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary
@@ -104,46 +92,21 @@ class Neighbourhoods:
         self.safety_distance = safety_distance
         self.probe = probe or Probe()
         self.memory = SideMemory()
-        self.centers: dict[int, np.ndarray] = {}
 
-    def chebyshev(
-        self, members: Sequence[int], cells: Tessellation, holding: Sequence[int] = ()
-    ) -> np.ndarray:
+    def chebyshev(self, members: Sequence[int], cells: Tessellation) -> np.ndarray:
         """The Chebyshev centers (21) of all cells; a failed LP falls back to the mean of the
-        cell's vertices (the probe hears of it). The members ``holding`` (in ``DEPLOY`` or
-        ``AVOID``) keep their last center within ``ControllerSettings.center_hold``
-        (``held_center``) and are remembered in ``centers``."""
-        centers, radii, status = chebyshev_centers(cells.H, cells.theta, cells.nfaces, self.library)
+        cell's vertices (the probe hears of it)."""
+        centers, _, status = chebyshev_centers(cells.H, cells.theta, cells.nfaces, self.library)
         self.probe.lp(members, cells, status)
         for n in np.flatnonzero(status != LpStatus.OPTIMAL):
             centers[n] = cells.vertices[n, : cells.nfaces[n]].mean(axis=0)
-        hold = self.settings.hold
-        for n, i in enumerate(members):
-            if i not in holding:
-                continue
-            if status[n] != LpStatus.OPTIMAL:
-                self.centers.pop(i, None)
-                continue
-            previous = self.centers.get(i)
-            k = cells.nfaces[n]
-            centers[n] = held_center(
-                cells.H[n], cells.theta[n], k, previous, centers[n], radii[n], hold
-            )
-            self.centers[i] = centers[n].copy()
         return centers
 
-    def _timed_centers(
-        self, members: Sequence[int], cells: Tessellation, holding: Sequence[int] = ()
-    ) -> np.ndarray:
+    def _timed_centers(self, members: Sequence[int], cells: Tessellation) -> np.ndarray:
         t0 = time.perf_counter()
-        centers = self.chebyshev(members, cells, holding)
+        centers = self.chebyshev(members, cells)
         self.probe.lp_time(members, time.perf_counter() - t0)
         return centers
-
-    def forget_centers(self, keep: Sequence[int] = ()) -> None:
-        """Forget the centers of every agent but ``keep`` (those with a cell in ``DEPLOY`` or
-        ``AVOID`` at this sample)."""
-        self.centers = {i: c for i, c in self.centers.items() if i in keep}
 
     def shared(
         self,
@@ -164,7 +127,6 @@ class Neighbourhoods:
         if not (members and regions):
             self.memory.keep({})
         if not members:
-            self.forget_centers()
             return {}
         t0 = time.perf_counter()
         xm = measured[:, :2]
@@ -192,9 +154,7 @@ class Neighbourhoods:
         else:
             cells = tessellate(positions, W, self.library)
         self.probe.geometry(time.perf_counter() - t0)
-        holding = members if regions else [i for i in members if i not in leaving]
-        centers = self._timed_centers(members, cells, holding)
-        self.forget_centers(holding)
+        centers = self._timed_centers(members, cells)
         if regions:
             objectives = found.targets(positions, centers, self.settings.lam)
             edges = self.library.design.max_workspace_edges
@@ -235,7 +195,6 @@ class Neighbourhoods:
         paper's uses it as it is. The fault alarm is reliable; the leaving agent's position
         is the last one received, if any."""
         if not members:
-            self.forget_centers()
             return {}
         predict = self.settings.design == "flight"
 
@@ -291,12 +250,11 @@ class Neighbourhoods:
             kept[i] = (leaving, found.sides[index])
             self.probe.sites([i], local)
             own = Tessellation.from_cells([found.cells.cell(index)], self.library.dims["max_faces"])
-            center = self._timed_centers([i], own, [i])[0]
+            center = self._timed_centers([i], own)[0]
             objective = found.target(index, sites[index], center, self.settings.lam)
             region = found.workspace(index, sites[index], W, edges)
             views[i] = Neighbourhood(index, sites, found.cells, center, None, objective, region)
         self.memory.keep(kept)
-        self.forget_centers(list(views))
         return views
 
     def own(
@@ -322,9 +280,7 @@ class Neighbourhoods:
         cells = Tessellation.from_cells(own, self.library.dims["max_faces"])
         self.probe.sites(members, local)
         self.probe.geometry(time.perf_counter() - t0)
-        holding = [i for i in members if i not in exit_targets]
-        centers = self._timed_centers(members, cells, holding)
-        self.forget_centers(holding)
+        centers = self._timed_centers(members, cells)
         views = {}
         for n, i in enumerate(members):
             (agents, positions, index), broadcast = local[n], None

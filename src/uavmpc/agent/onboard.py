@@ -78,7 +78,6 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("joining", i4),
                 ("safety_distance", r),
                 ("side_margin", r),
-                ("center_hold", r),
             ]
         ),
         "input": _record(
@@ -220,7 +219,7 @@ class OnboardSwarm:
         config = np.zeros(1, self.types["config"])
         rules = (AVOIDANCE_CODES[s.avoidance], s.corridor, JOINING_CODES[s.joining])
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits, *rules,
-                     self.safety_distance, s.side_margin, s.hold)  # fmt: skip
+                     self.safety_distance, s.side_margin)  # fmt: skip
         if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
 

@@ -23,10 +23,10 @@ from uavmpc.mcu.build import Build, McuError, _dims, _real, execute
 from uavmpc.model import NX
 from uavmpc.sim.simulator import simulate
 
-MAGIC, VERSION = 0x47414D55, 4
+MAGIC, VERSION = 0x47414D55, 3
 #: the config's reals, in the replay's order (mcu/agent_replay.c)
 CONFIG_REALS = ("lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance")
-CONFIG_REALS += ("side_margin", "center_hold")
+CONFIG_REALS += ("side_margin",)
 #: what the simulator's answers and the replay's outputs both hold
 OUTPUT_FIELDS = ("mode", "flags", "qp_status", "fallback", "has_cell", "lp_status")
 
@@ -40,8 +40,7 @@ class AgentSamples:
     config : dict
         ``lam``, ``w``, ``kappa``, ``exit_radius``, ``max_iter``, ``time_budget_s``, and the
         rules: ``avoidance`` and ``joining`` (their ``agent.h`` codes), ``corridor``,
-        ``safety_distance``, ``side_margin``, ``center_hold`` (in effect: the design's
-        default where the setting is None).
+        ``safety_distance``, ``side_margin``.
     inputs : structured array
         Per sample: ``agent``, ``mode0`` (its initial mode), ``fault``, ``m_W``, ``t``,
         ``x``, ``W_v``, ``W_H``, ``W_theta``, ``altitude``, ``effectiveness``,
@@ -149,7 +148,7 @@ def record_agent_samples(scenario) -> AgentSamples:
         max_iter=max_iter, time_budget_s=budget,
         avoidance=AVOIDANCE_CODES[s.avoidance], joining=JOINING_CODES[s.joining],
         corridor=s.corridor, safety_distance=rec.swarm.safety_distance,
-        side_margin=s.side_margin, center_hold=s.hold,
+        side_margin=s.side_margin,
     )  # fmt: skip
     answers = np.concatenate(rec.answers)[order]
     return AgentSamples(config, inputs[order], [rec.messages[i] for i in order], answers)

@@ -90,9 +90,6 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     design = "paper"                # or "flight": motor lag, disturbance, estimator in the MPC
     side_margin = 0.25              # "regions": a side of a path is kept unless another is
                                     # deeper by more than this [m]
-    center_hold = 0.02              # keep the last Chebyshev center while its radius is
-                                    # within this of the LP's [m]; default: the design's
-                                    # (flight 0.02, paper 0: the LP's center every sample)
     safety_distance = 1.0           # [m]
     substeps = 10                   # RK4 steps per Ts
     # ts, horizon, q_diag, r1, r2: only the values the solver was generated for

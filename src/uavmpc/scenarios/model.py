@@ -43,9 +43,6 @@ class Scenario:
         Seed of the random starts (recorded even when every start is explicit).
     lam, w, kappa, exit_radius, corridor, side_margin : float
         Controller settings (:class:`~uavmpc.agent.controller.ControllerSettings`).
-    center_hold : float or None
-        The Chebyshev centers' tie-break (``ControllerSettings.center_hold``); None: the
-        design's default.
     avoidance : str
         ``"barycenter"`` (IV-B) or ``"regions"`` (``ControllerSettings.avoidance``).
     joining : str
@@ -81,7 +78,6 @@ class Scenario:
     joining: str = ControllerSettings.joining
     design: str = ControllerSettings.design
     side_margin: float = ControllerSettings.side_margin
-    center_hold: float | None = ControllerSettings.center_hold
     safety_distance: float = DEFAULT_SAFETY_DISTANCE
     substeps: int = 10
     workspace_schedule: WorkspaceSchedule | None = None
@@ -170,7 +166,6 @@ class Scenario:
             self.joining,
             self.design,
             self.side_margin,
-            self.center_hold,
         )
 
     def altitude_at(self, t: float) -> float | None:
@@ -218,7 +213,7 @@ class Scenario:
                     for f in self.faults
                 ],
                 "controller": {
-                    **{k: getattr(self, k) for k in _SETTING_KEYS if getattr(self, k) is not None},
+                    **{k: getattr(self, k) for k in _SETTING_KEYS},
                     **generated_settings(self.design),
                 },
             }
@@ -294,8 +289,6 @@ def _check_values(sc: Scenario, src: str) -> None:
     rules = {n: allowed for n, (_, allowed) in SETTING_RULES.items() if n not in _STRING_SETTINGS}
     rules["safety_distance"] = "a finite number > 0"
     for name, allowed in rules.items():
-        if name == "center_hold" and sc.center_hold is None:  # the design's default
-            continue
         if not is_finite_real(getattr(sc, name)):
             raise ScenarioError(
                 src, f"controller.{name}", f"got {getattr(sc, name)!r}; allowed: {allowed}"

@@ -47,7 +47,7 @@ _RANDOM_KEYS = ("count", "min_separation", "margin")
 _AGENT_KEYS = ("position", "velocity", "join_time")
 _FAULT_KEYS = ("agent", "rotor", "effectiveness", "time", "exit_target")
 _SETTING_KEYS = ("lam", "w", "kappa", "exit_radius", "avoidance", "corridor", "joining")
-_SETTING_KEYS += ("design", "side_margin", "center_hold", "safety_distance", "substeps")
+_SETTING_KEYS += ("design", "side_margin", "safety_distance", "substeps")
 _STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
 #: Settings baked into the generated solver: allowed only with the generated value.
