@@ -167,14 +167,15 @@ def test_working_regions_on_the_qball_x4_until_a_measurement_crosses_w() -> None
     the faulty agent's measurement is still inside W and the truth is out. There the C agent
     tells it from its measurement (it still leaves, the others still avoid it), the Python
     harness from the truth; the runs part by design (and without the noise never do: the
-    test above)."""
+    test above). Where no such sample comes, the runs are equal to the end."""
     sc = replace(builtin("outgoing"), avoidance="regions", design="flight", realism=QBALL)
     py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
     W, i = sc.workspace, sc.faults[0].agent
     fault = int(np.ceil(sc.faults[0].time / (py.t[1] - py.t[0]) - 1e-9))
     truth = W.contains(py.x[:, i, :2], tol=0.0)
     measured = W.contains(py.realism.measured[:, i, :2], tol=0.0)
-    k = int(np.flatnonzero((truth != measured) & (np.arange(len(py.t)) >= fault))[0])
+    parting = np.flatnonzero((truth != measured) & (np.arange(len(py.t)) >= fault))
+    k = int(parting[0]) if parting.size else len(py.t)
     assert k > fault + 10  # more than 2 s of the regions compared
     assert compare(py, c, samples=k) <= 1e-9  # up to x[k], the state both agents read
 

@@ -39,6 +39,13 @@ class EstimatorSettings:
         measures 1 cm and 2 cm/s (``scenarios.QBALL``); the filter assumes 5 cm/s, so that it
         does not trust the velocity too much where it is noisier (``docs/realism_sweep.py``:
         with 2 cm/s assumed, 0.1 m/s of velocity noise passed 1 of 4 seeds, with 5 cm/s 4).
+    altitude_noise : float
+        Of the measured altitude [m], which the filter takes apart from the horizontal
+        position: 3 cm, so that the altitude loop does not answer a noisier z as motion
+        (``docs/realism_sweep.py``: with 1 cm assumed, 5 cm of position noise passed 2 of 4
+        seeds, |vz| past its bound's tolerance; with 3 cm 4 of 4). The vertical channel is
+        decoupled from the horizontal one in the hover model (15), so the horizontal gains
+        are those of ``position_noise``.
     attitude_noise, rate_noise : float
         Of the measured angles [rad] and body rates [rad/s] (an IMU's).
     acceleration_noise : float
@@ -58,6 +65,7 @@ class EstimatorSettings:
 
     position_noise: float = 0.01
     velocity_noise: float = 0.05
+    altitude_noise: float = 0.03
     attitude_noise: float = 1e-3
     rate_noise: float = 1e-2
     acceleration_noise: float = 0.05
@@ -71,9 +79,9 @@ def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
     F, _ = design.prediction_model()
     nx, s, Ts = design.nx, settings, design.params.Ts
     C = np.eye(NX, nx)
-    V = np.diag(
-        np.repeat([s.position_noise, s.attitude_noise, s.velocity_noise, s.rate_noise], 3) ** 2
-    )
+    noise = np.repeat([s.position_noise, s.attitude_noise, s.velocity_noise, s.rate_noise], 3)
+    noise[2] = s.altitude_noise
+    V = np.diag(noise**2)
     W = np.zeros(nx)
     W[0:3] = (0.5 * s.acceleration_noise * Ts**2) ** 2
     W[6:9] = (s.acceleration_noise * Ts) ** 2
