@@ -294,7 +294,8 @@ class OnboardSwarm:
 class _Batch:
     """One swarm sample's inputs, messages and outputs, kept from sample to sample while the
     agents stay the same, and the two batch calls bound to them (making the input records
-    and the ctypes arguments anew cost more than ten agents' C)."""
+    and the ctypes arguments anew cost more than ten agents' C). Its calls point into its
+    swarm's workspaces, which go back to the pool with the swarm: only the swarm holds it."""
 
     def __init__(self, swarm: OnboardSwarm, agents: list[OnboardAgent]) -> None:
         n, t = len(agents), swarm.types
@@ -308,7 +309,6 @@ class _Batch:
         self.views = (self.msgs.view(), self.outs.view())  # for sample(copy=False)
         for v in self.views:
             v.flags.writeable = False
-        self._works = swarm._works  # its calls point into it (a batch lives in its swarm only)
         lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
         self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
         self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)
