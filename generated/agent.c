@@ -109,6 +109,24 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
     msg->fault_time = work->fault_time;
 }
 
+static uavmpc_real order_key(const uavmpc_agent_message *m) {
+    return m->flags & UAVMPC_MSG_LEAVING ? -UAVMPC_HUGE : m->site[0];
+}
+
+int uavmpc_agent_sort_inbox(const uavmpc_agent_message *msgs, int n, int *order,
+                            uavmpc_agent_message *sorted) {
+    for (int k = 0; k < n; ++k)
+        if (msgs[k].stamp != msgs[0].stamp || isnan(order_key(msgs + k))) return -1;
+    for (int a = 1; a < n; ++a) {
+        int m = order[a], b = a;
+        uavmpc_real key = order_key(msgs + m);
+        for (; b > 0 && order_key(msgs + order[b - 1]) > key; --b) order[b] = order[b - 1];
+        order[b] = m;
+    }
+    for (int k = 0; k < n; ++k) sorted[k] = msgs[order[k]];
+    return 0;
+}
+
 /* ---- phase 2: cell, center, objective -------------------------------------------------- */
 
 static const uavmpc_agent_message *received(const uavmpc_agent_input *in, int k) {
@@ -208,38 +226,52 @@ static void set_entry(uavmpc_agent_work *work, int k, uavmpc_real d, int msg,
     work->sites[2 * k] = site[0], work->sites[2 * k + 1] = site[1];
 }
 
+/* Whether site entry (da, ma) of the scan is farther than (db, mb): by squared distance,
+ * then sender id (then message index), so that the sites kept and their order do not
+ * depend on the order of the inbox (uavmpc_agent_input.sorted). */
+static int farther(const uavmpc_agent_input *in, uavmpc_real da, int ma, uavmpc_real db, int mb) {
+    if (da != db) return da > db;
+    int ia = in->inbox[ma].id, ib = in->inbox[mb].id;
+    return ia > ib || (ia == ib && ma > mb);
+}
+
 /* Keep the UAVMPC_AGENT_MAX_RECEIVED nearest sites in a max-heap on squared distance (entry
  * 0 the farthest kept); returns that of a site left out, or of the one it evicted. */
-static uavmpc_real keep_nearest(uavmpc_agent_work *work, int *n, uavmpc_real d, int msg,
-                                const uavmpc_real site[2]) {
+static uavmpc_real keep_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, int *n,
+                                uavmpc_real d, int msg, const uavmpc_real site[2]) {
     const uavmpc_real *dist = work->dist;
+    const int *of = work->site_msg;
     int k;
     if (*n == UAVMPC_AGENT_MAX_RECEIVED) {
-        if (d >= dist[0]) return d;
+        if (!farther(in, dist[0], of[0], d, msg)) return d;
         uavmpc_real out = dist[0];
         for (k = 0;;) { /* sift the new entry down from the root */
             int c = 2 * k + 1;
             if (c >= *n) break;
-            if (c + 1 < *n && dist[c + 1] > dist[c]) ++c;
-            if (dist[c] <= d) break;
+            if (c + 1 < *n && farther(in, dist[c + 1], of[c + 1], dist[c], of[c])) ++c;
+            if (!farther(in, dist[c], of[c], d, msg)) break;
             move_entry(work, k, c), k = c;
         }
         set_entry(work, k, d, msg, site);
         return out;
     }
-    for (k = (*n)++; k > 0 && dist[(k - 1) / 2] < d; k = (k - 1) / 2)
-        move_entry(work, k, (k - 1) / 2);
+    for (k = (*n)++; k > 0; k = (k - 1) / 2) { /* sift it up from the new leaf */
+        int up = (k - 1) / 2;
+        if (!farther(in, d, msg, dist[up], of[up])) break;
+        move_entry(work, k, up);
+    }
     set_entry(work, k, d, msg, site);
     return UAVMPC_HUGE;
 }
 
-/* The kept sites by increasing distance (insertion sort: n is small and the heap half
- * ordered), for the clipping, with their distances. */
-static void sort_nearest(uavmpc_agent_work *work, int n) {
+/* The kept sites nearest first (insertion sort: n is small and the heap half ordered), for
+ * the clipping, with their distances. */
+static void sort_nearest(uavmpc_agent_work *work, const uavmpc_agent_input *in, int n) {
     for (int a = 1; a < n; ++a) {
         uavmpc_real d = work->dist[a], site[2] = {work->sites[2 * a], work->sites[2 * a + 1]};
         int m = work->site_msg[a], b = a;
-        for (; b > 0 && work->dist[b - 1] > d; --b) move_entry(work, b, b - 1);
+        for (; b > 0 && farther(in, work->dist[b - 1], work->site_msg[b - 1], d, m); --b)
+            move_entry(work, b, b - 1);
         set_entry(work, b, d, m, site);
     }
     for (int c = 0; c < n; ++c) work->dist[c] = sqrt(work->dist[c]);
@@ -294,46 +326,90 @@ typedef struct {
     uavmpc_real tol, left_out;
 } site_scan;
 
+/* The state of a scan_sites pass (locals: the stores into the heap may alias in and work) */
+typedef struct {
+    uavmpc_real x0, y0, tol2, keep2, left_out;
+    int mask, flags, id, n, coincident;
+    const uavmpc_agent_message *lv;
+} site_pass;
+
+/* Message k of the inbox in the pass s (the body of scan_sites) */
+static void scan_message(uavmpc_agent_work *work, const uavmpc_agent_input *in, int kind,
+                         site_pass *s, int k) {
+    const uavmpc_agent_message *m = in->inbox + k;
+    if (m->flags & UAVMPC_MSG_LEAVING) s->lv = first_failed(s->lv, m);
+    if ((m->flags & s->mask) != s->flags || m->id == s->id) return; /* site_of */
+    uavmpc_real buf[2];
+    const uavmpc_real *site = site_in(in, m, kind, buf);
+    uavmpc_real dx = site[0] - s->x0, dy = site[1] - s->y0;
+    uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
+    if (d2 <= s->tol2) {                /* no bisector: skipped */
+        s->coincident = 1;
+        return;
+    }
+    if (d2 <= s->keep2) d2 = keep_nearest(work, in, &s->n, d2, k, site);
+    if (d2 < s->left_out) s->left_out = d2;
+}
+
+/* Whether no message whose site is dx2 or more away along x can change the pass s (its
+ * squared distance is at least dx2; the test is monotone in dx2 and along the pass). */
+static int out_of_reach(const uavmpc_agent_work *work, const site_pass *s, uavmpc_real dx2) {
+    return dx2 > s->tol2 && dx2 >= s->left_out &&
+           (dx2 > s->keep2 || (s->n == UAVMPC_AGENT_MAX_RECEIVED && dx2 > work->dist[0]));
+}
+
+/* The pass over a sorted inbox (uavmpc_agent_sort_inbox): the outgoing agents first, then
+ * the others outwards from the agent along x until out_of_reach. */
+static void sweep_inbox(uavmpc_agent_work *work, const uavmpc_agent_input *in, int kind,
+                        site_pass *s) {
+    const uavmpc_agent_message *inbox = in->inbox;
+    const int n = in->n;
+    int first = 0;
+    for (; first < n && (inbox[first].flags & UAVMPC_MSG_LEAVING); ++first)
+        scan_message(work, in, kind, s, first);
+    int l = first, r = n; /* r: the first message at or past x0 */
+    while (l < r) {
+        int mid = l + (r - l) / 2;
+        if (inbox[mid].site[0] - s->x0 < 0)
+            l = mid + 1;
+        else
+            r = mid;
+    }
+    for (l = r - 1; l >= first || r < n;) {
+        uavmpc_real dl = l >= first ? inbox[l].site[0] - s->x0 : -UAVMPC_HUGE;
+        uavmpc_real dr = r < n ? inbox[r].site[0] - s->x0 : UAVMPC_HUGE;
+        int left = dl * dl < dr * dr;
+        uavmpc_real dx = left ? dl : dr;
+        if (out_of_reach(work, s, dx * dx)) break;
+        scan_message(work, in, kind, s, left ? l-- : r++);
+    }
+}
+
 /* The sites of this kind the agent at self received in the polygon P (the members'
  * broadcast sites: their positions projected onto W, as the agent's own), the nearest kept
  * in work by increasing distance; sites beyond three times the last cell's reach are only
  * left out, not kept (one comparison each for the far members of a large swarm). In the
  * same pass (a large swarm's inbox is read from memory once per pass), the outgoing agent
- * to keep clear of (leaving_agent), returned. */
+ * to keep clear of (leaving_agent), returned. A sorted inbox is read only near the agent
+ * (the sites kept are the same). */
 static const uavmpc_agent_message *scan_sites(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                                               const uavmpc_real self[2], int kind,
                                               const polygon_ref *P, uavmpc_agent_output *out,
-                                              site_scan *s) {
-    const uavmpc_agent_message *lv = NULL;
-    int n = 0;
-    uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m), left_out = UAVMPC_HUGE;
-    uavmpc_real keep2 = work->reach > 0 ? 9 * work->reach * work->reach : UAVMPC_HUGE;
-    /* locals: the stores into the heap below may alias in, work and self */
-    const uavmpc_real x0 = self[0], y0 = self[1], tol2 = tol * tol;
-    const int n_in = in->n, mask = site_mask[kind], flags = site_flags[kind], id = work->config.id;
-    const uavmpc_agent_message *inbox = in->inbox;
-    for (int k = 0; k < n_in; ++k) {
-        const uavmpc_agent_message *m = inbox + k;
-        if (m->flags & UAVMPC_MSG_LEAVING) lv = first_failed(lv, m);
-        if ((m->flags & mask) != flags || m->id == id) continue; /* site_of */
-        uavmpc_real buf[2];
-        const uavmpc_real *site = site_in(in, m, kind, buf);
-        uavmpc_real dx = site[0] - x0, dy = site[1] - y0;
-        uavmpc_real d2 = dx * dx + dy * dy; /* squared: no root for the many far ones */
-        if (d2 <= tol2) {                   /* no bisector: skipped */
-            out->flags |= UAVMPC_AGENT_COINCIDENT;
-            continue;
-        }
-        if (d2 > keep2) {
-            if (d2 < left_out) left_out = d2;
-            continue;
-        }
-        d2 = keep_nearest(work, &n, d2, k, site);
-        if (d2 < left_out) left_out = d2;
+                                              site_scan *scan) {
+    uavmpc_real tol = EDGE_TOL * uavmpc_polygon_diameter(P->v, P->m);
+    site_pass s = {
+        self[0],          self[1],         tol * tol, UAVMPC_HUGE, UAVMPC_HUGE, site_mask[kind],
+        site_flags[kind], work->config.id, 0,         0,           NULL};
+    if (work->reach > 0) s.keep2 = 9 * work->reach * work->reach;
+    if (in->sorted && kind != SITES_JOINING) {
+        sweep_inbox(work, in, kind, &s);
+    } else {
+        for (int k = 0; k < in->n; ++k) scan_message(work, in, kind, &s, k);
     }
-    sort_nearest(work, n);
-    s->n = n, s->tol = tol, s->left_out = left_out;
-    return lv;
+    if (s.coincident) out->flags |= UAVMPC_AGENT_COINCIDENT;
+    sort_nearest(work, in, s.n);
+    scan->n = s.n, scan->tol = tol, scan->left_out = s.left_out;
+    return s.lv;
 }
 
 /* The cell (19) of the agent at self in P from the scan s, clipped nearest first until no
@@ -506,8 +582,8 @@ static void barycenter_target(const uavmpc_agent_work *work, const uavmpc_agent_
         }
         uavmpc_real s = (p[0] - lv_pos[0]) * nx + (p[1] - lv_pos[1]) * ny;
         if (fabs(s) <= tol) s = 0;
-        int farther = s_i != 0 && ((s > 0) == (s_i > 0)) && s != 0 && fabs(s) > fabs(s_i);
-        uavmpc_real wk = farther ? kw : w;
+        int beyond = s_i != 0 && ((s > 0) == (s_i > 0)) && s != 0 && fabs(s) > fabs(s_i);
+        uavmpc_real wk = beyond ? kw : w;
         sw += wk, sx += wk * p[0], sy += wk * p[1];
     }
     target[0] = sx / sw, target[1] = sy / sw;
@@ -613,6 +689,11 @@ static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out)
 
 int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                       uavmpc_agent_output *out) {
+    return uavmpc_agent_step_in(work, NULL, in, out);
+}
+
+int uavmpc_agent_step_in(uavmpc_agent_work *work, uavmpc_qp_scratch *scratch,
+                         const uavmpc_agent_input *in, uavmpc_agent_output *out) {
     const uavmpc_agent_config *c = &work->config;
     uavmpc_real self[2], box[4];
     memset(out, 0, sizeof(*out));
@@ -677,7 +758,7 @@ int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
 #endif
     objective(work, in, out->target, x_obj);
     fill_qp(work, &ws, out, x0, x_obj, terminal);
-    int status = uavmpc_qp_solve(&work->qp, work->p, work->z, NULL, &out->qp_info);
+    int status = uavmpc_qp_solve_in(&work->qp, scratch, work->p, work->z, NULL, &out->qp_info);
     out->qp_status = status;
     apply(work, status, out);
 #if UAVMPC_ESTIMATOR

@@ -2,16 +2,21 @@
 /* uavmpc: the onboard agent for a whole simulated swarm; see agent_batch.h. */
 #include "agent_batch.h"
 
-void uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
-                                  const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs) {
+int uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
+                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs,
+                                 int *order, uavmpc_agent_message *sorted) {
     for (int i = 0; i < n; ++i) uavmpc_agent_broadcast(works + slot[i], inputs + i, msgs + i);
+    return order != NULL ? uavmpc_agent_sort_inbox(msgs, n, order, sorted) : 0;
 }
 
 int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
                             const uavmpc_agent_input *inputs, uavmpc_agent_output *outs) {
     int failed = 0;
+    if (n <= 0) return 0;
+    uavmpc_qp_scratch *scratch = &works[slot[0]].qp.own; /* one for all: it stays in cache */
     for (int i = 0; i < n; ++i)
-        failed += uavmpc_agent_step(works + slot[i], inputs + i, outs + i) != UAVMPC_QP_OPTIMAL;
+        failed += uavmpc_agent_step_in(works + slot[i], scratch, inputs + i, outs + i) !=
+                  UAVMPC_QP_OPTIMAL;
     return failed;
 }
 

@@ -122,6 +122,10 @@ typedef struct {
     /* messages received (step only): inbox[0 .. n), in any order */
     const uavmpc_agent_message *inbox;
     int n;
+    /* 1: the inbox is one sample's broadcasts (every stamp t, as where all hear all) as
+     * uavmpc_agent_sort_inbox leaves them: the agent then reads only the messages near it
+     * along x, with the same outputs. 0: any messages, in any order. */
+    int sorted;
 } uavmpc_agent_input;
 
 typedef struct {
@@ -180,6 +184,17 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
  * the QP status. */
 int uavmpc_agent_step(uavmpc_agent_work *work, const uavmpc_agent_input *in,
                       uavmpc_agent_output *out);
+/* uavmpc_agent_step with its QP's scratch in *scratch (NULL: its own; uavmpc_qp_solve_in):
+ * agents stepped one after another on one thread may share one, with the same outputs. */
+int uavmpc_agent_step_in(uavmpc_agent_work *work, uavmpc_qp_scratch *scratch,
+                         const uavmpc_agent_input *in, uavmpc_agent_output *out);
+/* msgs[0 .. n) into sorted[0 .. n) for uavmpc_agent_input.sorted: those flagged
+ * UAVMPC_MSG_LEAVING first, then the others by nondecreasing site[0]. order holds a
+ * permutation of 0 .. n-1 on entry (the last sample's: an insertion sort, which a swarm
+ * that moved little leaves nearly as it is) and the order of sorted on return. Returns 0,
+ * or -1 if the stamps differ or a site is NaN (sorted is then not written). */
+int uavmpc_agent_sort_inbox(const uavmpc_agent_message *msgs, int n, int *order,
+                            uavmpc_agent_message *sorted);
 /* The parameters (UAVMPC_NP, layout in manifest.json) of the last step's QP. */
 const uavmpc_real *uavmpc_agent_qp_params(const uavmpc_agent_work *work);
 

@@ -9,10 +9,13 @@
 extern "C" {
 #endif
 
-/* Agent i uses works[slot[i]] and inputs[i]; writes msgs[i]. */
-void uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
-                                  const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs);
-/* Agent i uses works[slot[i]] and inputs[i]; writes outs[i]. Returns how many QPs failed. */
+/* Agent i uses works[slot[i]] and inputs[i]; writes msgs[i], then, unless order is NULL,
+ * sorts them into sorted (uavmpc_agent_sort_inbox, whose value it returns; else 0). */
+int uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
+                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs,
+                                 int *order, uavmpc_agent_message *sorted);
+/* Agent i uses works[slot[i]] and inputs[i]; writes outs[i]. Returns how many QPs failed.
+ * The QPs share one scratch, that of works[slot[0]] (uavmpc_agent_step_in). */
 int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
                             const uavmpc_agent_input *inputs, uavmpc_agent_output *outs);
 

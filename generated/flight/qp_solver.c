@@ -38,6 +38,8 @@
 
 size_t uavmpc_qp_work_size(void) { return sizeof(uavmpc_qp_work); }
 
+size_t uavmpc_qp_scratch_size(void) { return sizeof(uavmpc_qp_scratch); }
+
 const char *uavmpc_design_digest(void) { return UAVMPC_DESIGN_DIGEST; }
 
 void uavmpc_qp_reset(uavmpc_qp_work *work) {
@@ -75,17 +77,23 @@ static uavmpc_real dot(const uavmpc_real *a, const uavmpc_real *b, int n) {
 
 /* ---- per-solve data ------------------------------------------------------------------- */
 
+static int row_data(uavmpc_qp_scratch *s, const uavmpc_real *p, uavmpc_real *coef, uavmpc_real *lo,
+                    uavmpc_real *hi) {
+    s->cas_arg[0] = p;
+    s->cas_res[0] = coef;
+    s->cas_res[1] = lo;
+    s->cas_res[2] = hi;
+    return uavmpc_qp_row_data(s->cas_arg, s->cas_res, s->cas_iw, s->cas_w, 0);
+}
+
 int uavmpc_qp_rows(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *coef, uavmpc_real *lo,
                    uavmpc_real *hi) {
-    work->cas_arg[0] = p;
-    work->cas_res[0] = coef;
-    work->cas_res[1] = lo;
-    work->cas_res[2] = hi;
-    return uavmpc_qp_row_data(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+    return row_data(&work->own, p, coef, lo, hi);
 }
 
 static int call_row_data(uavmpc_qp_work *work, const uavmpc_real *p) {
-    return uavmpc_qp_rows(work, p, work->coef, work->lo, work->hi);
+    uavmpc_qp_scratch *s = work->s;
+    return row_data(s, p, s->coef, s->lo, s->hi);
 }
 
 /* Basis values y = [x_1..x_Np, v_0..v_{Np-1}, s, tilt mid-interval] for z = [v, s] and
@@ -93,16 +101,17 @@ static int call_row_data(uavmpc_qp_work *work, const uavmpc_real *p) {
  * prediction (23c). */
 static void basis_values(uavmpc_qp_work *work, const uavmpc_real *z, const uavmpc_real *x0,
                          uavmpc_real *y) {
+    uavmpc_qp_scratch *const sc = work->s;
     static const uavmpc_real zero[UAVMPC_NX] = {0};
     const uavmpc_real *x = x0 != NULL ? x0 : zero;
     for (int l = 0; l < UAVMPC_HORIZON; ++l) {
-        work->cas_arg[0] = x;
-        work->cas_arg[1] = z + l * UAVMPC_NU;
-        work->cas_res[0] = y + l * UAVMPC_NX;
-        uavmpc_qp_step(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+        sc->cas_arg[0] = x;
+        sc->cas_arg[1] = z + l * UAVMPC_NU;
+        sc->cas_res[0] = y + l * UAVMPC_NX;
+        uavmpc_qp_step(sc->cas_arg, sc->cas_res, sc->cas_iw, sc->cas_w, 0);
         if (UAVMPC_NMID > 0) {
-            work->cas_res[0] = y + MID + l * UAVMPC_NMID;
-            uavmpc_qp_midpoint(work->cas_arg, work->cas_res, work->cas_iw, work->cas_w, 0);
+            sc->cas_res[0] = y + MID + l * UAVMPC_NMID;
+            uavmpc_qp_midpoint(sc->cas_arg, sc->cas_res, sc->cas_iw, sc->cas_w, 0);
         }
         x = y + l * UAVMPC_NX;
     }
@@ -110,7 +119,7 @@ static void basis_values(uavmpc_qp_work *work, const uavmpc_real *z, const uavmp
 }
 
 static uavmpc_real row_value(const uavmpc_qp_work *work, int i, const uavmpc_real *y) {
-    const uavmpc_real *c = work->coef + i * NT;
+    const uavmpc_real *c = work->s->coef + i * NT;
     const int *b = uavmpc_qp_row_basis + i * NT;
     uavmpc_real v = 0.0;
     for (int t = 0; t < NT; ++t) v += c[t] * y[b[t]];
@@ -118,6 +127,7 @@ static uavmpc_real row_value(const uavmpc_qp_work *work, int i, const uavmpc_rea
 }
 
 static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
+    uavmpc_qp_scratch *const sc = work->s;
     for (int k = 0; k < UAVMPC_NP; ++k)
         if (isnan(p[k])) return UAVMPC_QP_INVALID;
     if (call_row_data(work, p) != 0) return UAVMPC_QP_INVALID;
@@ -128,7 +138,7 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
         const int first = blk[BLK_FIRST], end = first + blk[BLK_ROWS];
         if (!blk[BLK_ONE_SIDED])
             for (int i = first; i < end; ++i)
-                if (!(work->lo[i] <= work->hi[i])) return UAVMPC_QP_INVALID;
+                if (!(sc->lo[i] <= sc->hi[i])) return UAVMPC_QP_INVALID;
         if (blk[BLK_VARYING])
             for (int i = first; i < end; ++i) work->nrm[i] = -1.0;
     }
@@ -148,16 +158,16 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
         work->kz_set_valid = 1;
     }
     for (int j = 0; j < UAVMPC_KZ_ROWS; ++j)
-        work->zstar[j] = work->kz_set[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, MOVING);
-    for (int j = UAVMPC_KZ_ROWS; j < NZ; ++j) work->zstar[j] = work->kz_set[j];
-    memcpy(work->x0, p + UAVMPC_P_X0, sizeof(work->x0));
-    basis_values(work, work->zstar, work->x0, work->y0);
-    memset(work->in_ws, 0, sizeof(work->in_ws));
-    memset(work->shifted, 0, sizeof(work->shifted));
-    memset(work->excluded, 0, sizeof(work->excluded));
-    memset(work->entered, 0, sizeof(work->entered));
-    work->nexcluded = 0;
-    work->ncand = 0;
+        sc->zstar[j] = work->kz_set[j] + dot(uavmpc_qp_Kz + j * UAVMPC_NKP, pk, MOVING);
+    for (int j = UAVMPC_KZ_ROWS; j < NZ; ++j) sc->zstar[j] = work->kz_set[j];
+    memcpy(sc->x0, p + UAVMPC_P_X0, sizeof(sc->x0));
+    basis_values(work, sc->zstar, sc->x0, sc->y0);
+    memset(sc->in_ws, 0, sizeof(sc->in_ws));
+    memset(sc->shifted, 0, sizeof(sc->shifted));
+    memset(sc->excluded, 0, sizeof(sc->excluded));
+    memset(sc->entered, 0, sizeof(sc->entered));
+    sc->nexcluded = 0;
+    sc->ncand = 0;
     return UAVMPC_QP_OPTIMAL;
 }
 
@@ -166,7 +176,7 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
 static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
     memset(m, 0, NZ * sizeof(uavmpc_real));
     for (int t = 0; t < NT; ++t) {
-        uavmpc_real c = work->coef[i * NT + t];
+        uavmpc_real c = work->s->coef[i * NT + t];
         if (c == 0) continue;
         int b = uavmpc_qp_row_basis[i * NT + t];
         const uavmpc_real *row = uavmpc_qp_B + b * NZ;
@@ -176,7 +186,7 @@ static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
 
 static uavmpc_real row_norm(uavmpc_qp_work *work, int i) {
     if (work->nrm[i] < 0) {
-        const uavmpc_real *c = work->coef + i * NT;
+        const uavmpc_real *c = work->s->coef + i * NT;
         const uavmpc_real *g = uavmpc_qp_row_gram + i * NT * NT;
         uavmpc_real s = 0.0;
         for (int a = 0; a < NT; ++a)
@@ -188,13 +198,14 @@ static uavmpc_real row_norm(uavmpc_qp_work *work, int i) {
 
 /* ---- LDL' of M_W M_W' ------------------------------------------------------------------ */
 
-/* Pivot of appending work->mnew to W; fills row nw of L (not yet counted in nw). */
+/* Pivot of appending the scratch's mnew to W; fills row nw of L (not yet counted in nw). */
 static uavmpc_real ldl_append(uavmpc_qp_work *work) {
+    uavmpc_qp_scratch *const sc = work->s;
     int n = work->nw;
     uavmpc_real *l = work->L + n * NZ;
-    uavmpc_real d = dot(work->mnew, work->mnew, NZ);
+    uavmpc_real d = dot(sc->mnew, sc->mnew, NZ);
     for (int k = 0; k < n; ++k) {
-        uavmpc_real r = dot(work->Mw + k * NZ, work->mnew, NZ);
+        uavmpc_real r = dot(work->Mw + k * NZ, sc->mnew, NZ);
         const uavmpc_real *Lk = work->L + k * NZ;
         for (int c = 0; c < k; ++c) r -= Lk[c] * l[c] * work->D[c];
         l[k] = r / work->D[k];
@@ -204,21 +215,23 @@ static uavmpc_real ldl_append(uavmpc_qp_work *work) {
 }
 
 static void ws_push(uavmpc_qp_work *work, int row, int side, uavmpc_real pivot, uavmpc_real lam) {
+    uavmpc_qp_scratch *const sc = work->s;
     int n = work->nw;
-    memcpy(work->Mw + n * NZ, work->mnew, NZ * sizeof(uavmpc_real));
+    memcpy(work->Mw + n * NZ, sc->mnew, NZ * sizeof(uavmpc_real));
     work->D[n] = pivot;
     work->ws_row[n] = row;
     work->ws_side[n] = (signed char)side;
     work->lam[n] = lam;
-    work->in_ws[row] = (signed char)side;
-    memcpy(work->ws_coef + n * NT, work->coef + row * NT, NT * sizeof(uavmpc_real));
+    sc->in_ws[row] = (signed char)side;
+    memcpy(work->ws_coef + n * NT, sc->coef + row * NT, NT * sizeof(uavmpc_real));
     work->nw = n + 1;
 }
 
 /* Remove entry j of W: rank-one update of the trailing factor, then shift. */
 static void ws_remove(uavmpc_qp_work *work, int j) {
+    uavmpc_qp_scratch *const sc = work->s;
     int n = work->nw;
-    uavmpc_real *L = work->L, *D = work->D, *z = work->tmp;
+    uavmpc_real *L = work->L, *D = work->D, *z = sc->tmp;
     uavmpc_real alpha = D[j];
     for (int r = j + 1; r < n; ++r) z[r] = L[r * NZ + j];
     for (int k = j + 1; k < n; ++k) {
@@ -231,7 +244,7 @@ static void ws_remove(uavmpc_qp_work *work, int j) {
             L[r * NZ + k] += beta * z[r];
         }
     }
-    work->in_ws[work->ws_row[j]] = 0;
+    sc->in_ws[work->ws_row[j]] = 0;
     for (int r = j; r < n - 1; ++r) {
         uavmpc_real *dst = L + r * NZ;
         const uavmpc_real *src = L + (r + 1) * NZ;
@@ -272,31 +285,34 @@ static void ldl_solve(const uavmpc_qp_work *work, const uavmpc_real *rhs, uavmpc
 /* A row with lo == hi (a slack fixed at 0 in hard mode) is an equality: its multiplier
  * may take either sign, so it never blocks a dual step and never leaves W. */
 static int is_equality(const uavmpc_qp_work *work, int row) {
-    return work->lo[row] == work->hi[row];
+    uavmpc_qp_scratch *const sc = work->s;
+    return sc->lo[row] == sc->hi[row];
 }
 
 /* The bound of a working-set row in the least-distance variables, lo/hi minus the row at
  * z*; computed when the row first enters W in a solve (most rows never do, and the
  * violation check works on the full basis values y0 + dy against lo/hi instead). */
 static uavmpc_real active_bound(uavmpc_qp_work *work, int row, int side) {
-    if (!work->shifted[row]) {
-        uavmpc_real g = row_value(work, row, work->y0);
-        work->dlo[row] = work->lo[row] - g;
-        work->dhi[row] = work->hi[row] - g;
-        work->shifted[row] = 1;
+    uavmpc_qp_scratch *const sc = work->s;
+    if (!sc->shifted[row]) {
+        uavmpc_real g = row_value(work, row, sc->y0);
+        sc->dlo[row] = sc->lo[row] - g;
+        sc->dhi[row] = sc->hi[row] - g;
+        sc->shifted[row] = 1;
     }
-    return side > 0 ? work->dhi[row] : work->dlo[row];
+    return side > 0 ? sc->dhi[row] : sc->dlo[row];
 }
 
 static int bound_is_finite(const uavmpc_qp_work *work, int row, int side) {
-    return isfinite(side > 0 ? work->hi[row] : work->lo[row]);
+    uavmpc_qp_scratch *const sc = work->s;
+    return isfinite(side > 0 ? sc->hi[row] : sc->lo[row]);
 }
 
 /* ---- primal check ---------------------------------------------------------------------- */
 
 /* u = -M_W' lam, the least-distance point of the current multipliers */
 static void primal_u(uavmpc_qp_work *work) {
-    uavmpc_real *restrict u = work->u;
+    uavmpc_real *restrict u = work->s->u;
     const uavmpc_real *restrict m = work->Mw;
     memset(u, 0, NZ * sizeof(uavmpc_real));
     for (int k = 0; k < work->nw; ++k, m += NZ) {
@@ -308,38 +324,41 @@ static void primal_u(uavmpc_qp_work *work) {
 /* w = R^-1 u and the basis values y of the point z* + w, simulated from x0 (one pass,
  * not y0 plus the increments of w) */
 static void primal_basis(uavmpc_qp_work *work) {
+    uavmpc_qp_scratch *const sc = work->s;
     /* w = R^-1 u (upper triangular) */
     for (int i = 0; i < NZ; ++i)
-        work->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, work->u + i, uavmpc_qp_Rinv_end[i] - i);
+        sc->w[i] = dot(uavmpc_qp_Rinv + i * NZ + i, sc->u + i, uavmpc_qp_Rinv_end[i] - i);
     uavmpc_real z[NZ];
-    for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
-    basis_values(work, z, work->x0, work->y);
+    for (int j = 0; j < NZ; ++j) z[j] = sc->zstar[j] + sc->w[j];
+    basis_values(work, z, sc->x0, sc->y);
 }
 
 /* Keep row i, at distance dist, among the UAVMPC_QP_CANDIDATES most violated (sorted, the
  * first of equals first). */
 static void keep_candidate(uavmpc_qp_work *work, int i, uavmpc_real dist) {
+    uavmpc_qp_scratch *const sc = work->s;
     int q;
-    if (work->ncand < UAVMPC_QP_CANDIDATES)
-        q = work->ncand++;
-    else if (dist > work->cand_dist[UAVMPC_QP_CANDIDATES - 1])
+    if (sc->ncand < UAVMPC_QP_CANDIDATES)
+        q = sc->ncand++;
+    else if (dist > sc->cand_dist[UAVMPC_QP_CANDIDATES - 1])
         q = UAVMPC_QP_CANDIDATES - 1;
     else
         return;
-    for (; q > 0 && work->cand_dist[q - 1] < dist; --q) {
-        work->cand[q] = work->cand[q - 1];
-        work->cand_dist[q] = work->cand_dist[q - 1];
-        work->cand_formed[q] = 0;
+    for (; q > 0 && sc->cand_dist[q - 1] < dist; --q) {
+        sc->cand[q] = sc->cand[q - 1];
+        sc->cand_dist[q] = sc->cand_dist[q - 1];
+        sc->cand_formed[q] = 0;
     }
-    work->cand[q] = i;
-    work->cand_dist[q] = dist;
-    work->cand_formed[q] = 0;
+    sc->cand[q] = i;
+    sc->cand_dist[q] = dist;
+    sc->cand_formed[q] = 0;
 }
 
 /* A row of the full check past primal_tol (viol NaN: a NaN bound of a one-sided row) */
 static int check_violated(uavmpc_qp_work *work, int i, uavmpc_real viol) {
+    uavmpc_qp_scratch *const sc = work->s;
     if (isnan(viol)) return 1;
-    if (work->in_ws[i] || work->excluded[i]) return 0;
+    if (sc->in_ws[i] || sc->excluded[i]) return 0;
     uavmpc_real nrm = row_norm(work, i);
     if (nrm > 0) keep_candidate(work, i, viol / nrm);
     return 0;
@@ -364,10 +383,11 @@ static int check_violated(uavmpc_qp_work *work, int i, uavmpc_real viol) {
  * its index (side in *side), -1 if none, -2 if a bound is NaN. The most violated ones are
  * kept as candidates for the next iterations. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
-    const uavmpc_real tol = work->settings.primal_tol, *y = work->y, *coef = work->coef;
-    const uavmpc_real *lo = work->lo, *hi = work->hi;
+    uavmpc_qp_scratch *const sc = work->s;
+    const uavmpc_real tol = work->settings.primal_tol, *y = sc->y, *coef = sc->coef;
+    const uavmpc_real *lo = sc->lo, *hi = sc->hi;
     const int *b0 = uavmpc_qp_row_basis;
-    work->ncand = 0;
+    sc->ncand = 0;
     /* branch-free but for the rare violated row (disabled rows have infinite bounds and are
      * never violated; the rows of W are screened out after the test) */
     for (const int *blk = uavmpc_qp_blocks; blk < uavmpc_qp_blocks + UAVMPC_NBLOCKS * BLK_SIZE;
@@ -391,10 +411,10 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
             CHECK_BLOCK(V3, ONE_SIDED) break;
         }
     }
-    if (work->ncand == 0) return -1;
-    int best = work->cand[0];
-    uavmpc_real v = row_value(work, best, work->y);
-    *side = v - work->hi[best] > work->lo[best] - v ? 1 : -1;
+    if (sc->ncand == 0) return -1;
+    int best = sc->cand[0];
+    uavmpc_real v = row_value(work, best, sc->y);
+    *side = v - sc->hi[best] > sc->lo[best] - v ? 1 : -1;
     return best;
 }
 #undef CHECK_BLOCK
@@ -406,10 +426,11 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
 
 /* Candidate q's row of M, formed when first needed after the full check that found it */
 static const uavmpc_real *candidate_row(uavmpc_qp_work *work, int q) {
-    uavmpc_real *m = work->cand_m + q * NZ;
-    if (!work->cand_formed[q]) {
-        form_row(work, work->cand[q], m);
-        work->cand_formed[q] = 1;
+    uavmpc_qp_scratch *const sc = work->s;
+    uavmpc_real *m = sc->cand_m + q * NZ;
+    if (!sc->cand_formed[q]) {
+        form_row(work, sc->cand[q], m);
+        sc->cand_formed[q] = 1;
     }
     return m;
 }
@@ -418,14 +439,15 @@ static const uavmpc_real *candidate_row(uavmpc_qp_work *work, int q) {
  * most violated of the candidates of the last full check, by their rows of M at u; -1 if
  * none is violated, and a full check follows. Any violated row gives a dual step (Goldfarb
  * and Idnani 1983), and optimality is only declared after a full check. Returns the
- * candidate's place in the list (its row in work->cand). */
+ * candidate's place in the list (its row in the scratch's cand). */
 static int violated_candidate(uavmpc_qp_work *work, int *side) {
+    uavmpc_qp_scratch *const sc = work->s;
     int best = -1;
     uavmpc_real best_dist = 0.0, tol = work->settings.primal_tol;
-    for (int q = 0; q < work->ncand; ++q) {
-        int i = work->cand[q];
-        if (work->in_ws[i] || work->excluded[i]) continue;
-        uavmpc_real mu = dot(candidate_row(work, q), work->u, NZ);
+    for (int q = 0; q < sc->ncand; ++q) {
+        int i = sc->cand[q];
+        if (sc->in_ws[i] || sc->excluded[i]) continue;
+        uavmpc_real mu = dot(candidate_row(work, q), sc->u, NZ);
         uavmpc_real viol_hi = mu - active_bound(work, i, 1),
                     viol_lo = active_bound(work, i, -1) - mu;
         uavmpc_real viol = viol_hi > viol_lo ? viol_hi : viol_lo;
@@ -443,16 +465,17 @@ static int violated_candidate(uavmpc_qp_work *work, int *side) {
 /* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
  * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
 static int working_set_holds(const uavmpc_qp_work *work) {
+    uavmpc_qp_scratch *const sc = work->s;
     uavmpc_real tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k) {
         int i = work->ws_row[k];
-        uavmpc_real v = row_value(work, i, work->y);
-        if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
+        uavmpc_real v = row_value(work, i, sc->y);
+        if (v - sc->hi[i] > tol || sc->lo[i] - v > tol) return 0;
     }
-    for (int i = 0; i < NR && work->nexcluded > 0; ++i) { /* and the rows set aside */
-        if (!work->excluded[i]) continue;
-        uavmpc_real v = row_value(work, i, work->y);
-        if (v - work->hi[i] > tol || work->lo[i] - v > tol) return 0;
+    for (int i = 0; i < NR && sc->nexcluded > 0; ++i) { /* and the rows set aside */
+        if (!sc->excluded[i]) continue;
+        uavmpc_real v = row_value(work, i, sc->y);
+        if (v - sc->hi[i] > tol || sc->lo[i] - v > tol) return 0;
     }
     return 1;
 }
@@ -493,7 +516,7 @@ static int ratio_test(const uavmpc_qp_work *work, uavmpc_real *t_out) {
     int block = -1;
     uavmpc_real t_min = 1.0;
     for (int k = 0; k < work->nw; ++k) {
-        uavmpc_real s = work->ws_side[k], target = s * work->lam_star[k];
+        uavmpc_real s = work->ws_side[k], target = s * work->s->lam_star[k];
         if (target >= -work->settings.dual_tol || is_equality(work, work->ws_row[k])) continue;
         uavmpc_real now = s * work->lam[k];
         uavmpc_real t = now / (now - target);
@@ -508,7 +531,8 @@ static int ratio_test(const uavmpc_qp_work *work, uavmpc_real *t_out) {
 
 /* Add row (new, side) whose M-row is in mnew. Returns status. */
 static int add_row(uavmpc_qp_work *work, int row, int side) {
-    uavmpc_real nrm2 = dot(work->mnew, work->mnew, NZ);
+    uavmpc_qp_scratch *const sc = work->s;
+    uavmpc_real nrm2 = dot(sc->mnew, sc->mnew, NZ);
     uavmpc_real lam_new = 0.0;
     for (;;) {
         uavmpc_real pivot = ldl_append(work);
@@ -519,7 +543,7 @@ static int add_row(uavmpc_qp_work *work, int row, int side) {
         /* dependent: mnew = M_W' q with q = (M_W M_W')^-1 M_W mnew = L'^-1 l, l the row
          * ldl_append just computed; move lam_new by side * t and lam_W by -side * t q */
         int n = work->nw;
-        uavmpc_real *dir = work->tmp;
+        uavmpc_real *dir = sc->tmp;
         memcpy(dir, work->L + n * NZ, n * sizeof(uavmpc_real));
         ldl_back(work, dir);
         for (int k = 0; k < n; ++k) dir[k] *= -side;
@@ -549,16 +573,17 @@ static int same_rows(const uavmpc_qp_work *work) {
     for (int k = 0; k < work->nw; ++k) {
         int row = work->ws_row[k];
         if (!bound_is_finite(work, row, work->ws_side[k])) return 0;
-        if (memcmp(work->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(uavmpc_real)) != 0)
+        if (memcmp(work->s->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(uavmpc_real)) != 0)
             return 0;
     }
     return 1;
 }
 
 static void hot_start(uavmpc_qp_work *work) {
+    uavmpc_qp_scratch *const sc = work->s;
     if (work->nw > 0 && same_rows(work)) {
         for (int k = 0; k < work->nw; ++k) {
-            work->in_ws[work->ws_row[k]] = work->ws_side[k];
+            sc->in_ws[work->ws_row[k]] = work->ws_side[k];
             work->lam[k] = 0.0;
         }
         return;
@@ -566,9 +591,9 @@ static void hot_start(uavmpc_qp_work *work) {
     work->nw = 0;
     for (int k = 0; k < work->prev_nw; ++k) {
         int row = work->prev_row[k], side = work->prev_side[k];
-        if (!bound_is_finite(work, row, side) || work->in_ws[row]) continue;
-        form_row(work, row, work->mnew);
-        uavmpc_real nrm2 = dot(work->mnew, work->mnew, NZ);
+        if (!bound_is_finite(work, row, side) || sc->in_ws[row]) continue;
+        form_row(work, row, sc->mnew);
+        uavmpc_real nrm2 = dot(sc->mnew, sc->mnew, NZ);
         if (nrm2 <= 0) continue;
         uavmpc_real pivot = ldl_append(work);
         if (work->nw < NZ && pivot > work->settings.zero_tol * nrm2)
@@ -595,22 +620,23 @@ static void first_working_set(uavmpc_qp_work *work) {
 /* deadline: uavmpc_clock_s() past which the solve gives up, if timed (an int: a float build
  * then does no double arithmetic per iteration unless it has a budget) */
 static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double deadline) {
-    uavmpc_real *b = work->tmp;
+    uavmpc_qp_scratch *const sc = work->s;
+    uavmpc_real *b = sc->tmp;
     for (int it = 0; it < work->settings.max_iter; ++it) {
         int n = work->nw;
         *iterations = it;
         if (timed && uavmpc_clock_s() > deadline) return UAVMPC_QP_TIME_LIMIT;
         if (dual_ray(work)) return UAVMPC_QP_INFEASIBLE;
         for (int k = 0; k < n; ++k) b[k] = -active_bound(work, work->ws_row[k], work->ws_side[k]);
-        ldl_solve(work, b, work->lam_star);
+        ldl_solve(work, b, sc->lam_star);
         uavmpc_real t;
         int block = ratio_test(work, &t);
         if (block >= 0) {
-            for (int k = 0; k < n; ++k) work->lam[k] += t * (work->lam_star[k] - work->lam[k]);
+            for (int k = 0; k < n; ++k) work->lam[k] += t * (sc->lam_star[k] - work->lam[k]);
             ws_remove(work, block);
             continue;
         }
-        memcpy(work->lam, work->lam_star, n * sizeof(uavmpc_real));
+        memcpy(work->lam, sc->lam_star, n * sizeof(uavmpc_real));
         primal_u(work);
         int side = 0, q = violated_candidate(work, &side);
         if (q < 0) {
@@ -620,16 +646,16 @@ static int iterate(uavmpc_qp_work *work, int *iterations, int timed, double dead
             q = best >= 0 ? 0 : -1;
         }
         if (q < 0) return working_set_holds(work) ? UAVMPC_QP_OPTIMAL : UAVMPC_QP_NUMERICAL;
-        int row = work->cand[q];
+        int row = sc->cand[q];
         /* a row entering W a seventh time is cycling on rounding (in float, of the z-space
          * prediction): it is set aside for this solve, and must hold to
          * feasibility_check_tol at the end (working_set_holds) */
-        if (++work->entered[row] > MAX_ENTRIES) {
-            work->excluded[row] = 1;
-            work->nexcluded++;
+        if (++sc->entered[row] > MAX_ENTRIES) {
+            sc->excluded[row] = 1;
+            sc->nexcluded++;
             continue;
         }
-        memcpy(work->mnew, candidate_row(work, q), NZ * sizeof(uavmpc_real));
+        memcpy(sc->mnew, candidate_row(work, q), NZ * sizeof(uavmpc_real));
         int status = add_row(work, row, side);
         if (status != UAVMPC_QP_OPTIMAL) return status;
     }
@@ -652,6 +678,12 @@ static void snap_slacks(const uavmpc_qp_work *work, uavmpc_real *z, uavmpc_real 
 
 int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, uavmpc_real *y,
                     uavmpc_qp_info *info) {
+    return uavmpc_qp_solve_in(work, NULL, p, z, y, info);
+}
+
+int uavmpc_qp_solve_in(uavmpc_qp_work *work, uavmpc_qp_scratch *scratch, const uavmpc_real *p,
+                       uavmpc_real *z, uavmpc_real *y, uavmpc_qp_info *info) {
+    uavmpc_qp_scratch *const sc = work->s = scratch != NULL ? scratch : &work->own;
     double t0 = uavmpc_clock_s(), budget = work->settings.time_budget_s;
     int iterations = 0;
     int status = setup(work, p);
@@ -665,8 +697,8 @@ int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, 
         status = iterate(work, &iterations, budget > 0, t0 + budget);
     }
     if (status == UAVMPC_QP_OPTIMAL) {
-        for (int j = 0; j < NZ; ++j) z[j] = work->zstar[j] + work->w[j];
-        if (y != NULL) memcpy(y, work->y, NB * sizeof(uavmpc_real));
+        for (int j = 0; j < NZ; ++j) z[j] = sc->zstar[j] + sc->w[j];
+        if (y != NULL) memcpy(y, sc->y, NB * sizeof(uavmpc_real));
         snap_slacks(work, z, y);
         work->prev_nw = work->nw;
         memcpy(work->prev_row, work->ws_row, work->nw * sizeof(int));

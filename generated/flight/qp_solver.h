@@ -57,14 +57,11 @@ typedef struct {
     int hot_start;                     /* 1: start from the previous working set, 0: cold */
 } uavmpc_qp_settings;
 
+/* What one solve computes and leaves behind unread (all of it set again before it is read
+ * in the next): a workspace holds its own, and solves done one after another on one
+ * thread may share one (uavmpc_qp_solve_in), which keeps it in cache across agents. */
 typedef struct {
-    uavmpc_qp_settings settings;
-    /* per-solve data */
     uavmpc_real zstar[UAVMPC_NZ];
-    /* kz0 + the set points' share of z*, for the set points in kz_set_p (if kz_set_valid) */
-    uavmpc_real kz_set[UAVMPC_NZ];
-    uavmpc_real kz_set_p[UAVMPC_NKP - UAVMPC_NKP_MOVING + 1];
-    int kz_set_valid;
     uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
     uavmpc_real x0[UAVMPC_NX];     /* the initial state of this solve */
     uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */
@@ -72,13 +69,7 @@ typedef struct {
     uavmpc_real lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
     uavmpc_real dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
     signed char shifted[UAVMPC_NROWS];
-    uavmpc_real nrm[UAVMPC_NROWS]; /* |M_i|, computed lazily (< 0: not yet) */
     uavmpc_real u[UAVMPC_NZ], w[UAVMPC_NZ];
-    /* working set */
-    int nw;
-    int ws_row[UAVMPC_NZ];
-    signed char ws_side[UAVMPC_NZ];                /* +1 upper bound active, -1 lower */
-    uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
     signed char in_ws[UAVMPC_NROWS];
     signed char excluded[UAVMPC_NROWS];  /* set aside for this solve against cycling */
     int nexcluded;                       /* rows set aside in this solve */
@@ -89,22 +80,40 @@ typedef struct {
     uavmpc_real cand_dist[UAVMPC_QP_CANDIDATES];
     signed char cand_formed[UAVMPC_QP_CANDIDATES];        /* cand_m holds its M-row */
     uavmpc_real cand_m[UAVMPC_QP_CANDIDATES * UAVMPC_NZ]; /* their rows of M = A R^-1 */
-    uavmpc_real Mw[UAVMPC_NZ * UAVMPC_NZ];
-    uavmpc_real L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
-    uavmpc_real D[UAVMPC_NZ + 1];
-    uavmpc_real lam[UAVMPC_NZ], lam_star[UAVMPC_NZ], tmp[UAVMPC_NZ], mnew[UAVMPC_NZ];
-    /* hot start: the last optimal working set */
-    int prev_nw;
-    int prev_row[UAVMPC_NZ];
-    signed char prev_side[UAVMPC_NZ];
+    uavmpc_real lam_star[UAVMPC_NZ], tmp[UAVMPC_NZ], mnew[UAVMPC_NZ];
     /* CasADi function work */
     const uavmpc_real *cas_arg[UAVMPC_CASADI_SZ_ARG];
     uavmpc_real *cas_res[UAVMPC_CASADI_SZ_RES];
     UAVMPC_CASADI_INT cas_iw[UAVMPC_CASADI_SZ_IW];
     uavmpc_real cas_w[UAVMPC_CASADI_SZ_W];
+} uavmpc_qp_scratch;
+
+typedef struct {
+    uavmpc_qp_settings settings;
+    uavmpc_qp_scratch *s; /* the scratch of the solve under way: own, or shared */
+    uavmpc_qp_scratch own;
+    /* kz0 + the set points' share of z*, for the set points in kz_set_p (if kz_set_valid) */
+    uavmpc_real kz_set[UAVMPC_NZ];
+    uavmpc_real kz_set_p[UAVMPC_NKP - UAVMPC_NKP_MOVING + 1];
+    int kz_set_valid;
+    uavmpc_real nrm[UAVMPC_NROWS]; /* |M_i|, computed lazily (< 0: not yet) */
+    /* working set and its factorisation, kept for the next solve */
+    int nw;
+    int ws_row[UAVMPC_NZ];
+    signed char ws_side[UAVMPC_NZ];                /* +1 upper bound active, -1 lower */
+    uavmpc_real ws_coef[UAVMPC_NZ * UAVMPC_TERMS]; /* the rows' coefficients when they entered */
+    uavmpc_real Mw[UAVMPC_NZ * UAVMPC_NZ];
+    uavmpc_real L[(UAVMPC_NZ + 1) * UAVMPC_NZ]; /* one spare row: a full W's dependent candidate */
+    uavmpc_real D[UAVMPC_NZ + 1];
+    uavmpc_real lam[UAVMPC_NZ];
+    /* hot start: the last optimal working set */
+    int prev_nw;
+    int prev_row[UAVMPC_NZ];
+    signed char prev_side[UAVMPC_NZ];
 } uavmpc_qp_work;
 
 size_t uavmpc_qp_work_size(void);
+size_t uavmpc_qp_scratch_size(void);
 void uavmpc_qp_init(uavmpc_qp_work *work);
 /* Forget the hot-start working set (done after a failed solve, except past max_iter or
  * time_budget_s, which keep the last optimal one). */
@@ -116,6 +125,10 @@ void uavmpc_qp_reset(uavmpc_qp_work *work);
  * left untouched. info may be NULL. Returns the status. */
 int uavmpc_qp_solve(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *z, uavmpc_real *y,
                     uavmpc_qp_info *info);
+/* uavmpc_qp_solve with the scratch of the solve in *scratch (NULL: the workspace's own); the
+ * result is the same. */
+int uavmpc_qp_solve_in(uavmpc_qp_work *work, uavmpc_qp_scratch *scratch, const uavmpc_real *p,
+                       uavmpc_real *z, uavmpc_real *y, uavmpc_qp_info *info);
 
 /* The inequality rows (23d-f) for p: coefficients (UAVMPC_NROWS x UAVMPC_TERMS, row-major,
  * on the basis values uavmpc_qp_row_basis names) and bounds, from which the standard forms

@@ -92,6 +92,7 @@ class SolverLibrary:
         lib = self.lib
         lib.uavmpc_design_digest.restype = ctypes.c_char_p
         lib.uavmpc_qp_work_size.restype = ctypes.c_size_t
+        lib.uavmpc_qp_scratch_size.restype = ctypes.c_size_t
         lib.uavmpc_qp_init.argtypes = [ctypes.c_void_p]
         lib.uavmpc_qp_reset.argtypes = [ctypes.c_void_p]
         lib.uavmpc_qp_solve.argtypes = [
@@ -141,7 +142,7 @@ class SolverLibrary:
             lib.uavmpc_agent_init.restype = ctypes.c_int
             lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
-            lib.uavmpc_agent_broadcast_batch.argtypes = batch
+            lib.uavmpc_agent_broadcast_batch.argtypes = [*batch, ctypes.c_void_p, ctypes.c_void_p]
             lib.uavmpc_agent_step_batch.argtypes = batch
             lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
             c_real = ctypes.c_float if self.precision == "single" else ctypes.c_double

@@ -94,6 +94,7 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("exit_target", r, 2),
                 ("inbox", ptr),
                 ("n", i4),
+                ("sorted", i4),
             ]
         ),
         "output": _record(
@@ -260,27 +261,27 @@ class OnboardSwarm:
             a = agents[j]
             a.fault_pending, inp[j]["fault"] = False, 1
             inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
-        self._timed(b.broadcast)
+        sorted_ = self._timed(b.broadcast) == 0
         if faulty:
             inp["fault"][faulty] = 0
         msgs = _frozen_copy(b.msgs) if copy else b.views[0]
         if deliver is None:
-            if b.inbox is not b.msgs:
-                b.inbox, inp["inbox"], inp["n"] = b.msgs, _addr(b.msgs), len(agents)  # all hear all
+            b.hear_all(sorted_)
         else:
             inbox, start, count = deliver(msgs)
             b.inbox = inbox  # alive while the C agents read it
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
-            inp["n"] = count
+            inp["n"], inp["sorted"] = count, 0
         self._timed(b.step)
         outs = _frozen_copy(b.outs) if copy else b.views[1]
         check_distinct(msgs, outs, workspace)
         return msgs, outs
 
-    def _timed(self, call_c: Callable[[], int]) -> None:
+    def _timed(self, call_c: Callable[[], int]) -> int:
         t0 = time.perf_counter()
-        call_c()
+        status = call_c()
         self.c_time += time.perf_counter() - t0
+        return status
 
     def _batch(self, agents: list[OnboardAgent]) -> _Batch:
         """The buffers and bound calls of the sample of ``agents`` (made again when the
@@ -310,11 +311,21 @@ class _Batch:
         for v in self.views:
             v.flags.writeable = False
         lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
-        self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
+        # the messages sorted by site (uavmpc_agent_sort_inbox), from the last sample's order
+        self.order, self.sorted = np.arange(n, dtype=np.intc), np.zeros(n, t["message"])
+        sorting = (self.msgs, self.order, self.sorted)
+        self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, *sorting)
         self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)
         self.W: Workspace | None = None
         self.altitude: float | None | str = "unset"
         self.inbox: np.ndarray | None = None
+
+    def hear_all(self, sorted_: bool) -> None:
+        """Every agent's inbox: every message of the sample, the sorted copy if it was made."""
+        box = self.sorted if sorted_ else self.msgs
+        if self.inbox is not box:
+            self.inbox, inp = box, self.inp
+            inp["inbox"], inp["n"], inp["sorted"] = _addr(box), len(box), int(sorted_)
 
     def set_workspace(self, W: Workspace, real: type) -> None:
         self.W = W
