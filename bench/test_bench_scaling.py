@@ -18,7 +18,9 @@ DURATION = 4.0
 def test_scaling_step(benchmark, n_agents: int) -> None:
     scenario = large_swarm(n_agents, DURATION)
     benchmark.group = "scaling"
-    traj = benchmark.pedantic(simulate, args=(scenario,), rounds=3, warmup_rounds=1)
+    # five rounds: on these noisy machines a median of three let one slow second set the
+    # curve's spread
+    traj = benchmark.pedantic(simulate, args=(scenario,), rounds=5, warmup_rounds=1)
     steps = len(traj.t)  # every sample runs geometry, LPs and QPs; all but the last the plant
     wall = benchmark.stats.stats.median
     benchmark.extra_info.update(
