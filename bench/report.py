@@ -310,6 +310,13 @@ IDEAS_MEASURED = [
     "R^-1's zero slack block skipped | M7 median 35.7k -> 32.7k (-8 %); host -7 % | yes |",
     "| basis values of z* + w simulated from x0 in one pass instead of y0 + dy | M7 median "
     "32.5k -> 31.5k (-3 %), host unchanged, -1.6 KB workspace | yes |",
+    "| hot start shifted by one stage only where the last solution was nearer the working set "
+    "before it shifted than as it was (per agent, at the end of each solve; also with a 2x "
+    "margin, and with the last stage's rows kept) | active-set changes -24 % (-31 % with the "
+    "margin), deploying p99 3.5x -> 2.2-2.8x its median, but joining p99 42 -> 43-51 us, "
+    "leaving 43 -> 57-65 us, overall p99 16.6 -> 16.4 us (issue 13, third round) | no |",
+    "| 16 candidates kept per full check instead of 8 | median the same, joining and leaving "
+    "p99 +25-35 % | no |",
 ]
 
 
