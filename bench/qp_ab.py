@@ -10,7 +10,8 @@ QEMU ``-icount``, whose instruction counts are exact and need one run each.
     python bench/qp_ab.py --base main --mcu --rounds 9
 
 Both versions use the working tree's generated tables (``generated/``): only the solver
-sources differ, so the base revision must read the same tables.
+sources differ, so the base revision must read the same tables; ``--whole-tree`` takes the
+base revision's whole committed ``generated/`` instead (a change of the tables too).
 """
 
 from __future__ import annotations
@@ -32,6 +33,16 @@ SOLVER = ("qp_solver.c", "qp_solver.h")
 #: the host replay built as the library is (-O3; later flags win over mcu.CFLAGS' -O2)
 HOST_O3 = mcu.Target("host-gcc-O3", "gcc", ("-O3",), False)
 FAMILIES = ("barycenter", "deploying", "joining", "leaving", "left")
+
+
+def committed_tree(rev: str, out: Path) -> Path:
+    """The paper's generated tree as committed at git revision ``rev``."""
+    out.mkdir(parents=True)
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "generated"], capture_output=True, check=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    return out / "generated"
 
 
 def solver_tree(rev: str | None, out: Path) -> Path:
@@ -82,6 +93,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--base", default="main", help="git revision of version A (default: main)")
     ap.add_argument("--rounds", type=int, default=7, help="alternated runs per version")
     ap.add_argument("--mcu", action="store_true", help="also count instructions on a Cortex-M7")
+    ap.add_argument(
+        "--whole-tree", action="store_true", help="version A: the base's whole generated/"
+    )
     args = ap.parse_args(argv)
 
     qps, inst = scenario_qps(), qps_only(scenario_replay())
@@ -90,6 +104,8 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory(prefix="uavmpc-qp-ab-") as tmp:
         trees = {n: solver_tree(rev, Path(tmp) / f"tree{k}") for k, (n, rev) in
                  enumerate(versions.items())}  # fmt: skip
+        if args.whole_tree:
+            trees[f"A ({args.base})"] = committed_tree(args.base, Path(tmp) / "base")
         progs = {n: mcu.build(HOST_O3, Path(tmp) / f"host{k}", trees[n])
                  for k, n in enumerate(trees)}  # fmt: skip
         ticks: dict[str, list[np.ndarray]] = {n: [] for n in trees}

@@ -113,6 +113,18 @@ def _first_nonzero(S: np.ndarray) -> np.ndarray:
     return np.array([np.flatnonzero(row)[0] if row.any() else S.shape[1] for row in S])
 
 
+def _coef_slots(pb: QpProblem) -> np.ndarray:
+    """Where each row's coefficients are in the solve's scratch (``varying_rows``, in order),
+    -1 where they are constants; the varying rows of a block of the check are consecutive
+    there, as the check reads a block's coefficients from one base."""
+    slot = np.full(pb.nrows, -1, np.int32)
+    slot[pb.varying_rows] = np.arange(len(pb.varying_rows))
+    for first, n, _, _, varying, *_ in _check_blocks(pb):
+        rows = slot[first : first + n]
+        assert (rows >= 0).all() == bool(varying) and (not varying or (np.diff(rows) == 1).all())
+    return slot
+
+
 def _check_blocks(pb: QpProblem) -> np.ndarray:
     """Runs of rows that the violation check can take together: rows ``[first, first + n)``
     with the same number of terms (the trailing coefficients structurally zero), the same
@@ -171,6 +183,7 @@ class Generated:
             rb = pb.row_basis
             self.row_gram = np.einsum("ian,ibn->iab", self.B[rb], self.B[rb])
             self.check_blocks = _check_blocks(pb)
+            self.coef_const, self.coef_slot = pb.constant_coefficients(), _coef_slots(pb)
         with stage("kernels (rows, one prediction step) and the RK4 plants as CasADi functions"):
             self.kernels = [pb.row_data_function(), pb.step_function(), pb.midpoint_function()]
             # the paper's plant, and the one with rotor lag and wind (uavmpc.realism)
@@ -207,6 +220,7 @@ class Generated:
             "UAVMPC_NKP_MOVING": self.Kz_moving,
             "UAVMPC_KZ_ROWS": self.Kz_rows,
             "UAVMPC_NBLOCKS": len(self.check_blocks),
+            "UAVMPC_NVARYING": len(pb.varying_rows),
             "UAVMPC_MAX_FACES": d.max_faces,
             "UAVMPC_MAX_WORKSPACE_EDGES": d.max_workspace_edges,
         }
@@ -254,6 +268,8 @@ class Generated:
             ("int", "uavmpc_qp_Kz_params"),
             (REAL, "uavmpc_qp_kz0"),
             ("int", "uavmpc_qp_row_basis"),
+            (REAL, "uavmpc_qp_coef_const"),
+            ("int", "uavmpc_qp_coef_slot"),
             (REAL, "uavmpc_qp_row_gram"),
             ("int", "uavmpc_qp_blocks"),
         ]
@@ -283,6 +299,12 @@ class Generated:
         parts.append(_c_array(REAL, "uavmpc_qp_kz0", self.kz0))
         parts.append("/* rows: basis indices and the Gram matrices of their basis rows */")
         parts.append(_c_array("int", "uavmpc_qp_row_basis", self.problem.row_basis))
+        parts.append(
+            "/* the constant rows' coefficients (zero where they depend on p), and where the\n"
+            " * others are in the solve's scratch (-1: constant) */"
+        )
+        parts.append(_c_array(REAL, "uavmpc_qp_coef_const", self.coef_const))
+        parts.append(_c_array("int", "uavmpc_qp_coef_slot", self.coef_slot))
         parts.append(_c_array(REAL, "uavmpc_qp_row_gram", self.row_gram))
         parts.append(
             "/* blocks of rows for the violation check: first row, rows, terms (the others'\n"

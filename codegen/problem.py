@@ -248,6 +248,10 @@ class QpProblem:
 
         self.row_basis = np.array(basis, dtype=np.int32)
         self.row_coef = ca.vertcat(*[ca.vertcat(*c) for c in coef])  # row-major m x TERMS
+        #: rows whose coefficients depend on p (the workspace's and the terminal set's); the
+        #: others' are constants, a table of the generated code, never computed per solve
+        self.varying_rows = [i for i, c in enumerate(coef) if not all(t.is_constant() for t in c)]
+        self.row_coef_varying = ca.vertcat(*[ca.vertcat(*coef[i]) for i in self.varying_rows])
         self.row_lo = ca.vertcat(*lo)
         self.row_hi = ca.vertcat(*hi)
         self.nrows = len(lo)
@@ -356,14 +360,23 @@ class QpProblem:
         )
 
     def row_data_function(self) -> ca.Function:
-        """``(coef, lo, hi) = row_data(p)``: the rows' coefficients and bounds (eq. 23d-f)."""
+        """``(coef, lo, hi) = row_data(p)``: the rows' bounds (eq. 23d-f) and the coefficients
+        of the rows whose coefficients depend on p (``varying_rows``, in order)."""
         return ca.Function(
             "uavmpc_qp_row_data",
             [self.p],
-            [self.row_coef, self.row_lo, self.row_hi],
+            [self.row_coef_varying, self.row_lo, self.row_hi],
             ["p"],
             ["coef", "lo", "hi"],
         )
+
+    def constant_coefficients(self) -> np.ndarray:
+        """(nrows, TERMS) the coefficients of the rows that are constant; zero in the rows
+        that vary (``varying_rows``)."""
+        at_zero = ca.substitute(self.row_coef, self.p, ca.DM.zeros(self.p.shape[0]))
+        coef = np.array(ca.evalf(at_zero)).reshape(self.nrows, TERMS)
+        coef[self.varying_rows] = 0.0
+        return coef
 
     def linear_maps(self, H: np.ndarray) -> dict[str, np.ndarray]:
         """Constant matrices of the condensed QP, evaluated from the symbolic problem.

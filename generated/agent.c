@@ -109,6 +109,8 @@ void uavmpc_agent_broadcast(uavmpc_agent_work *work, const uavmpc_agent_input *i
     msg->fault_time = work->fault_time;
 }
 
+/* The order of a sorted inbox: the outgoing agents first (every agent reads them), then by
+ * site x (each agent reads the band near it) */
 static uavmpc_real order_key(const uavmpc_agent_message *m) {
     return m->flags & UAVMPC_MSG_LEAVING ? -UAVMPC_HUGE : m->site[0];
 }

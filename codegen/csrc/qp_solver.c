@@ -85,9 +85,18 @@ static int row_data(uavmpc_qp_scratch *s, const uavmpc_real *p, uavmpc_real *coe
     return uavmpc_qp_row_data(s->cas_arg, s->cas_res, s->cas_iw, s->cas_w, 0);
 }
 
+/* Row i's coefficients: a constant of the tables, or where the kernel put them in s */
+static const uavmpc_real *coef_in(const uavmpc_qp_scratch *s, int i) {
+    int slot = uavmpc_qp_coef_slot[i];
+    return slot < 0 ? uavmpc_qp_coef_const + i * NT : s->coef + slot * NT;
+}
+
 int uavmpc_qp_rows(uavmpc_qp_work *work, const uavmpc_real *p, uavmpc_real *coef, uavmpc_real *lo,
                    uavmpc_real *hi) {
-    return row_data(&work->own, p, coef, lo, hi);
+    uavmpc_qp_scratch *s = &work->own;
+    int status = row_data(s, p, s->coef, lo, hi);
+    for (int i = 0; i < NR; ++i) memcpy(coef + i * NT, coef_in(s, i), NT * sizeof(uavmpc_real));
+    return status;
 }
 
 static int call_row_data(uavmpc_qp_work *work, const uavmpc_real *p) {
@@ -118,7 +127,7 @@ static void basis_values(uavmpc_qp_work *work, const uavmpc_real *z, const uavmp
 }
 
 static uavmpc_real row_value(const uavmpc_qp_work *work, int i, const uavmpc_real *y) {
-    const uavmpc_real *c = work->s->coef + i * NT;
+    const uavmpc_real *c = coef_in(work->s, i);
     const int *b = uavmpc_qp_row_basis + i * NT;
     uavmpc_real v = 0.0;
     for (int t = 0; t < NT; ++t) v += c[t] * y[b[t]];
@@ -175,7 +184,7 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
 static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
     memset(m, 0, NZ * sizeof(uavmpc_real));
     for (int t = 0; t < NT; ++t) {
-        uavmpc_real c = work->s->coef[i * NT + t];
+        uavmpc_real c = coef_in(work->s, i)[t];
         if (c == 0) continue;
         int b = uavmpc_qp_row_basis[i * NT + t];
         const uavmpc_real *row = uavmpc_qp_B + b * NZ;
@@ -185,7 +194,7 @@ static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
 
 static uavmpc_real row_norm(uavmpc_qp_work *work, int i) {
     if (work->nrm[i] < 0) {
-        const uavmpc_real *c = work->s->coef + i * NT;
+        const uavmpc_real *c = coef_in(work->s, i);
         const uavmpc_real *g = uavmpc_qp_row_gram + i * NT * NT;
         uavmpc_real s = 0.0;
         for (int a = 0; a < NT; ++a)
@@ -222,7 +231,7 @@ static void ws_push(uavmpc_qp_work *work, int row, int side, uavmpc_real pivot, 
     work->ws_side[n] = (signed char)side;
     work->lam[n] = lam;
     sc->in_ws[row] = (signed char)side;
-    memcpy(work->ws_coef + n * NT, sc->coef + row * NT, NT * sizeof(uavmpc_real));
+    memcpy(work->ws_coef + n * NT, coef_in(sc, row), NT * sizeof(uavmpc_real));
     work->nw = n + 1;
 }
 
@@ -367,7 +376,7 @@ static int check_violated(uavmpc_qp_work *work, int i, uavmpc_real viol) {
  * y1, y2 the block's shared basis values of terms 1 and 2), then its violation. */
 #define CHECK_BLOCK(VALUE, VIOL)                                                                   \
     for (int i = first; i < end; ++i) {                                                            \
-        const uavmpc_real *c = coef + i * NT, v = (VALUE);                                         \
+        const uavmpc_real *c = coef + (i - first) * NT, v = (VALUE);                               \
         uavmpc_real viol = (VIOL);                                                                 \
         if (!(viol <= tol) && check_violated(work, i, viol)) return -2;                            \
     }
@@ -383,7 +392,7 @@ static int check_violated(uavmpc_qp_work *work, int i, uavmpc_real viol) {
  * kept as candidates for the next iterations. */
 static int most_violated(uavmpc_qp_work *work, int *side) {
     uavmpc_qp_scratch *const sc = work->s;
-    const uavmpc_real tol = work->settings.primal_tol, *y = sc->y, *coef = sc->coef;
+    const uavmpc_real tol = work->settings.primal_tol, *y = sc->y;
     const uavmpc_real *lo = sc->lo, *hi = sc->hi;
     const int *b0 = uavmpc_qp_row_basis;
     sc->ncand = 0;
@@ -392,6 +401,7 @@ static int most_violated(uavmpc_qp_work *work, int *side) {
     for (const int *blk = uavmpc_qp_blocks; blk < uavmpc_qp_blocks + UAVMPC_NBLOCKS * BLK_SIZE;
          blk += BLK_SIZE) {
         const int first = blk[BLK_FIRST], end = first + blk[BLK_ROWS];
+        const uavmpc_real *coef = coef_in(sc, first); /* the block's rows, one after another */
         const uavmpc_real y1 = blk[BLK_B1] >= 0 ? y[blk[BLK_B1]] : 0;
         const uavmpc_real y2 = blk[BLK_B2] >= 0 ? y[blk[BLK_B2]] : 0;
         const int kind = 2 * blk[BLK_TERMS] + blk[BLK_ONE_SIDED];
@@ -572,7 +582,7 @@ static int same_rows(const uavmpc_qp_work *work) {
     for (int k = 0; k < work->nw; ++k) {
         int row = work->ws_row[k];
         if (!bound_is_finite(work, row, work->ws_side[k])) return 0;
-        if (memcmp(work->s->coef + row * NT, work->ws_coef + k * NT, NT * sizeof(uavmpc_real)) != 0)
+        if (memcmp(coef_in(work->s, row), work->ws_coef + k * NT, NT * sizeof(uavmpc_real)) != 0)
             return 0;
     }
     return 1;

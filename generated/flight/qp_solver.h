@@ -65,7 +65,8 @@ typedef struct {
     uavmpc_real y0[UAVMPC_NBASIS]; /* basis values at z* */
     uavmpc_real x0[UAVMPC_NX];     /* the initial state of this solve */
     uavmpc_real y[UAVMPC_NBASIS];  /* basis values y0 + dy of the current point */
-    uavmpc_real coef[UAVMPC_NROWS * UAVMPC_TERMS];
+    /* the coefficients of the rows that depend on p (uavmpc_qp_coef_slot) */
+    uavmpc_real coef[(UAVMPC_NVARYING > 0 ? UAVMPC_NVARYING : 1) * UAVMPC_TERMS];
     uavmpc_real lo[UAVMPC_NROWS], hi[UAVMPC_NROWS];
     uavmpc_real dlo[UAVMPC_NROWS], dhi[UAVMPC_NROWS]; /* valid where shifted[i] */
     signed char shifted[UAVMPC_NROWS];

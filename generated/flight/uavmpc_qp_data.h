@@ -12,6 +12,8 @@ extern const uavmpc_real uavmpc_qp_Kz[];
 extern const int uavmpc_qp_Kz_params[];
 extern const uavmpc_real uavmpc_qp_kz0[];
 extern const int uavmpc_qp_row_basis[];
+extern const uavmpc_real uavmpc_qp_coef_const[];
+extern const int uavmpc_qp_coef_slot[];
 extern const uavmpc_real uavmpc_qp_row_gram[];
 extern const int uavmpc_qp_blocks[];
 
