@@ -317,6 +317,12 @@ IDEAS_MEASURED = [
     "leaving 43 -> 57-65 us, overall p99 16.6 -> 16.4 us (issue 13, third round) | no |",
     "| 16 candidates kept per full check instead of 8 | median the same, joining and leaving "
     "p99 +25-35 % | no |",
+    "| the 244 constant rows' coefficients a table of the generated code instead of stores "
+    "of every solve (the kernel computes the 96 that depend on p) | host median -6 to -8 %, "
+    "Cortex-M7 31.4k -> 29.7k instructions, bitwise the same | yes |",
+    "| likewise the one-sided rows' lower bounds (-inf, 296 stores) | the same time with the "
+    "scratch's layout kept, +12 to +70 % with the array shrunk (the arrays' placement moves: "
+    "this host is that sensitive to it) | no |",
 ]
 
 
