@@ -326,11 +326,15 @@ IDEAS_MEASURED = [
 ]
 
 
+#: the generated solver and DAQP's solve alone, QP by QP in turn (the targets' ratio)
+IN_TURN = "test_peer_generated_and_daqp_in_turn"
+
+
 def _peer_rows(rs: list[dict]) -> list[tuple[str, float, float, dict, dict]]:
     """(label, Python-level median, p99, internal percentiles, extra) of the peer runs."""
     out = []
     for r in rs:
-        if r["group"] == "peers":
+        if r["group"] == "peers" and r["name"] != IN_TURN:
             label = PEER_LABELS.get(r["name"], r["name"].removeprefix("test_"))
             out.append((label, r["median_us"], r["p99_us"], r["extra"]["internal"], r["extra"]))
             if r["name"] == "test_peer_daqp_update_solve":
@@ -346,9 +350,11 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     gen = names.get("test_peer_generated")
     daqp = names.get("test_peer_daqp_update_solve")
     changed = names.get("test_peer_daqp_changed_rows")
-    if gen and daqp and changed:
-        g = gen["extra"]["internal"]["median_us"]
-        alone = daqp["extra"]["daqp_solve_alone"]["median_us"]
+    turn = names.get(IN_TURN)
+    if gen and daqp and changed and turn:
+        g = turn["extra"]["generated"]["median_us"]  # in turn with DAQP: the same drift
+        alone = turn["extra"]["daqp_solve_alone"]["median_us"]
+        g_own = gen["extra"]["internal"]["median_us"]  # the wirings' runs: each its own
         best = min(
             daqp["extra"]["internal"]["median_us"], changed["extra"]["internal"]["median_us"]
         )
@@ -362,8 +368,8 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
             (
                 "QP median vs the best DAQP wiring",
                 "<= 0.3x",
-                f"{g:.2f} / {best:.2f} us = {g / best:.2f}x",
-                g <= 0.3 * best,
+                f"{g_own:.2f} / {best:.2f} us = {g_own / best:.2f}x",
+                g_own <= 0.3 * best,
             ),
             (
                 "QP accuracy vs the tight reference",
@@ -476,6 +482,17 @@ def peer_section(rs: list[dict]) -> list[str]:
             notes,
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    turn = next((r["extra"] for r in rs if r["name"] == IN_TURN), None)
+    if turn:
+        g, d = turn["generated"], turn["daqp_solve_alone"]
+        lines += [
+            "",
+            "The same QPs again, the generated solver and DAQP's solve alone in turn, QP by QP",
+            "(the machine's drift over the minutes between the runs above falls on both alike;",
+            f"the targets take this ratio): generated {g['median_us']:.2f} us median "
+            f"(p99 {g['p99_us']:.2f}), DAQP {d['median_us']:.2f} us (p99 {d['p99_us']:.2f}): "
+            f"{turn['ratio']:.2f}x.",
+        ]
     qp = next((r for r in rs if r["name"] == "test_qp_generated_ctypes"), None)
     if qp and "tail_by_family" in qp["extra"]:
         fam, tail = qp["extra"]["inside_c_by_family"], qp["extra"]["tail_by_family"]

@@ -150,6 +150,58 @@ def _daqp(benchmark, stream: Stream, wiring: int):
         solver.close()
 
 
+def test_peer_generated_and_daqp_in_turn(benchmark, stream):
+    """The generated solver and DAQP's hot-started solve alone (after ``daqp_update_ldp``),
+    each replaying the whole stream (one solver per agent's stream, made anew each round),
+    in alternated rounds (G, D, D, G, ...): each QP's time is its least over the rounds
+    (noise only adds), as bench/qp_ab.py takes it. The machine's drift over minutes (20-30 %
+    here) then falls on both alike, which the separate runs above cannot give, and neither
+    solver runs between the other's solves (which would evict its caches). The targets take
+    their ratio from this run."""
+    try:
+        lib = daqp_library()
+    except PeerUnavailable as e:
+        pytest.skip(str(e))
+    rounds, n = 6, len(stream)
+    times = np.zeros((2, rounds, n))
+
+    def generated(r: int) -> None:
+        solvers: dict[int, MpcSolver] = {}
+        for k, s in enumerate(stream.stream):
+            sol = solvers.setdefault(s, MpcSolver()).solve_packed(
+                stream.params[k], stream.effectiveness[k]
+            )
+            assert sol.ok, k
+            times[0, r, k] = sol.solve_time
+
+    def daqp(r: int) -> None:
+        solvers: dict[int, DaqpStream] = {}
+        for k, s in enumerate(stream.stream):
+            if s not in solvers:
+                solvers[s] = DaqpStream(lib, stream.ldp[k])
+            flag, _, solve, *_ = solvers[s].step(stream.ldp[k], DAQP_UPDATE)
+            assert flag > 0, k
+            times[1, r, k] = solve
+        for d in solvers.values():
+            d.close()
+
+    def alternated() -> None:
+        for r in range(rounds):
+            for replay in (generated, daqp) if r % 2 == 0 else (daqp, generated):
+                replay(r)
+
+    benchmark.group = "peers"
+    benchmark.pedantic(alternated, rounds=1, iterations=1)
+    gen, alone = (_percentiles(times[j].min(axis=0) * 1e6) for j in (0, 1))
+    benchmark.extra_info.update(
+        instances=n,
+        rounds=rounds,
+        generated=gen,
+        daqp_solve_alone=alone,
+        ratio=round(gen["median_us"] / alone["median_us"], 3),
+    )
+
+
 def test_peer_daqp_update_solve(benchmark, stream):
     """DAQP's public API, hot-started: ``daqp_update_ldp(M|v|d)`` + ``daqp_solve``."""
     _daqp(benchmark, stream, DAQP_UPDATE)
