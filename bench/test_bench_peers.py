@@ -168,9 +168,9 @@ def test_peer_generated_and_daqp_in_turn(benchmark, stream):
     def generated(r: int) -> None:
         solvers: dict[int, MpcSolver] = {}
         for k, s in enumerate(stream.stream):
-            sol = solvers.setdefault(s, MpcSolver()).solve_packed(
-                stream.params[k], stream.effectiveness[k]
-            )
+            if s not in solvers:
+                solvers[s] = MpcSolver()
+            sol = solvers[s].solve_packed(stream.params[k], stream.effectiveness[k])
             assert sol.ok, k
             times[0, r, k] = sol.solve_time
 
