@@ -353,11 +353,9 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     turn = names.get(IN_TURN)
     if gen and daqp and changed and turn:
         g = turn["extra"]["generated"]["median_us"]  # in turn with DAQP: the same drift
-        alone = turn["extra"]["daqp_solve_alone"]["median_us"]
-        g_own = gen["extra"]["internal"]["median_us"]  # the wirings' runs: each its own
-        best = min(
-            daqp["extra"]["internal"]["median_us"], changed["extra"]["internal"]["median_us"]
-        )
+        t = turn["extra"]
+        alone = t["daqp_solve_alone"]["median_us"]
+        best = min(t["daqp_update_solve"]["median_us"], t["daqp_changed_rows"]["median_us"])
         out += [
             (
                 "QP median vs DAQP's hot-started solve alone",
@@ -368,8 +366,8 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
             (
                 "QP median vs the best DAQP wiring",
                 "<= 0.3x",
-                f"{g_own:.2f} / {best:.2f} us = {g_own / best:.2f}x",
-                g_own <= 0.3 * best,
+                f"{g:.2f} / {best:.2f} us = {g / best:.2f}x",
+                g <= 0.3 * best,
             ),
             (
                 "QP accuracy vs the tight reference",
@@ -484,15 +482,27 @@ def peer_section(rs: list[dict]) -> list[str]:
         lines.append("| " + " | ".join(cells) + " |")
     turn = next((r["extra"] for r in rs if r["name"] == IN_TURN), None)
     if turn:
-        g, d = turn["generated"], turn["daqp_solve_alone"]
         lines += [
             "",
-            "The same QPs again, the generated solver and DAQP's solve alone in turn, QP by QP",
-            "(the machine's drift over the minutes between the runs above falls on both alike;",
-            f"the targets take this ratio): generated {g['median_us']:.2f} us median "
-            f"(p99 {g['p99_us']:.2f}), DAQP {d['median_us']:.2f} us (p99 {d['p99_us']:.2f}): "
-            f"{turn['ratio']:.2f}x.",
+            "The same QPs again, the generated solver and DAQP in both wirings in rotated",
+            f"rounds ({turn['rounds']}, each QP's least time: the machine's drift over the",
+            "minutes between the runs above falls on all alike; the targets take these):",
+            "",
+            "| solver, in rotated rounds | internal median [us] | internal p99 [us] | gen / this |",
+            "|---|---|---|---|",
         ]
+        g = turn["generated"]["median_us"]
+        for key, label in (
+            ("generated", "generated"),
+            ("daqp_solve_alone", "DAQP, daqp_solve alone"),
+            ("daqp_changed_rows", "DAQP, only changed rows of M, update + solve"),
+            ("daqp_update_solve", "DAQP, daqp_update_ldp + daqp_solve"),
+        ):
+            m = turn[key]
+            lines.append(
+                f"| {label} | {m['median_us']:.2f} | {m['p99_us']:.2f} | "
+                f"{g / m['median_us']:.3g}x |"
+            )
     qp = next((r for r in rs if r["name"] == "test_qp_generated_ctypes"), None)
     if qp and "tail_by_family" in qp["extra"]:
         fam, tail = qp["extra"]["inside_c_by_family"], qp["extra"]["tail_by_family"]

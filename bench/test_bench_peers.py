@@ -151,19 +151,20 @@ def _daqp(benchmark, stream: Stream, wiring: int):
 
 
 def test_peer_generated_and_daqp_in_turn(benchmark, stream):
-    """The generated solver and DAQP's hot-started solve alone (after ``daqp_update_ldp``),
-    each replaying the whole stream (one solver per agent's stream, made anew each round),
-    in alternated rounds (G, D, D, G, ...): each QP's time is its least over the rounds
-    (noise only adds), as bench/qp_ab.py takes it. The machine's drift over minutes (20-30 %
-    here) then falls on both alike, which the separate runs above cannot give, and neither
-    solver runs between the other's solves (which would evict its caches). The targets take
-    their ratio from this run."""
+    """The generated solver and DAQP hot-started in both wirings (``daqp_update_ldp`` +
+    ``daqp_solve``, whose solve alone is timed too, and only the changed rows of M), each
+    replaying the whole stream (one solver per agent's stream, made anew each round), in
+    rotated rounds: each QP's time is its least over the rounds (noise only adds), as
+    bench/qp_ab.py takes it. The machine's drift over minutes (20-30 % here) then falls on
+    all alike, which the separate runs above cannot give, and no solver runs between
+    another's solves (which would evict its caches). The targets take their ratios here."""
     try:
         lib = daqp_library()
     except PeerUnavailable as e:
         pytest.skip(str(e))
     rounds, n = 6, len(stream)
-    times = np.zeros((2, rounds, n))
+    # per round and QP: generated; DAQP solve alone, update + solve; changed rows, both
+    times = np.zeros((4, rounds, n))
 
     def generated(r: int) -> None:
         solvers: dict[int, MpcSolver] = {}
@@ -174,31 +175,43 @@ def test_peer_generated_and_daqp_in_turn(benchmark, stream):
             assert sol.ok, k
             times[0, r, k] = sol.solve_time
 
-    def daqp(r: int) -> None:
-        solvers: dict[int, DaqpStream] = {}
-        for k, s in enumerate(stream.stream):
-            if s not in solvers:
-                solvers[s] = DaqpStream(lib, stream.ldp[k])
-            flag, _, solve, *_ = solvers[s].step(stream.ldp[k], DAQP_UPDATE)
-            assert flag > 0, k
-            times[1, r, k] = solve
-        for d in solvers.values():
-            d.close()
+    def daqp(wiring: int):
+        def replay(r: int) -> None:
+            solvers: dict[int, DaqpStream] = {}
+            for k, s in enumerate(stream.stream):
+                if s not in solvers:
+                    solvers[s] = DaqpStream(lib, stream.ldp[k])
+                flag, update, solve, *_ = solvers[s].step(stream.ldp[k], wiring)
+                assert flag > 0, k
+                if wiring == DAQP_UPDATE:
+                    times[1, r, k], times[2, r, k] = solve, update + solve
+                else:
+                    times[3, r, k] = update + solve
+            for d in solvers.values():
+                d.close()
 
-    def alternated() -> None:
+        return replay
+
+    replays = [generated, daqp(DAQP_UPDATE), daqp(DAQP_CHANGED)]
+
+    def rotated() -> None:
         for r in range(rounds):
-            for replay in (generated, daqp) if r % 2 == 0 else (daqp, generated):
-                replay(r)
+            for j in range(3):
+                replays[(r + j) % 3](r)
 
     benchmark.group = "peers"
-    benchmark.pedantic(alternated, rounds=1, iterations=1)
-    gen, alone = (_percentiles(times[j].min(axis=0) * 1e6) for j in (0, 1))
+    benchmark.pedantic(rotated, rounds=1, iterations=1)
+    gen, alone, update, changed = (_percentiles(times[j].min(axis=0) * 1e6) for j in range(4))
+    best = min(update["median_us"], changed["median_us"])
     benchmark.extra_info.update(
         instances=n,
         rounds=rounds,
         generated=gen,
         daqp_solve_alone=alone,
+        daqp_update_solve=update,
+        daqp_changed_rows=changed,
         ratio=round(gen["median_us"] / alone["median_us"], 3),
+        ratio_best=round(gen["median_us"] / best, 3),
     )
 
 
