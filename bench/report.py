@@ -358,13 +358,13 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
         best = min(t["daqp_update_solve"]["median_us"], t["daqp_changed_rows"]["median_us"])
         out += [
             (
-                "QP median vs DAQP's hot-started solve alone",
+                "QP median vs DAQP's hot-started solve alone (rotated rounds)",
                 "<= 0.7x",
                 f"{g:.2f} / {alone:.2f} us = {g / alone:.2f}x",
                 g <= 0.7 * alone,
             ),
             (
-                "QP median vs the best DAQP wiring",
+                "QP median vs the best DAQP wiring (rotated rounds)",
                 "<= 0.3x",
                 f"{g:.2f} / {best:.2f} us = {g / best:.2f}x",
                 g <= 0.3 * best,
@@ -401,18 +401,18 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     inside = names.get("test_lp_generated_inside_c")
     raw = names.get("test_lp_generated_ctypes_raw")
     batch = names.get("test_lp_generated_batch")
-    api = names.get("test_lp_generated_python_api")
     if inside:
         m = inside["extra"]["inside_c"]["median_us"]
         out.append(("LP median raw, inside C", "<= 1 us", f"{m:.3f} us", m <= 1.0))
     if raw and batch:
         a, b = raw["median_us"], batch["median_us"]
         out.append(("LP batch per LP vs raw ctypes call", "<= 1x", f"{b:.2f} / {a:.2f} us", b <= a))
-    if raw and api:
-        a, b = raw["median_us"], api["median_us"]
+    turn = names.get("test_lp_python_api_and_raw_in_turn")
+    if turn:  # in turn, call by call: the same drift on both
+        a, b = turn["extra"]["raw_us"], turn["extra"]["api_us"]
         out.append(
             (
-                "LP Python API vs raw ctypes call",
+                "LP Python API vs raw ctypes call (in turn, LP by LP)",
                 "<= 5x",
                 f"{b:.2f} / {a:.2f} us = {b / a:.1f}x",
                 b <= 5 * a,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import time
 
 import numpy as np
 import piqp
@@ -132,6 +133,37 @@ def test_lp_generated_batch(benchmark, cells, highs_centers):
     benchmark.pedantic(solve, rounds=len(chunks), warmup_rounds=20)
     _, radii, _ = chebyshev_centers(H, theta, nfaces)
     benchmark.extra_info.update(divide_by=per_call, max_err=_radius_error(radii, highs_centers))
+
+
+def test_lp_python_api_and_raw_in_turn(benchmark, lp_cases):
+    """``solve_chebyshev`` and the raw ctypes call in turn, LP by LP, each timed from Python
+    by ``perf_counter_ns`` (the same timer overhead on both): the machine's drift over the
+    minutes between the separate runs falls on both alike. The target takes this ratio."""
+    fn = load_library().lib.uavmpc_chebyshev_center
+    center, radius, iters = np.zeros(2), ctypes.c_double(), ctypes.c_int()
+    out = (center.ctypes.data_as(_dbl), ctypes.byref(radius), ctypes.byref(iters))
+    raw_args = [(H.ctypes.data_as(_dbl), t.ctypes.data_as(_dbl), len(t), *out) for H, t in lp_cases]
+    clock = time.perf_counter_ns
+    times = np.zeros((2, len(lp_cases)))
+
+    def in_turn() -> None:
+        for k, ((H, t), args) in enumerate(zip(lp_cases, raw_args, strict=True)):
+            t0 = clock()
+            fn(*args)
+            t1 = clock()
+            solve_chebyshev(H, t)
+            times[:, k] = t1 - t0, clock() - t1
+
+    benchmark.group = "lp"
+    in_turn()  # warm-up
+    benchmark.pedantic(in_turn, rounds=1, iterations=1)
+    raw, api = (float(np.median(times[j])) / 1e3 for j in (0, 1))
+    benchmark.extra_info.update(
+        instances=len(lp_cases),
+        raw_us=round(raw, 2),
+        api_us=round(api, 2),
+        ratio=round(api / raw, 2),
+    )
 
 
 def test_lp_generated_python_api(benchmark, lp_cases):
