@@ -13,7 +13,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 LIBRARY_NAME = "libuavmpc.so"
-CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall")
+#: -fno-math-errno: the C never reads errno, so sqrt is one instruction, without the branch
+#: that would call libm to set errno for a negative argument (the values are the same)
+CFLAGS = ("-O3", "-fPIC", "-std=c99", "-Wall", "-fno-math-errno")
 #: extra flags of each precision of the onboard sources (uavmpc_platform.h)
 PRECISIONS = {"double": (), "single": ("-DUAVMPC_SINGLE_PRECISION",)}
 
