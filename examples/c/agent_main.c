@@ -21,7 +21,7 @@
 #define SAMPLES 150 /* 30 s at Ts = 0.2 s */
 #define SUBSTEPS 10
 
-static uavmpc_agent_work agents[N]; /* one workspace per agent (~70 KB each): static */
+static uavmpc_agent_work agents[N]; /* one workspace per agent (~63 KB each): static */
 
 int main(void) {
     const double W_v[8] = {-10, -10, 10, -10, 10, 10, -10, 10}; /* CCW */
