@@ -473,19 +473,19 @@ static int violated_candidate(uavmpc_qp_work *work, int *side) {
 
 /* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
  * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
+/* Whether row i holds at the current point to tol */
+static int row_holds(const uavmpc_qp_work *work, int i, uavmpc_real tol) {
+    const uavmpc_qp_scratch *sc = work->s;
+    uavmpc_real v = row_value(work, i, sc->y);
+    return !(v - sc->hi[i] > tol || sc->lo[i] - v > tol);
+}
+
 static int working_set_holds(const uavmpc_qp_work *work) {
-    uavmpc_qp_scratch *const sc = work->s;
     uavmpc_real tol = work->settings.feasibility_check_tol;
-    for (int k = 0; k < work->nw; ++k) {
-        int i = work->ws_row[k];
-        uavmpc_real v = row_value(work, i, sc->y);
-        if (v - sc->hi[i] > tol || sc->lo[i] - v > tol) return 0;
-    }
-    for (int i = 0; i < NR && sc->nexcluded > 0; ++i) { /* and the rows set aside */
-        if (!sc->excluded[i]) continue;
-        uavmpc_real v = row_value(work, i, sc->y);
-        if (v - sc->hi[i] > tol || sc->lo[i] - v > tol) return 0;
-    }
+    for (int k = 0; k < work->nw; ++k)
+        if (!row_holds(work, work->ws_row[k], tol)) return 0;
+    for (int i = 0; i < NR && work->s->nexcluded > 0; ++i) /* and the rows set aside */
+        if (work->s->excluded[i] && !row_holds(work, i, tol)) return 0;
     return 1;
 }
 

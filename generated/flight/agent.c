@@ -469,9 +469,7 @@ static const uavmpc_agent_message *next_leaving(const uavmpc_agent_input *in, do
         const uavmpc_agent_message *m = received(in, k);
         if (!(m->flags & UAVMPC_MSG_LEAVING)) continue;
         if (m->fault_time < time || (m->fault_time == time && m->id <= id)) continue;
-        if (best == NULL || m->fault_time < best->fault_time ||
-            (m->fault_time == best->fault_time && m->id < best->id))
-            best = m;
+        best = first_failed(best, m);
     }
     return best;
 }

@@ -25,8 +25,10 @@ from uavmpc.sim.simulator import simulate
 
 MAGIC, VERSION = 0x47414D55, 3
 #: the config's reals, in the replay's order (mcu/agent_replay.c)
-CONFIG_REALS = ("lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance")
-CONFIG_REALS += ("side_margin",)
+CONFIG_REALS = (
+    "lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance",
+    "side_margin",
+)  # fmt: skip
 #: what the simulator's answers and the replay's outputs both hold
 OUTPUT_FIELDS = ("mode", "flags", "qp_status", "fallback", "has_cell", "lp_status")
 
