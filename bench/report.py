@@ -347,14 +347,10 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     """(target, goal, measured, met) for the targets of issue 13 that this run measured."""
     names = {r["name"]: r for r in rs}
     out = []
-    gen = names.get("test_peer_generated")
-    daqp = names.get("test_peer_daqp_update_solve")
-    changed = names.get("test_peer_daqp_changed_rows")
-    turn = names.get(IN_TURN)
-    if gen and daqp and changed and turn:
-        g = turn["extra"]["generated"]["median_us"]  # in turn with DAQP: the same drift
+    gen, turn = names.get("test_peer_generated"), names.get(IN_TURN)
+    if gen and turn:  # the ratios from the rotated rounds (the same drift on all), accuracy
         t = turn["extra"]
-        alone = t["daqp_solve_alone"]["median_us"]
+        g, alone = t["generated"]["median_us"], t["daqp_solve_alone"]["median_us"]
         best = min(t["daqp_update_solve"]["median_us"], t["daqp_changed_rows"]["median_us"])
         out += [
             (
