@@ -101,3 +101,16 @@ def scenario_replay():
     qps, (H, theta, nfaces) = scenario_qps(), scenario_cells()
     order = np.argsort(qps.stream, kind="stable")
     return Instances(qps.stream[order].astype(np.int32), qps.params[order], nfaces, H, theta)
+
+
+def scenario_replay_qps():
+    """:func:`scenario_replay` without the LPs, and the family of each of its QPs (in the
+    replay's order)."""
+    from uavmpc.mcu import Instances
+
+    qps, inst = scenario_qps(), scenario_replay()
+    m = inst.lp_H.shape[1]
+    empty = Instances(
+        inst.qp_stream, inst.qp_params, np.zeros(0, np.int32), np.zeros((0, m, 2)), np.zeros((0, m))
+    )
+    return empty, qps.family[np.argsort(qps.stream, kind="stable")]

@@ -8,6 +8,11 @@ QEMU ``-icount``, whose instruction counts are exact and need one run each.
 
     python bench/qp_ab.py --base main            # main's solver against the working tree
     python bench/qp_ab.py --base main --mcu --rounds 9
+    python bench/qp_ab.py --base main --b-flags=-march=native   # same source, other flags
+
+``--best-of`` adds what a perfect choice between A and B, QP by QP, would reach (each QP's
+least time of the two: a bound on any rule that picks one of them per solve, e.g. two hot
+starts; not a buildable solver).
 
 Both versions use the working tree's generated tables (``generated/``): only the solver
 sources differ, so the base revision must read the same tables; ``--whole-tree`` takes the
@@ -20,18 +25,19 @@ import argparse
 import shutil
 import subprocess
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from instances import scenario_qps, scenario_replay
+from instances import scenario_replay_qps
 
 from uavmpc import mcu
 from uavmpc._build import generated_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 SOLVER = ("qp_solver.c", "qp_solver.h")
-#: the host replay built as the library is (-O3; later flags win over mcu.CFLAGS' -O2)
-HOST_O3 = mcu.Target("host-gcc-O3", "gcc", ("-O3",), False)
+#: the host replay built as the library is
+HOST_O3 = mcu.host_target("gcc", optimized=True)
 FAMILIES = ("barycenter", "deploying", "joining", "leaving", "left")
 
 
@@ -57,13 +63,6 @@ def solver_tree(rev: str | None, out: Path) -> Path:
             text = subprocess.run(show, capture_output=True, text=True, check=True).stdout
         (out / name).write_text(text)
     return out
-
-
-def qps_only(inst: mcu.Instances) -> mcu.Instances:
-    m = inst.lp_H.shape[1]
-    return mcu.Instances(
-        inst.qp_stream, inst.qp_params, np.zeros(0, np.int32), np.zeros((0, m, 2)), np.zeros((0, m))
-    )
 
 
 def summary(cost: np.ndarray, family: np.ndarray) -> dict[str, tuple[float, float]]:
@@ -96,17 +95,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--whole-tree", action="store_true", help="version A: the base's whole generated/"
     )
+    ap.add_argument("--b-flags", default="", help="extra compiler flags of version B's build")
+    ap.add_argument("--best-of", action="store_true", help="also the better of A and B per QP")
     args = ap.parse_args(argv)
 
-    qps, inst = scenario_qps(), qps_only(scenario_replay())
-    family = qps.family[np.argsort(qps.stream, kind="stable")]  # the replay's order
+    inst, family = scenario_replay_qps()
     versions = {f"A ({args.base})": args.base, "B (working tree)": None}
     with tempfile.TemporaryDirectory(prefix="uavmpc-qp-ab-") as tmp:
         trees = {n: solver_tree(rev, Path(tmp) / f"tree{k}") for k, (n, rev) in
                  enumerate(versions.items())}  # fmt: skip
         if args.whole_tree:
             trees[f"A ({args.base})"] = committed_tree(args.base, Path(tmp) / "base")
-        progs = {n: mcu.build(HOST_O3, Path(tmp) / f"host{k}", trees[n])
+        targets = {n: HOST_O3 for n in trees}
+        if args.b_flags:
+            flags = HOST_O3.flags + tuple(args.b_flags.split())
+            targets["B (working tree)"] = replace(HOST_O3, flags=flags)
+        progs = {n: mcu.build(targets[n], Path(tmp) / f"host{k}", trees[n])
                  for k, n in enumerate(trees)}  # fmt: skip
         ticks: dict[str, list[np.ndarray]] = {n: [] for n in trees}
         runs: dict[str, mcu.ReplayResult] = {}
@@ -115,7 +119,10 @@ def main(argv: list[str] | None = None) -> None:
             for n in order if r % 2 == 0 else order[::-1]:
                 runs[n] = mcu.run(progs[n], inst, trees[n], timeout=600)
                 ticks[n].append(runs[n].qp["ticks"].astype(np.float64))
-        timed = {n: summary(np.min(ticks[n], axis=0) / 1e3, family) for n in trees}
+        least = {n: np.min(ticks[n], axis=0) / 1e3 for n in trees}
+        timed = {n: summary(least[n], family) for n in trees}
+        if args.best_of:
+            timed["better of A and B, per QP"] = summary(np.minimum(*least.values()), family)
         a, b = (runs[n].qp for n in order)
         ok = (a["status"] == 0) & (b["status"] == 0)
         print(f"{len(family)} QPs, {args.rounds} alternated rounds per version")

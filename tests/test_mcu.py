@@ -129,6 +129,14 @@ def test_gcc_and_clang_builds_agree_bitwise(single, replay) -> None:
     _assert_same(replay(HOSTS[("gcc", single)]), replay(HOSTS[("clang", single)]))
 
 
+def test_optimized_host_build_agrees_bitwise(replay) -> None:
+    """The benchmarks time the replay built with the library's flags (-O3
+    -fno-math-errno); it solves bit for bit what the -O2 build these tests check solves."""
+    fast = host_target("gcc", optimized=True)
+    assert fast.name != HOSTS[("gcc", False)].name  # two builds, not one cached twice
+    _assert_same(replay(fast), replay(HOSTS[("gcc", False)]))
+
+
 def test_host_replay_equals_the_simulators_solver(recorded, instances, replay) -> None:
     """The replay (one workspace, reset per agent) solves what the simulator's per-agent
     solvers solved: the library's solve of the same stream gives the same inputs."""

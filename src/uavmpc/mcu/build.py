@@ -98,9 +98,12 @@ M7 = Target(
 MCU_TARGETS = (M4F, M7)
 
 
-def host_target(cc: str = "gcc", single: bool = False) -> Target:
-    """The host build of the replay with compiler ``cc``, in float or double."""
-    return Target(f"host-{cc}", cc, (), single)
+def host_target(cc: str = "gcc", single: bool = False, optimized: bool = False) -> Target:
+    """The host build of the replay with compiler ``cc``, in float or double; ``optimized``:
+    with the library's optimisation flags (``uavmpc._build.CFLAGS``: -O3 -fno-math-errno,
+    which win over :data:`CFLAGS`' -O2), for timings of the solver as Python runs it."""
+    flags = ("-O3", "-fno-math-errno") if optimized else ()
+    return Target(f"host-{cc}" + ("-O3" if optimized else ""), cc, flags, single)
 
 
 def missing_tools() -> list[str]:
