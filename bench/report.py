@@ -58,7 +58,7 @@ def rows(benchmarks: list[dict]) -> list[dict]:
 
 
 def _extra_text(extra: dict) -> str:
-    skip = {"reference", "divide_by", "phases_s", "inside_c_by_family", "per_qp"}
+    skip = {"reference", "divide_by", "phases_s", "per_qp", "by_family"}
     return ", ".join(f"{k}={v}" for k, v in extra.items() if k not in skip)
 
 
@@ -91,6 +91,16 @@ def _find(rs: list[dict], name: str) -> dict:
     return next(r for r in rs if r["name"].startswith(name))
 
 
+#: the solver's own tail: the C replay, each QP's least time over its rounds
+TAIL = "test_qp_replay_tail"
+
+
+def _p99_target(what: str, t: dict) -> tuple[str, str, str, bool]:
+    m, p99 = t["median_us"], t["p99_us"]
+    measured = f"{p99:.1f} / {m:.2f} us = {p99 / m:.1f}x (C replay, each QP's least of its runs)"
+    return (what, "<= 3x median", measured, p99 <= 3 * m)
+
+
 def targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
     """(target, goal, measured, met) for the targets of issue 4."""
     qp = _find(rs, "test_qp_generated_ctypes")
@@ -120,12 +130,7 @@ def targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
             f"{piqp / qp['median_us']:.0f}x through ctypes, {piqp / c['median_us']:.0f}x inside C",
             piqp / qp["median_us"] >= 30,
         ),
-        (
-            "QP p99",
-            "<= 3x median",
-            f"{c['p99_us']:.1f} us = {c['p99_us'] / c['median_us']:.1f}x median (inside C)",
-            c["p99_us"] <= 3 * c["median_us"],
-        ),
+        _p99_target("QP p99", _find(rs, TAIL)["extra"]["all"]),
         ("LP median", "<= 2 us", f"{lp['median_us']:.2f} us", lp["median_us"] <= 2),
         (
             "LP vs PIQP dense",
@@ -234,26 +239,11 @@ def write_report(data: dict) -> str:
     }
     for group, title in titles.items():
         lines += [f"## {title}", "", *_table([r for r in rs if r["group"] == group]), ""]
-    qp = _find(rs, "test_qp_generated_ctypes")["extra"]
     lines += [
-        "What sets the QP's p99: the hot-started working set is already optimal in "
-        f"{100 * qp['no_change']:.1f} % of the solves (no active-set change), and each change "
-        f"costs about {qp['us_per_change']} us; the p99 solve makes {qp['iterations_p99']:.0f} "
-        f"changes (at most {qp['iterations_max']}). They come from transients: a fault, an agent "
-        "joining or entering W, the first seconds of a deployment, when the target or the cell "
-        "jumps. A dual active-set method cannot do a large change in fewer steps; what would "
-        "move the tail is a better first working set (the previous one shifted by one stage), "
-        "or capping the changes with a primal-feasible method that can stop early.",
+        "The QP's tail, its targets and what sets it are in the issue-13 section below "
+        "(the C replay, without the Python harness's noise).",
         "",
     ]
-    fam = qp["inside_c_by_family"]
-    lines += [
-        "QP time inside C by what the agent was doing:",
-        "",
-        "| family | median [us] | p99 [us] |",
-        "|---|---|---|",
-    ]
-    lines += [f"| {f} | {v['median_us']} | {v['p99_us']} |" for f, v in fam.items()]
     lines += ["", "![scaling](scaling.png)", ""]
     lines += peer_section(rs)
     lines += flight_report.section(rs)
@@ -323,7 +313,62 @@ IDEAS_MEASURED = [
     "| likewise the one-sided rows' lower bounds (-inf, 296 stores) | the same time with the "
     "scratch's layout kept, +12 to +70 % with the array shrunk (the arrays' placement moves: "
     "this host is that sensitive to it) | no |",
+    "| hot start: the better, QP by QP, of the last working set and the same shifted by one "
+    "stage with the last stage's rows kept (`bench/qp_ab.py --best-of`, 7 rounds; an oracle, "
+    "so a bound on any rule that picks one of the two) | p99/median overall 6.3x -> 5.1x, "
+    "barycenter 7.4x -> 7.0x, deploying 3.6x -> 2.5x, joining 2.8x -> 3.7x, leaving 3.2x -> "
+    "3.6x (their medians fall more than their p99s; shifted alone: median +13 %, the shifted "
+    "rows need a new factorisation) (issue 13, fourth round) | no: no such rule reaches 3x |",
+    "| the same source built with -march=native (AVX2, FMA; `qp_ab.py --b-flags`) | all "
+    "times -7 to -15 %, p99/median overall 6.3x -> 5.8x, per family within 0.1x | no (the "
+    "library is built for the baseline ISA) |",
 ]
+
+
+def tail_section(rs: list[dict]) -> list[str]:
+    """The generated QP's tail per family, from the C replay (TAIL), and what sets it."""
+    tail = next((r["extra"] for r in rs if r["name"] == TAIL), None)
+    if tail is None:
+        return []
+    a, fixed, per = tail["all"], tail["fixed_us"], tail["us_per_change"]
+    allowed = (3 * a["median_us"] - fixed) / a["changes_p99"]
+    lines = [
+        "",
+        f"### The generated QP's tail per family (the C replay, each QP's least of "
+        f"{tail['rounds']} runs)",
+        "",
+        f"All {tail['qps']} recorded QPs replayed in order by `mcu/replay.c` (one hot-started "
+        "workspace per stream, the library's flags), each QP timed inside C; the solve is "
+        "deterministic, so its least time over the runs is its cost. A hot-started solve "
+        f"costs a fixed part ({fixed:.2f} us, the median of the solves that keep the working "
+        f"set, {100 * a['no_change']:.1f} % of them) plus about {per} us per active-set change; "
+        "what sets each family's p99 and worst case is how many changes its QPs need:",
+        "",
+        "| family | QPs | median [us] | p99 [us] | p99 / median | worst [us] | changes "
+        "at worst | changes median / p99 | no change |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for f, t in {"all": a, **tail["by_family"]}.items():
+        m, p99 = t["median_us"], t["p99_us"]
+        lines.append(
+            f"| {f} | {t['qps']} | {m} | {p99} | {p99 / m:.1f}x | {t['max_us']} | "
+            f"{t['changes_at_max']} | {t['changes_median']:.0f} / {t['changes_p99']:.0f} | "
+            f"{100 * t['no_change']:.1f} % |"
+        )
+    lines += [
+        "",
+        "The changes come from transients: a fault, an agent joining or leaving W, the first "
+        "seconds of a deployment, when the target or the cell jumps and the predicted "
+        "attitude and speed ride their bounds over many stages. With the fixed part as it "
+        f"is, a p99 of 3x the median leaves {allowed:.2f} us for each of the p99 solve's "
+        f"{a['changes_p99']:.0f} changes, {per / allowed:.1f}x less than they cost now. A "
+        "better first working set does not close that gap: the better of the last one and the "
+        "same shifted by one stage, chosen QP by QP with hindsight, still leaves the overall "
+        "p99 at 5.1x and barycenter's at 7.0x (ideas below). DAQP's own tail is longer (its "
+        "solve alone in the rotated rounds above). On the flight computer the tail is a "
+        "question of the sample period instead; see the MCU section's worst cases.",
+    ]
+    return lines
 
 
 #: the generated solver and DAQP's solve alone, QP by QP in turn (the targets' ratio)
@@ -372,28 +417,10 @@ def issue13_targets(rs: list[dict]) -> list[tuple[str, str, str, bool]]:
                 float(gen["extra"]["max_err"]) <= 1e-6 and gen["extra"]["failed"] == 0,
             ),
         ]
-    qp = names.get("test_qp_generated_ctypes")
-    if qp:
-        c = qp["extra"]["inside_c"]
-        fam = qp["extra"]["inside_c_by_family"]
-        worst = max(fam, key=lambda f: fam[f]["p99_us"] / fam[f]["median_us"])
-        w = fam[worst]
-        out += [
-            (
-                "QP p99 overall (inside C, all recorded QPs)",
-                "<= 3x median",
-                f"{c['p99_us']:.1f} / {c['median_us']:.2f} us = "
-                f"{c['p99_us'] / c['median_us']:.1f}x",
-                c["p99_us"] <= 3 * c["median_us"],
-            ),
-            (
-                "QP p99 per family (worst)",
-                "<= 3x median",
-                f"{worst}: {w['p99_us']:.1f} / {w['median_us']:.2f} us = "
-                f"{w['p99_us'] / w['median_us']:.1f}x",
-                all(v["p99_us"] <= 3 * v["median_us"] for v in fam.values()),
-            ),
-        ]
+    tail = names.get(TAIL)
+    if tail:
+        out.append(_p99_target("QP p99 overall", tail["extra"]["all"]))
+        out += [_p99_target(f"QP p99, {f}", v) for f, v in tail["extra"]["by_family"].items()]
     inside = names.get("test_lp_generated_inside_c")
     raw = names.get("test_lp_generated_ctypes_raw")
     batch = names.get("test_lp_generated_batch")
@@ -499,29 +526,7 @@ def peer_section(rs: list[dict]) -> list[str]:
                 f"| {label} | {m['median_us']:.2f} | {m['p99_us']:.2f} | "
                 f"{g / m['median_us']:.3g}x |"
             )
-    qp = next((r for r in rs if r["name"] == "test_qp_generated_ctypes"), None)
-    if qp and "tail_by_family" in qp["extra"]:
-        fam, tail = qp["extra"]["inside_c_by_family"], qp["extra"]["tail_by_family"]
-        lines += [
-            "",
-            "### The generated QP's tail per family (all recorded QPs, inside C)",
-            "",
-            "The time of a hot-started solve is a fixed part (about the median of the solves",
-            "that keep the working set) plus about "
-            f"{qp['extra']['us_per_change']} us per active-set change; what sets each",
-            "family's p99 and worst case is how many changes its QPs need:",
-            "",
-            "| family | QPs | median [us] | p99 [us] | p99 / median | worst [us] | changes "
-            "at worst | changes median / p99 | no change |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for f, t in tail.items():
-            m, p99 = fam[f]["median_us"], fam[f]["p99_us"]
-            lines.append(
-                f"| {f} | {t['qps']} | {m} | {p99} | {p99 / m:.1f}x | {t['max_us']} | "
-                f"{t['changes_at_max']} | {t['changes_median']:.0f} / {t['changes_p99']:.0f} | "
-                f"{100 * t['no_change']:.1f} % |"
-            )
+    lines += tail_section(rs)
     lines += ["", *IDEAS_MEASURED]
     lines += [
         "",

@@ -9,10 +9,11 @@ import itertools
 import numpy as np
 import piqp
 import pytest
-from instances import inputs_and_slacks, scenario_qps
+from instances import inputs_and_slacks, scenario_qps, scenario_replay_qps
 from reference import PiqpSession, solve_piqp
 
-from uavmpc import MpcSolver
+from uavmpc import MpcSolver, mcu
+from uavmpc._build import generated_dir
 from uavmpc.native import QpBatch
 
 #: PIQP runs on every PIQP_STRIDE-th instance (an interior-point method has no warm start
@@ -87,10 +88,6 @@ def test_qp_generated_ctypes(benchmark, qps, references):
         instances=len(sols),
         all_optimal=all(s.ok for s in sols),
         inside_c=_percentiles(c_us),
-        inside_c_by_family={
-            f: _percentiles(c_us[qps.family == f]) for f in sorted(set(qps.family))
-        },
-        tail_by_family={f: _tail(c_us, iters, qps.family == f) for f in sorted(set(qps.family))},
         iterations_median=float(np.median(iters)),
         iterations_p99=float(np.percentile(iters, 99)),
         iterations_max=int(iters.max()),
@@ -166,3 +163,40 @@ def test_qp_piqp_sparse_solve_only(benchmark, qps, references):
 
 def test_qp_piqp_dense_update_solve(benchmark, qps, references):
     _piqp(benchmark, qps, references, "condensed", dense=True, with_update=True)
+
+
+#: runs of the C replay for the solver's own tail (each QP's least time over them)
+TAIL_ROUNDS = 5
+
+
+def test_qp_replay_tail(benchmark, tmp_path):
+    """The solver's own tail: every recorded QP replayed in order by the C replay
+    (``mcu/replay.c``: one hot-started workspace per stream, built with the library's
+    flags), TAIL_ROUNDS times. The solve is deterministic, so a QP's least time over the
+    rounds is its cost and the rest is the machine's noise (preemption, a Python harness
+    evicting the caches between calls); the tail targets take these."""
+    inst, family = scenario_replay_qps()
+    prog = mcu.build(mcu.host_target("gcc", optimized=True), tmp_path, generated_dir())
+    runs: list[mcu.ReplayResult] = []
+
+    def replay_rounds() -> None:
+        runs.extend(mcu.run(prog, inst, timeout=600) for _ in range(TAIL_ROUNDS))
+
+    benchmark.group = "qp-tail"
+    benchmark.pedantic(replay_rounds, rounds=1, iterations=1)
+    us = np.min([r.qp["ticks"] for r in runs], axis=0) / 1e3
+    changes = runs[0].qp["iterations"]
+    deterministic = all(np.array_equal(r.qp["z"], runs[0].qp["z"]) for r in runs)
+    benchmark.extra_info.update(
+        qps=len(us),
+        rounds=TAIL_ROUNDS,
+        deterministic=deterministic,
+        failed=int((runs[0].qp["status"] != 0).sum()),
+        all={**_percentiles(us), **_tail(us, changes, np.ones(len(us), bool))},
+        fixed_us=round(float(np.median(us[changes == 0])), 2),
+        us_per_change=round(float(np.polyfit(changes, us, 1)[0]), 2),
+        by_family={
+            f: {**_percentiles(us[family == f]), **_tail(us, changes, family == f)}
+            for f in sorted(set(family))
+        },
+    )
