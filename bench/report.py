@@ -319,6 +319,11 @@ IDEAS_MEASURED = [
     "barycenter 7.4x -> 7.0x, deploying 3.6x -> 2.5x, joining 2.8x -> 3.7x, leaving 3.2x -> "
     "3.6x (their medians fall more than their p99s; shifted alone: median +13 %, the shifted "
     "rows need a new factorisation) (issue 13, fourth round) | no: no such rule reaches 3x |",
+    "| the row that enters W: the most violated by its absolute violation instead of its "
+    "distance (violation / norm of its row of M); the violated row of the earliest stage "
+    "among the candidates (issue 13, fourth round) | absolute: changes +6 %, leaving "
+    "3.3x -> 2.8x, barycenter 7.6x -> 8.3x, overall 6.4x -> 6.5x; earliest stage: changes "
+    "+33 %, every family worse (overall 7.3x) | no |",
     "| the same source built with -march=native (AVX2, FMA; `qp_ab.py --b-flags`) | all "
     "times -7 to -15 %, p99/median overall 6.3x -> 5.8x, per family within 0.1x | no (the "
     "library is built for the baseline ISA) |",
