@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uavmpc._build import CFLAGS as LIBRARY_CFLAGS
 from uavmpc._build import generated_dir
 
 #: QEMU's -icount shift: 2^3 = 8 ns of virtual time per instruction
@@ -100,9 +101,10 @@ MCU_TARGETS = (M4F, M7)
 
 def host_target(cc: str = "gcc", single: bool = False, optimized: bool = False) -> Target:
     """The host build of the replay with compiler ``cc``, in float or double; ``optimized``:
-    with the library's optimisation flags (``uavmpc._build.CFLAGS``: -O3 -fno-math-errno,
-    which win over :data:`CFLAGS`' -O2), for timings of the solver as Python runs it."""
-    flags = ("-O3", "-fno-math-errno") if optimized else ()
+    with the library's optimisation flags (those of ``uavmpc._build.CFLAGS``, -O3
+    -fno-math-errno, which win over :data:`CFLAGS`' -O2), for timings of the solver as
+    Python runs it."""
+    flags = tuple(f for f in LIBRARY_CFLAGS if f.startswith(("-O", "-fno-"))) if optimized else ()
     return Target(f"host-{cc}" + ("-O3" if optimized else ""), cc, flags, single)
 
 
