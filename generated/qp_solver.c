@@ -183,9 +183,10 @@ static int setup(uavmpc_qp_work *work, const uavmpc_real *p) {
 /* ---- rows of M = A R^-1 ---------------------------------------------------------------- */
 
 static void form_row(const uavmpc_qp_work *work, int i, uavmpc_real *m) {
+    const uavmpc_real *coef = coef_in(work->s, i);
     memset(m, 0, NZ * sizeof(uavmpc_real));
     for (int t = 0; t < NT; ++t) {
-        uavmpc_real c = coef_in(work->s, i)[t];
+        uavmpc_real c = coef[t];
         if (c == 0) continue;
         int b = uavmpc_qp_row_basis[i * NT + t];
         const uavmpc_real *row = uavmpc_qp_B + b * NZ;
@@ -472,8 +473,6 @@ static int violated_candidate(uavmpc_qp_work *work, int *side) {
     return best;
 }
 
-/* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
- * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
 /* Whether row i holds at the current point to tol */
 static int row_holds(const uavmpc_qp_work *work, int i, uavmpc_real tol) {
     const uavmpc_qp_scratch *sc = work->s;
@@ -481,6 +480,8 @@ static int row_holds(const uavmpc_qp_work *work, int i, uavmpc_real tol) {
     return !(v - sc->hi[i] > tol || sc->lo[i] - v > tol);
 }
 
+/* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
+ * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
 static int working_set_holds(const uavmpc_qp_work *work) {
     uavmpc_real tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k)

@@ -338,7 +338,7 @@ typedef struct {
 /* Message k of the inbox in the pass s (the body of scan_sites) */
 static void scan_message(uavmpc_agent_work *work, const uavmpc_agent_input *in, int kind,
                          site_pass *s, int k) {
-    const uavmpc_agent_message *m = in->inbox + k;
+    const uavmpc_agent_message *m = received(in, k);
     if (m->flags & UAVMPC_MSG_LEAVING) s->lv = first_failed(s->lv, m);
     if ((m->flags & s->mask) != s->flags || m->id == s->id) return; /* site_of */
     uavmpc_real buf[2];
