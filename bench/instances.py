@@ -9,7 +9,7 @@ from functools import cache
 import numpy as np
 
 from uavmpc import load_library
-from uavmpc.agent.controller import Mode
+from uavmpc.agent.settings import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, NX
 from uavmpc.scenarios import AgentSpec, Scenario, builtin, random_positions

@@ -20,7 +20,10 @@ DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
 DESIGNS = {
     "paper": lambda base: base,
     "flight": lambda base: MpcDesign.flight(
-        **{k: getattr(base, k) for k in ("horizon", "max_faces", "max_workspace_edges", "params")}
+        **{
+            k: getattr(base, k)
+            for k in ("horizon", "max_faces", "max_workspace_edges", "max_agents", "params")
+        }
     ),
 }
 
@@ -46,6 +49,13 @@ def _parser() -> argparse.ArgumentParser:
         type=int,
         default=d.max_workspace_edges,
         help="maximum edges of the workspace polygon (default: %(default)s)",
+    )
+    ap.add_argument(
+        "--max-agents",
+        type=int,
+        default=d.max_agents,
+        help="maximum agents of a swarm: the onboard agent's neighbour table, ids in "
+        "[0, N) (default: %(default)s)",
     )
     ap.add_argument(
         "--horizon",
@@ -83,7 +93,7 @@ def _generate_one(design: MpcDesign, out: Path, compile_it: bool) -> None:
     print(
         f"generating the {design.name} design (Np = {design.horizon}, Ts = "
         f"{design.params.Ts} s, {design.max_faces} cell faces, {design.max_workspace_edges} "
-        "workspace edges)"
+        f"workspace edges, {design.max_agents} agents)"
     )
     paths = generate(design, out, _timed)
     total = sum(p.stat().st_size for p in paths)
@@ -110,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             horizon=args.horizon,
             max_faces=args.max_faces,
             max_workspace_edges=args.max_workspace_edges,
+            max_agents=args.max_agents,
             params=QuadrotorParams(Ts=args.ts),
         )
     except ValueError as err:

@@ -9,11 +9,12 @@
  *
  * IN:  header int32[8] = MAGIC, VERSION, n_samples, UAVMPC_PLANT_NX,
  *                        UAVMPC_MAX_WORKSPACE_EDGES (E), sizeof(uavmpc_real), 0, 0
- *      config double[8] = lam, w, kappa, exit_radius, time_budget_s, corridor,
- *                         safety_distance, side_margin;
+ *      config double[12] = lam, w, kappa, exit_radius, time_budget_s, corridor,
+ *                          safety_distance, side_margin, neighbour_timeout,
+ *                          prediction_limit, hold_time, gate;
  *             int32[4] = max_iter, avoidance, joining, 0
  *      n_samples x {
- *          int32[6] = agent id, initial mode, fault, m_W, n received, 0
+ *          int32[6] = agent id, initial mode, fault, m_W, n arrived since its last sample, 0
  *          double t
  *          real x[UAVMPC_PLANT_NX], W_v[2 E], W_H[2 E], W_theta[E], altitude,
  *               effectiveness[4], exit_target[2]
@@ -36,11 +37,10 @@
 #include "uavmpc_platform.h"
 
 #define MAGIC 0x47414d55 /* "UMAG" */
-#define VERSION 3
+#define VERSION 4
 #define E UAVMPC_MAX_WORKSPACE_EDGES
 #define NXP UAVMPC_PLANT_NX
-/* the most messages one sample may have received (the agent uses the nearest
- * UAVMPC_AGENT_MAX_RECEIVED of them) */
+/* the most messages that may arrive at one sample (the agent keeps one per sender) */
 #define MAX_INBOX 256
 
 static uavmpc_agent_work work; /* one agent's workspace, static as on board */
@@ -59,7 +59,7 @@ typedef struct {
 
 static int read_header(replay_state *s, int32_t *n) {
     int32_t h[8], limits[4];
-    double c[8];
+    double c[12];
     if (replay_read(s->in, h, sizeof(h)) != 0 || replay_read(s->in, c, sizeof(c)) != 0 ||
         replay_read(s->in, limits, sizeof(limits)) != 0)
         return -1;
@@ -71,7 +71,9 @@ static int read_header(replay_state *s, int32_t *n) {
     s->config.kappa = (uavmpc_real)c[2], s->config.exit_radius = (uavmpc_real)c[3];
     s->config.time_budget_s = c[4], s->config.max_iter = limits[0];
     s->config.corridor = (uavmpc_real)c[5], s->config.safety_distance = (uavmpc_real)c[6];
-    s->config.side_margin = (uavmpc_real)c[7];
+    s->config.side_margin = (uavmpc_real)c[7], s->config.neighbour_timeout = c[8];
+    s->config.prediction_limit = c[9], s->config.hold_time = c[10];
+    s->config.gate = (uavmpc_real)c[11];
     s->config.avoidance = limits[1], s->config.joining = limits[2];
     const int32_t size = (int32_t)uavmpc_agent_work_size(), real = (int32_t)sizeof(uavmpc_real);
     const int32_t out[8] = {MAGIC, VERSION, h[2], real, size, 0, 0, 0};

@@ -19,6 +19,7 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 LAYERS = (
     ("uavmpc._build", "uavmpc.model", "uavmpc.design", "uavmpc.forms"),
     ("uavmpc.geometry", "uavmpc.voronoi", "uavmpc.native", "uavmpc.solvers", "uavmpc.realism"),
+    ("uavmpc.trees",),
     ("uavmpc.agent",),
     ("uavmpc.scenarios", "uavmpc.trajectory"),
     ("uavmpc.sim",),

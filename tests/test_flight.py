@@ -13,13 +13,15 @@ import pytest
 from linear_loop import spectral_radius, steady_offset
 
 from uavmpc import MpcSolver, load_library
+from uavmpc.agent.checks import MSG_MEMBER
 from uavmpc.agent.estimation import KalmanEstimator
+from uavmpc.agent.neighbours import MESSAGE, NeighbourTables
+from uavmpc.agent.settings import ControllerSettings
 from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
 from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism, load_scenario
-from uavmpc.sim.disturbances import Network
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
 
@@ -90,15 +92,20 @@ def test_a_steady_wind_leaves_no_offset_with_the_flight_design() -> None:
     np.testing.assert_allclose(flight.x[-25:, 0, :2].mean(axis=0), [0.0, 0.0], atol=0.005)
 
 
-def test_stale_broadcasts_are_predicted_at_their_velocity() -> None:
-    net = Network(2, delay_steps=2, packet_loss=0.0, seed=0)
-    positions, velocities = np.array([[0.0, 0.0], [1.0, 2.0]]), np.array([[0.0, 0.0], [3.0, -1]])
-    both = np.ones(2, dtype=bool)
-    for k in range(3):
-        net.exchange(positions, both, both, both, velocities, time=0.2 * k)
-    # receiver 0 holds agent 1's broadcast of t = 0; at t = 0.5 it is 0.5 s old
-    np.testing.assert_allclose(net.predicted(0, np.array([1]), 0.5), [[2.5, 1.5]])
-    np.testing.assert_allclose(net.position[0, 1], [1.0, 2.0])  # what was received
+def test_stale_broadcasts_are_predicted_at_their_velocity_for_a_bounded_time() -> None:
+    """The flight design's table moves a stale message on at its velocity for its age, at
+    most ``prediction_limit`` (1 s); the paper design's takes it where it was."""
+    msg = np.zeros(1, MESSAGE)
+    msg["id"], msg["flags"], msg["position"], msg["velocity"] = 1, MSG_MEMBER, [1, 2], [3, -1]
+    flight = NeighbourTables(2, ControllerSettings(design="flight"), 64)
+    paper = NeighbourTables(2, ControllerSettings(), 64)
+    for tables in (flight, paper):
+        assert tables.merge(0.0, np.array([0]), msg).tolist() == [-1]
+    sender = np.array([1])
+    np.testing.assert_allclose(flight.positions(0, sender, 0.5), [[2.5, 1.5]])
+    np.testing.assert_allclose(flight.positions(0, sender, 1.8), [[4.0, 1.0]])  # 1 s at most
+    np.testing.assert_allclose(paper.positions(0, sender, 1.8), [[1.0, 2.0]])
+    np.testing.assert_allclose(flight.position[0, 1], [1.0, 2.0])  # what was received
 
 
 @pytest.mark.parametrize("tau", [0.0, 0.005, 0.02, ROTOR_TAU, 0.1, 0.12])

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uavmpc.agent.controller import Mode
+from uavmpc.agent.settings import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.scenarios import AgentSpec, Scenario, ScenarioError
 from uavmpc.sim.metrics import check_success

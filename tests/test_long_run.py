@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from uavmpc.agent.controller import Mode
+from uavmpc.agent.settings import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.scenarios import AgentSpec, FaultSpec, Scenario, random_positions
 from uavmpc.sim.metrics import (

@@ -13,8 +13,8 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from uavmpc.agent.controller import Mode
 from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, safety_regions
+from uavmpc.agent.settings import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.native import load_library
 from uavmpc.plots import animation, figures

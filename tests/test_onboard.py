@@ -11,8 +11,9 @@ import pytest
 
 from uavmpc.agent import onboard
 from uavmpc.agent.cells import tessellate
-from uavmpc.agent.controller import ControllerSettings, Mode
 from uavmpc.agent.onboard import COINCIDENT, MSG_LEAVING, OnboardAgent, OnboardSwarm
+from uavmpc.agent.settings import ControllerSettings, Mode
+from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import agent_limits, load_library
@@ -22,6 +23,7 @@ from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
 from uavmpc.sim.simulator import simulate
 from uavmpc.solvers import QpStatus
+from uavmpc.trees import library_for
 
 SQUARE = Workspace.from_vertices([[0, 0], [10, 0], [10, 10], [0, 10]])
 
@@ -234,9 +236,13 @@ def test_the_alarm_turns_the_others_to_avoid_and_the_cells_tile_w() -> None:
     assert sum(areas) == pytest.approx(100.0, rel=1e-12)
 
 
+#: A tree for swarms of up to 128 agents (the packaged one takes 64), generated on demand
+MANY = replace(MpcDesign(), max_agents=128)
+
+
 def test_many_agents_clip_only_with_the_nearest_and_match_the_tessellation() -> None:
     """100 agents each receive all 99 others: the cells are the shared tessellation's."""
-    lib = load_library()
+    lib = library_for(MANY)
     rng = np.random.default_rng(3)
     W = Workspace.square(40.0)
     pos = rng.uniform(-19, 19, (100, 2))
@@ -258,17 +264,17 @@ def test_cells_stay_exact_when_they_grow_past_what_each_agent_kept() -> None:
     """Each agent keeps only the members within three times its last cell's reach; when
     the swarm spreads out (W four times larger, cells twice as wide) the members it left
     out still cut its new cell: every cell is again the shared tessellation's."""
-    lib = load_library()
+    lib = library_for(MANY)
     rng = np.random.default_rng(8)
     swarm = OnboardSwarm(lib, 100, ControllerSettings())
     agents = [OnboardAgent(i, Mode.DEPLOY, lib.design.params) for i in range(100)]
     for i in range(100):
         swarm.init(i, Mode.DEPLOY)
-    for side in (40.0, 160.0):
+    for t, side in ((0.0, 40.0), (0.2, 160.0)):  # the next sample: newer messages
         W = Workspace.square(side)
         pos = rng.uniform(-side / 2 + 0.5, side / 2 - 0.5, (100, 2))
         x = np.array([hover_state(p, lib.design.params) for p in pos])
-        _, outs = swarm.sample(0.0, x, agents, W)
+        _, outs = swarm.sample(t, x, agents, W)
         cells = tessellate(pos, W)
         for i, o in enumerate(outs):
             mine = {tuple(np.round(v, 9)) for v in o["cell_vertices"][: o["nfaces"]]}

@@ -384,11 +384,14 @@ def test_shared_tessellation_survives_two_agents_beyond_one_corner() -> None:
     run = _Run(sc, load_library(), False, onboard=False)
     run.apply_events(0)
     run.x[0, :2], run.x[1, :2] = (11.0, 10.5), (10.5, 11.0)  # both beyond the corner (10, 10)
-    run.update_modes()
     run.sense(0)
+    agents = run.swarm
+    agents.switch_modes()
+    for i in run.present:
+        run.controllers[i].measure(0.0, run.xm[i])
     with pytest.raises(ValueError, match="coincide"):
         tessellate(W.closest_point(run.x[:, :2]), W)
-    views = run.neighbourhoods(0)
+    views = agents.neighbourhoods(0.0, run.x)
     assert sorted(views) == [0, 1, 2]
     for i in (0, 1):
         np.testing.assert_array_equal(views[i].positions[views[i].index], [10.0, 10.0])

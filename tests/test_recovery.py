@@ -22,13 +22,8 @@ import pytest
 from reference import assert_matches, solve_piqp
 
 from uavmpc import MpcSolver, QpStatus, chebyshev_center
-from uavmpc.agent.controller import (
-    SLACK_NAMES,
-    SLACK_TOL,
-    AgentController,
-    ControllerSettings,
-    Mode,
-)
+from uavmpc.agent.controller import AgentController
+from uavmpc.agent.settings import SLACK_NAMES, SLACK_TOL, ControllerSettings, Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NX, hover_state
 from uavmpc.scenarios import AgentSpec, Scenario

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavmpc.agent.controller import ControllerSettings, Mode
 from uavmpc.agent.neighbourhood import Neighbourhoods
 from uavmpc.agent.onboard import OnboardAgent, OnboardSwarm
 from uavmpc.agent.regions import BEHIND, LEFT, RIGHT, Corridors, SideMemory
+from uavmpc.agent.settings import ControllerSettings, Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import load_library
@@ -143,13 +143,14 @@ QBALL_REALISM = load_realism(REPO / "examples" / "qball-realism.toml")
 CAMPAIGN = (("avoidance", "regions"), ("design", "flight"), ("realism", QBALL_REALISM))
 
 
-@pytest.mark.parametrize("seed", [120, 444])
+@pytest.mark.parametrize("seed", [167])
 def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
-    """Seeds 120 and 444 of ``uavmpc-sweep --scenario outgoing --agents 5:30 --design flight
-    --realism examples/qball-realism.toml --avoidance regions`` collided (0.13 m and 0.80 m)
-    with the sides taken afresh at every sample; with the hysteresis they meet every
-    criterion. Measured: 1.52 m and 1.54 m closest approach; side_margin = 0 (the rule
-    before) collides again."""
+    """Of seeds 0-499 of ``uavmpc-sweep --scenario outgoing --agents 5:30 --design flight
+    --realism examples/qball-realism.toml --avoidance regions`` with the sides taken afresh
+    at every sample (side_margin = 0), seed 167 collides (0.95 m); with the hysteresis it
+    meets every criterion (1.53 m closest approach). Seeds 120 and 444, which collided so
+    before each agent kept a neighbour table and the alarm carried the faulty agent's
+    position, no longer do either way."""
     spec = TrialSpec("outgoing", seed, n_agents_of(seed, 5, 30), None, CAMPAIGN)
     row = run_trial(spec)
     assert row["error"] == "" and not row["collision"] and row["success"], row["failures"]
@@ -157,10 +158,10 @@ def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
     assert before["collision"]
 
 
-@pytest.mark.parametrize("seed", [120, 444])
+@pytest.mark.parametrize("seed", [167])
 def test_the_python_agents_fly_those_trials_as_the_c_agents_do(seed: int) -> None:
-    """The same trials on the Python agents: the same collision without the hysteresis
-    (measured 0.13 m and 0.80 m), none with it (1.52 m and 1.54 m)."""
+    """The same trial on the Python agents: the same collision without the hysteresis
+    (measured 0.95 m), none with it (1.53 m)."""
     sc = trial_scenario("outgoing", n_agents_of(seed, 5, 30), seed)
     sc = replace(sc, **dict(CAMPAIGN))
     closest = {

@@ -12,7 +12,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
-from uavmpc.agent.controller import AgentController, ControllerSettings, Fallback, Mode
+from uavmpc.agent.controller import AgentController
+from uavmpc.agent.settings import ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import QuadrotorParams, dynamics, hover_state
 from uavmpc.scenarios import AgentSpec, Scenario, builtin

@@ -1,7 +1,7 @@
-"""What a simulated swarm's C agents share for speed changes nothing they fly: the sorted
-inbox (uavmpc_agent_sort_inbox: each agent reads only the messages near it) and one QP
-scratch for all (uavmpc_qp_solve_in), bit for bit against the whole inbox and each
-solver's own scratch."""
+"""What makes a simulated swarm's C agents fast changes nothing they fly: each agent reads
+a table of this sample's messages only near itself (the sweep of agent_cell.c), against the
+Python agents' full cells; and one QP scratch for all (uavmpc_qp_solve_in), bit for bit
+against each solver's own scratch."""
 
 from __future__ import annotations
 
@@ -12,16 +12,20 @@ import numpy as np
 import pytest
 from qp_cases import FAMILIES, instance
 
-from uavmpc.agent import onboard
 from uavmpc.agent.cells import tessellate
-from uavmpc.agent.controller import ControllerSettings, Mode
-from uavmpc.agent.onboard import MSG_LEAVING, MSG_MEMBER, OnboardAgent, OnboardSwarm, layouts
+from uavmpc.agent.onboard import OnboardAgent, OnboardSwarm
+from uavmpc.agent.settings import ControllerSettings, Mode
+from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import QpBatch, QpInfo, load_library
 from uavmpc.scenarios import AgentSpec, Scenario, builtin, random_positions
 from uavmpc.sim.simulator import simulate
 from uavmpc.solvers import MpcSolver
+from uavmpc.trees import library_for
+
+#: A tree for the crowd's 150 agents (the packaged one takes 64), generated on demand
+MANY = replace(MpcDesign(), max_agents=160)
 
 
 def lattice() -> Scenario:
@@ -50,25 +54,22 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_a_sorted_inbox_flies_what_the_whole_inbox_flies(case: str, monkeypatch) -> None:
+def test_a_fresh_table_is_swept_and_flies_what_the_python_agents_fly(case: str) -> None:
+    """On a perfect network every entry of a C agent's table is of this sample, so it reads
+    its table only near itself along x (neighbours.h: sorted by site x, the outgoing agents
+    first); the Python agents compute every cell in full: the same trajectories to 1e-9 m
+    (ties included: the lattice), the same modes and events."""
     scenario = CASES[case]()
-    hear_all, used = onboard._Batch.hear_all, []
-
-    def spy(batch, sorted_: bool) -> None:
-        used.append(sorted_)
-        hear_all(batch, sorted_)
-
-    monkeypatch.setattr(onboard._Batch, "hear_all", spy)
-    sorted_run = simulate(scenario, onboard=True)
-    assert used and all(used), "every sample of a perfect network has its sorted inbox"
-    monkeypatch.setattr(onboard._Batch, "hear_all", lambda batch, _: hear_all(batch, False))
-    whole = simulate(scenario, onboard=True)
-    for field in ("x", "u", "target", "cell_center", "mode"):
-        np.testing.assert_array_equal(getattr(sorted_run, field), getattr(whole, field), field)
-    assert sorted_run.events == whole.events
+    library = library_for(MANY) if len(scenario.agents) > 64 else None
+    c = simulate(scenario, onboard=True, library=library)
+    py = simulate(scenario, onboard=False, library=library)
+    for field in ("x", "u", "target", "cell_center"):
+        np.testing.assert_allclose(getattr(c, field), getattr(py, field), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(c.mode, py.mode)
+    assert c.events == py.events
 
 
-def test_a_sorted_inbox_reads_on_to_the_nearest_site_it_leaves_out() -> None:
+def test_a_swept_table_reads_on_to_the_nearest_site_it_leaves_out() -> None:
     """Agent 0's first cell is small (four neighbours 2 m away: it keeps sites within
     4.2 m); then they are 5-8 m away along x, where it keeps none: it must still read on to
     the nearest it leaves out, as that one cuts its new, larger cell."""
@@ -86,60 +87,7 @@ def test_a_sorted_inbox_reads_on_to_the_nearest_site_it_leaves_out() -> None:
         cells = tessellate(np.array(pos, float), W)
         mine = {tuple(np.round(v, 9)) for v in outs[0]["cell_vertices"][: outs[0]["nfaces"]]}
         assert mine == {tuple(np.round(v, 9)) for v in cells.vertices[0, : cells.nfaces[0]]}, t
-    assert swarm._last.inbox is swarm._last.sorted
-
-
-def _messages(sites, flags, stamps):
-    lib = load_library()
-    m = np.zeros(len(sites), layouts(lib.dims["max_faces"], 1)["message"])
-    m["id"], m["flags"], m["stamp"], m["site"] = np.arange(len(sites)) + 10, flags, stamps, sites
-    return m
-
-
-def _sort(msgs, order):
-    out = np.zeros_like(msgs)
-    fn = load_library().lib["uavmpc_agent_sort_inbox"]
-    status = fn(
-        ctypes.c_void_p(msgs.ctypes.data),
-        len(msgs),
-        ctypes.c_void_p(order.ctypes.data),
-        ctypes.c_void_p(out.ctypes.data),
-    )
-    return status, out
-
-
-def test_sort_inbox_puts_the_outgoing_agents_first_then_sorts_by_site_x() -> None:
-    rng = np.random.default_rng(5)
-    sites = rng.uniform(-50, 50, (40, 2))
-    sites[7, 0] = sites[3, 0]  # a tie: stable
-    flags = np.where(np.arange(40) % 9 == 4, MSG_LEAVING | MSG_MEMBER, MSG_MEMBER)
-    msgs = _messages(sites, flags, 2.0)
-    order = rng.permutation(40).astype(np.intc)
-    status, out = _sort(msgs, order)
-    assert status == 0
-    assert sorted(order) == list(range(40)), "order stays a permutation"
-    np.testing.assert_array_equal(out, msgs[order])
-    leaving = (out["flags"] & MSG_LEAVING) != 0
-    k = int(leaving.sum())
-    assert leaving[:k].all() and not leaving[k:].any(), "the outgoing agents come first"
-    assert np.all(np.diff(out["site"][k:, 0]) >= 0), "then by nondecreasing site x"
-    again = order.copy()
-    assert _sort(msgs, again)[0] == 0 and np.array_equal(again, order), "sorted stays sorted"
-
-
-@pytest.mark.parametrize("defect", ["stamps", "nan"])
-def test_sort_inbox_refuses_mixed_stamps_and_nan_sites(defect: str) -> None:
-    sites = np.arange(12.0).reshape(6, 2)
-    stamps = np.full(6, 1.0)
-    if defect == "stamps":
-        stamps[4] = 0.8  # an older message: its site is where its sender has moved since
-    else:
-        sites[2, 0] = np.nan
-    msgs = _messages(sites, MSG_MEMBER, stamps)
-    order = np.arange(6, dtype=np.intc)
-    status, out = _sort(msgs, order)
-    assert status == -1
-    assert not out.view(np.uint8).any(), "nothing written"
+        assert outs[0]["neighbours"] == 4
 
 
 def test_solves_sharing_one_scratch_are_the_solves_with_their_own() -> None:

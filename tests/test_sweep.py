@@ -7,9 +7,11 @@ that the file runs in well under a minute on the 2-core CI machine.
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import math
 import os
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,10 +20,13 @@ import pandas as pd
 import pytest
 
 from uavmpc import sweep
+from uavmpc._build import generated_dir
+from uavmpc.native import StaleSolverError, generated_manifest, generated_sources_digest
 from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, Scenario
 from uavmpc.sim.metrics import bound_tolerances, check_success, convergence_time
 from uavmpc.sim.simulator import SimulationError, simulate
+from uavmpc.sweep import cli as sweep_cli
 from uavmpc.sweep import table as trial_table
 from uavmpc.sweep import trials
 
@@ -101,6 +106,10 @@ def test_trial_scenario_is_reproducible_and_valid(kind):
             assert 0.4 <= f.effectiveness <= 0.8 and 15 <= f.time <= 25
             assert sorted(f.exit_target, key=lambda c: c is None)[0] in (40.0, -40.0)
             assert f.exit_target.count(None) == 1
+        elif kind in ("silent", "lost-link"):
+            (f,) = sc.faults
+            assert f.kind == kind.replace("-", "_") and 0 <= f.agent < n and 15 <= f.time <= 25
+            assert 1 <= f.duration <= 10 if kind == "lost-link" else f.duration == 0
         else:
             assert sc.faults == ()
         seen.add(json.dumps(sc.to_dict()["agents"]))
@@ -483,6 +492,156 @@ def test_another_campaign_in_the_same_folder_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"uavmpc-sweep: error: --out: {tmp_path} holds another campaign")
     assert (tmp_path / "trials.csv").read_text() == before
+
+
+@pytest.fixture(scope="module")
+def one_trial_campaign(tmp_path_factory):
+    """A finished one-trial deploy campaign, only read (tests change copies of it)."""
+    out = tmp_path_factory.mktemp("one")
+    assert sweep.main(campaign(out, "deploy", 1, "--workers", "1")) == 0
+    return out
+
+
+def copy_campaign(src: Path, dst: Path, **changes) -> list[str]:
+    """The command of ``src``'s campaign into ``dst``, a copy of its folder whose
+    campaign.json has ``changes`` (None: the key removed)."""
+    shutil.copytree(src, dst)
+    recorded = json.loads((dst / "campaign.json").read_text()) | changes
+    recorded = {k: v for k, v in recorded.items() if v is not None}
+    (dst / "campaign.json").write_text(json.dumps(recorded, indent=2) + "\n")
+    return campaign(dst, "deploy", 1, "--workers", "1")
+
+
+def refusal(args: list[str], out: Path, capsys) -> str:
+    """The one error line of a rerun that is refused, which leaves its folder as it was."""
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sweep.main(args) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("uavmpc-sweep: error: --out: "), captured.err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    return lines[0]
+
+
+def test_campaign_json_records_the_design_realism_version_and_code(one_trial_campaign, tmp_path):
+    recorded = json.loads((one_trial_campaign / "campaign.json").read_text())
+    assert recorded == {
+        "scenario": "deploy",
+        "agents": [3, 5],
+        "duration": DURATION["deploy"],
+        "format": "csv",
+        "avoidance": "barycenter",
+        "joining": "direct",
+        "design": "paper",
+        "realism": Realism().to_dict(),  # without --realism too: what the trials ran with
+        "uavmpc_version": importlib.metadata.version("uavmpc"),
+        "generated_code": {
+            "design_digest": generated_manifest("paper")["design_digest"],
+            "sources_digest": generated_sources_digest("paper"),
+        },
+    }
+    assert trials.trial_scenario("deploy", 3, 0).realism == Realism()
+    args = copy_campaign(one_trial_campaign, tmp_path / "again")
+    assert sweep.main(args) == 0  # the same options and code: it resumes, with nothing to run
+    assert json.loads((tmp_path / "again" / "summary.json").read_text())["new_trials"] == 0
+    assert json.loads((tmp_path / "again" / "campaign.json").read_text()) == recorded
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--design", "flight"], "(design: recorded 'paper', now 'flight'); use another --out"),
+        (
+            ["--realism", "{realism.toml}"],
+            "(realism: rotor_tau recorded 0.0, now 0.1, wind_gust recorded 0.0, now 0.5)",
+        ),
+        (["--format", "parquet"], "(format: recorded 'csv', now 'parquet')"),
+    ],
+)
+def test_a_rerun_with_another_design_or_realism_is_refused(
+    one_trial_campaign, tmp_path, capsys, extra, message
+):
+    out = tmp_path / "out"
+    args = copy_campaign(one_trial_campaign, out)
+    toml = tmp_path / "realism.toml"
+    toml.write_text("[realism]\nrotor_tau = 0.1\nwind_gust = 0.5\n")
+    extra = [str(toml) if e == "{realism.toml}" else e for e in extra]
+    line = refusal(args + extra, out, capsys)
+    assert f"--out: {out} holds another campaign (" in line and message in line
+    assert line.endswith("use another --out folder or the recorded options")
+    assert "generated C" not in line  # another design's code differs, and that is no news
+
+
+def test_a_campaign_of_other_code_is_refused(one_trial_campaign, tmp_path, capsys):
+    recorded = json.loads((one_trial_campaign / "campaign.json").read_text())
+    code = recorded["generated_code"] | {"sources_digest": "0" * 64}
+    out = tmp_path / "code"
+    line = refusal(copy_campaign(one_trial_campaign, out, generated_code=code), out, capsys)
+    now = generated_sources_digest("paper")
+    assert line == (
+        f"uavmpc-sweep: error: --out: {out} holds rows made by other code (generated_code: "
+        "the generated C of the 'paper' design changed since the rows were made, "
+        f"sources_digest recorded '{'0' * 64}', now '{now}'); use another --out folder"
+    )
+    out = tmp_path / "version"
+    line = refusal(copy_campaign(one_trial_campaign, out, uavmpc_version="0.0.1"), out, capsys)
+    version = importlib.metadata.version("uavmpc")
+    assert line.endswith(
+        f"holds rows made by other code (uavmpc_version: recorded '0.0.1', now '{version}'); "
+        "use another --out folder"
+    )
+
+
+@pytest.mark.parametrize(
+    ("removed", "lacks"),
+    [
+        (
+            ("realism", "uavmpc_version", "generated_code"),
+            "realism, uavmpc_version, generated_code",
+        ),
+        (("design", "realism", "uavmpc_version", "generated_code"), "design, realism, uavmpc_"),
+    ],
+)
+def test_an_old_campaign_json_is_refused_naming_what_it_lacks(
+    one_trial_campaign, tmp_path, capsys, removed, lacks
+):
+    out = tmp_path / "old"
+    args = copy_campaign(one_trial_campaign, out, **dict.fromkeys(removed))
+    line = refusal(args, out, capsys)
+    assert f"{out} holds a campaign recorded by an older uavmpc-sweep" in line
+    assert f"its campaign.json lacks {lacks}" in line and line.endswith("use another --out folder")
+
+
+def test_check_campaign_refuses_what_it_cannot_read(tmp_path):
+    (tmp_path / "campaign.json").write_text("{not json")
+    with pytest.raises(sweep_cli.UserError, match="cannot read .*campaign.json .*Expecting"):
+        sweep_cli._check_campaign(tmp_path, {"design": "paper"})
+    (tmp_path / "campaign.json").write_text("[1, 2]\n")
+    with pytest.raises(sweep_cli.UserError, match="is not a campaign's record"):
+        sweep_cli._check_campaign(tmp_path, {"design": "paper"})
+
+
+def test_sources_digest_follows_the_generated_c(tmp_path, monkeypatch):
+    src = tmp_path / "generated"
+    shutil.copytree(generated_dir("paper"), src, ignore=shutil.ignore_patterns("flight"))
+    monkeypatch.setenv("UAVMPC_GENERATED_DIR", str(src))
+    digest = generated_sources_digest("paper")
+    monkeypatch.delenv("UAVMPC_GENERATED_DIR")
+    assert generated_sources_digest("paper") == digest  # the same files: the same digest
+    assert len(digest) == 64 and generated_sources_digest("flight") != digest
+    monkeypatch.setenv("UAVMPC_GENERATED_DIR", str(src))
+    (src / "uavmpc_forms.json").write_text("{}")  # Python's tables, not compiled
+    assert generated_sources_digest("paper") == digest
+    for name in ("qp_solver.c", "uavmpc_config.h"):  # a listed source, a header
+        path = src / name
+        text = path.read_text()
+        path.write_text(text + "\n")
+        assert generated_sources_digest("paper") != digest, name
+        path.write_text(text)
+    assert generated_sources_digest("paper") == digest
+    (src / "qp_solver.c").unlink()
+    with pytest.raises(StaleSolverError, match="qp_solver.c .in its manifest. is missing"):
+        generated_sources_digest("paper")
 
 
 def test_console_script(tmp_path):

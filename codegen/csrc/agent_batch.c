@@ -1,11 +1,14 @@
 /* uavmpc: the onboard agent for a whole simulated swarm; see agent_batch.h. */
 #include "agent_batch.h"
 
+#include "agent_cell.h"
+
 int uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
-                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs,
-                                 int *order, uavmpc_agent_message *sorted) {
-    for (int i = 0; i < n; ++i) uavmpc_agent_broadcast(works + slot[i], inputs + i, msgs + i);
-    return order != NULL ? uavmpc_agent_sort_inbox(msgs, n, order, sorted) : 0;
+                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs) {
+    int silent = 0;
+    for (int i = 0; i < n; ++i)
+        silent += !uavmpc_agent_broadcast(works + slot[i], inputs + i, msgs + i);
+    return silent;
 }
 
 int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
@@ -60,6 +63,29 @@ int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_al
         if (crossed[i]) bits |= UAVMPC_RECORD_BORDER, inside[a] = (unsigned char)in;
     }
     return bits;
+}
+
+void uavmpc_agent_seen_batch(int n, const uavmpc_agent_work *works, const int *slot,
+                             const uavmpc_agent_message *msgs, int N, double *seen) {
+    for (int i = 0; i < n; ++i) {
+        const uavmpc_agent_work *work = works + slot[i];
+        const uavmpc_agent_message *own = msgs + i;
+        /* with the regions the leaving are in no tessellation, and have no cell themselves */
+        int regions = work->config.avoidance == UAVMPC_AVOID_REGIONS;
+        int avoiding = regions && uavmpc_agent_leaving(work) != NULL;
+        if (!(own->flags & UAVMPC_MSG_MEMBER) || (regions && (own->flags & UAVMPC_MSG_LEAVING)))
+            continue;
+        double *row = seen + (size_t)slot[i] * (size_t)N * 2;
+        row[2 * slot[i]] = own->site[0], row[2 * slot[i] + 1] = own->site[1];
+        for (int k = 0; k < work->nb.n; ++k) {
+            const uavmpc_agent_message *m = uavmpc_neighbour(&work->nb, k);
+            if (!(m->flags & UAVMPC_MSG_MEMBER) || (avoiding && (m->flags & UAVMPC_MSG_LEAVING)))
+                continue;
+            uavmpc_real q[2];
+            uavmpc_agent_message_site(work, m, q);
+            row[2 * m->id] = q[0], row[2 * m->id + 1] = q[1];
+        }
+    }
 }
 
 void uavmpc_agent_struct_sizes(size_t sizes[5]) {

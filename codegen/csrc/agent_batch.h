@@ -9,11 +9,10 @@
 extern "C" {
 #endif
 
-/* Agent i uses works[slot[i]] and inputs[i]; writes msgs[i], then, unless order is NULL,
- * sorts them into sorted (uavmpc_agent_sort_inbox, whose value it returns; else 0). */
+/* Agent i uses works[slot[i]] and inputs[i]; writes msgs[i]. Returns how many agents have
+ * nothing to send (uavmpc_agent_broadcast returned 0: their messages are stamped -inf). */
 int uavmpc_agent_broadcast_batch(int n, uavmpc_agent_work *works, const int *slot,
-                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs,
-                                 int *order, uavmpc_agent_message *sorted);
+                                 const uavmpc_agent_input *inputs, uavmpc_agent_message *msgs);
 /* Agent i uses works[slot[i]] and inputs[i]; writes outs[i]. Returns how many QPs failed.
  * The QPs share one scratch, that of works[slot[0]] (uavmpc_agent_step_in). */
 int uavmpc_agent_step_batch(int n, uavmpc_agent_work *works, const int *slot,
@@ -38,6 +37,14 @@ int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_al
                               double slack_tol, int *known, const double *W_H,
                               const double *W_theta, int m_W, unsigned char *inside,
                               unsigned char *crossed, const uavmpc_agent_output *outs, int k);
+
+/* Where each of the n members (msgs[i], the last broadcasts, flagged UAVMPC_MSG_MEMBER) took
+ * the members of its table to be after its step (uavmpc_agent_message_site) and itself (its
+ * site): seen[slot[i]][id] (N x N x 2, the simulator's RealismRecord.seen row); with the
+ * working regions an outgoing agent sees nothing, nor is it seen by an agent that avoids it.
+ * Other entries are not written. */
+void uavmpc_agent_seen_batch(int n, const uavmpc_agent_work *works, const int *slot,
+                             const uavmpc_agent_message *msgs, int N, double *seen);
 
 /* sizeof of uavmpc_agent_message, _config, _input, _output, _work: a binding checks its
  * layouts against them. */

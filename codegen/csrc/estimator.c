@@ -26,6 +26,17 @@ void uavmpc_estimator_correct(uavmpc_real *x, int *started, const uavmpc_real *y
     for (int i = 0; i < NX; ++i) x[i] = x[i] + dx[i];
 }
 
+void uavmpc_estimator_restart(uavmpc_real *x, const uavmpc_real *y) {
+    memcpy(x, y, NY * sizeof(uavmpc_real));
+}
+
+uavmpc_real uavmpc_estimator_innovation(const uavmpc_real *x, const uavmpc_real *y) {
+    uavmpc_real r[NY], d2 = 0;
+    for (int j = 0; j < NY; ++j) r[j] = y[j] - x[j];
+    for (int i = 0; i < NY; ++i) d2 += r[i] * dot(uavmpc_est_Sinv + i * NY, r, NY);
+    return d2;
+}
+
 void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v) {
     uavmpc_real next[NX];
     for (int i = 0; i < NX; ++i)

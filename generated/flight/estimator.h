@@ -2,7 +2,8 @@
 /* uavmpc: the flight design's on-board estimate (uavmpc.agent.estimation): a stationary
  * Kalman filter on the prediction model, with the rotors' effective inputs and a constant
  * horizontal acceleration disturbance as states (offset-free MPC, Pannocchia and Rawlings
- * 2003). Its tables (F, G, L) are generated data (uavmpc_estimator.c); onboard only in a
+ * 2003), and the innovation's covariance for a gate on outliers. Its tables (F, G, L, Sinv)
+ * are generated data (uavmpc_estimator.c); onboard only in a
  * design whose prediction state is longer than the quadrotor's. */
 #ifndef UAVMPC_ESTIMATOR_FILTER_H
 #define UAVMPC_ESTIMATOR_FILTER_H
@@ -17,6 +18,12 @@ extern "C" {
 /* The estimate x (UAVMPC_NX) after the measurement y (UAVMPC_PLANT_NX, model coordinates);
  * the first (*started == 0) initialises it: rotors at hover, no disturbance. */
 void uavmpc_estimator_correct(uavmpc_real *x, int *started, const uavmpc_real *y);
+/* The estimate restarted from the measurement y after a gap (none accepted for the hold
+ * time): its quadrotor states are y, the rotors and the disturbance are kept. */
+void uavmpc_estimator_restart(uavmpc_real *x, const uavmpc_real *y);
+/* The chi-square statistic r' S^-1 r of the innovation r = y - x[:12] (S: its stationary
+ * covariance, the table uavmpc_est_Sinv), UAVMPC_PLANT_NX degrees of freedom. */
+uavmpc_real uavmpc_estimator_innovation(const uavmpc_real *x, const uavmpc_real *y);
 /* The estimate at the next sample for the effective input v = eta u_tilde (UAVMPC_NU). */
 void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v);
 /* A change of rotor effectiveness: the physical rotor inputs stay continuous, so their

@@ -11,9 +11,10 @@
 #define UAVMPC_OBJECTIVE_SPEED 2.0
 #define UAVMPC_TS 0.2
 
-/* x+ = F x + G v (23c), x += L (y - x[:12]) */
+/* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1 */
 extern const uavmpc_real uavmpc_est_F[];
 extern const uavmpc_real uavmpc_est_G[];
 extern const uavmpc_real uavmpc_est_L[];
+extern const uavmpc_real uavmpc_est_Sinv[];
 
 #endif

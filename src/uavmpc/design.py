@@ -38,6 +38,9 @@ SLACK_GROUPS = ("attitude", "velocity", "workspace", "terminal_cell")
 STATE_SLACK = (0, 0, 0, 1, 1, 1)
 
 
+#: The largest ``MpcDesign.max_agents``: a table of 65536 senders is 4.7 MB per agent.
+MAX_AGENTS_LIMIT = 65536
+
 #: Weights of ``MpcDesign.flight`` (its docstring says how they were chosen).
 FLIGHT_WEIGHTS = {
     "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
@@ -72,6 +75,11 @@ class MpcDesign:
     max_workspace_edges : int
         Maximum number of edges of the workspace polygon W.
         Raised by ``uavmpc-codegen --max-workspace-edges``.
+    max_agents : int
+        Maximum number of agents of a swarm: the onboard agent's neighbour table holds one
+        message per sender, ids in ``[0, max_agents)`` (``neighbours.h``). 64 covers the
+        campaigns' 5-30 agents with room; each entry costs 72 bytes of an agent's workspace
+        in double (56 in float). Raised by ``uavmpc-codegen --max-agents``.
     slack_weights : tuple of 4 floats
         Exact (L1) penalties on the slacks of ``SLACK_GROUPS``: attitude [per rad], velocity
         [per m/s], workspace and terminal cell [per m]. The soft solution equals the hard
@@ -107,6 +115,7 @@ class MpcDesign:
     input_bound: float = 0.015
     max_faces: int = 16
     max_workspace_edges: int = 8
+    max_agents: int = 64
     slack_weights: tuple[float, ...] = (1.0e8, 1.0e7, 1.0e6, 1.0e6)
     slack_quadratic: float = 1.0e4
     intersample: bool = True
@@ -156,6 +165,11 @@ class MpcDesign:
         for name in ("max_faces", "max_workspace_edges"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 3):
                 raise ValueError(f"MpcDesign.{name} must be an integer >= 3")
+        if not (isinstance(self.max_agents, int) and 2 <= self.max_agents <= MAX_AGENTS_LIMIT):
+            raise ValueError(
+                f"MpcDesign.max_agents must be an integer in [2, {MAX_AGENTS_LIMIT}], got "
+                f"{self.max_agents!r}"
+            )
 
     @property
     def Q(self) -> np.ndarray:

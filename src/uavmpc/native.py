@@ -6,12 +6,14 @@ other module of ``uavmpc`` imports ctypes.
 
 The library is compiled from ``generated/`` on first use (see ``uavmpc._build``) and its
 manifest is checked against the model and design the caller expects;
-:func:`generated_manifest` reads a design's manifest without loading or compiling anything.
+:func:`generated_manifest` reads a design's manifest without loading or compiling anything,
+:func:`generated_sources_digest` hashes the sources it lists.
 """
 
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import json
 import os
 import threading
@@ -142,8 +144,13 @@ class SolverLibrary:
             lib.uavmpc_agent_init.restype = ctypes.c_int
             lib.uavmpc_agent_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             batch = [ctypes.c_int] + [ctypes.c_void_p] * 4
-            lib.uavmpc_agent_broadcast_batch.argtypes = [*batch, ctypes.c_void_p, ctypes.c_void_p]
+            lib.uavmpc_agent_broadcast_batch.argtypes = batch
             lib.uavmpc_agent_step_batch.argtypes = batch
+            lib.uavmpc_agent_seen_batch.argtypes = [*batch[:4], ctypes.c_int, ctypes.c_void_p]
+            lib.uavmpc_agent_seen_batch.restype = None
+            for name in ("broadcast", "step"):  # one agent, as a flight computer calls it
+                getattr(lib, f"uavmpc_agent_{name}").argtypes = [ctypes.c_void_p] * 3
+                getattr(lib, f"uavmpc_agent_{name}").restype = ctypes.c_int
             lib.uavmpc_agent_qp_params.argtypes = [ctypes.c_void_p]
             c_real = ctypes.c_float if self.precision == "single" else ctypes.c_double
             lib.uavmpc_agent_qp_params.restype = ctypes.POINTER(c_real)
@@ -231,6 +238,21 @@ def generated_design(design: str = "paper") -> MpcDesign:
     """The :class:`~uavmpc.design.MpcDesign` a design's generated tree was made for (its
     ``max_faces``, ``max_workspace_edges``, ``Ts``, weights), from its manifest alone."""
     return _design_from_manifest(generated_manifest(design))
+
+
+def generated_sources_digest(design: str = "paper") -> str:
+    """sha256 (hex) of the C a design's library is compiled from: the ``.c`` files its
+    manifest lists (``onboard``, ``host``, ``simulator``) and the headers beside them, by
+    name and content. The manifest's ``design_digest`` is the design's, not the code's;
+    unlike the build cache's key this leaves out the compiler, which is the machine's."""
+    src, manifest = _build.generated_dir(design), generated_manifest(design)
+    names = sorted({n for key in ("onboard", "host", "simulator") for n in manifest[key]})
+    h = hashlib.sha256()
+    for path in [src / n for n in names] + sorted(src.glob("*.h")):
+        if not path.is_file():
+            raise StaleSolverError(f"{path} (in its manifest) is missing; run `uavmpc-codegen`")
+        h.update(path.name.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
 
 
 def _arg(a: object) -> object:

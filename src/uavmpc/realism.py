@@ -39,8 +39,22 @@ Delay and packet loss (``delay``, ``packet_loss``; :class:`uavmpc.sim.disturbanc
     heard from. Every agent then computes its own cell from what it received
     (:func:`uavmpc.agent.cells.receiver_sites`), instead of the one shared tessellation of
     the ideal network.
-    The fault alarm of IV-B (who leaves, and its exit target) is taken as delivered
-    reliably, like the modes; the leaving agent's position is the last one received.
+    Each agent keeps what reached it in its own neighbour table (``uavmpc.agent.neighbours``;
+    the network only delivers). The fault alarm of IV-B, every broadcast of a faulty agent
+    inside W (flagged ``MSG_LEAVING``), is taken as delivered at once and reliably, like the
+    modes.
+Frame loss (``frame_loss``)
+    Each receiver misses everything sent to it at a sample (its radio busy or jammed) with
+    probability ``frame_loss``, on top of ``packet_loss``: the agent then steps on its
+    neighbour table alone.
+Sensor glitches (``nan_rate``, ``outlier_rate``, ``outlier_size``;
+:class:`uavmpc.sim.disturbances.Glitches`)
+    At each sample and agent, with probability ``nan_rate`` one component of its measured
+    state (drawn uniformly among the 12) is NaN (a sensor driver's glitch), and with
+    probability ``outlier_rate`` one of the 9 a motion capture measures (position, attitude,
+    velocity; the body rates are the gyro's) is off by ``+-outlier_size`` in its unit (m,
+    rad, m/s: a marker swap). The agent's input checks reject the NaN and, with
+    the flight design, the outlier (``uavmpc.agent.measurement``).
 Wind (``wind_mean``, ``wind_gust``, ``wind_tau``; :class:`uavmpc.sim.disturbances.Wind`)
     A horizontal acceleration on every agent, ``a = wind_mean + g``, entering the plant only
     (``model.state_rates``' ``accel``): the mean is common, the gust ``g`` is an
@@ -97,6 +111,10 @@ REALISM_RULES = {
         "a number >= 0 [s], rounded to a multiple of Ts",
     ),
     "packet_loss": (lambda v: is_finite_real(v) and 0 <= v < 1, "a probability in [0, 1)"),
+    "frame_loss": (lambda v: is_finite_real(v) and 0 <= v < 1, "a probability in [0, 1)"),
+    "nan_rate": (lambda v: is_finite_real(v) and 0 <= v <= 1, "a probability in [0, 1]"),
+    "outlier_rate": (lambda v: is_finite_real(v) and 0 <= v <= 1, "a probability in [0, 1]"),
+    "outlier_size": (lambda v: is_finite_real(v) and v > 0, "a number > 0 (in each unit)"),
     "wind_mean": (_pair, "[ax, ay], two numbers [m/s^2]"),
     "wind_gust": (lambda v: is_finite_real(v) and v >= 0, "a number >= 0 [m/s^2] (0: no gusts)"),
     "wind_tau": (lambda v: is_finite_real(v) and v > 0, "a number > 0 [s]"),
@@ -118,6 +136,13 @@ class Realism:
         Age of the neighbours' positions [s], rounded to a multiple of Ts.
     packet_loss : float
         Probability that a receiver misses a broadcast.
+    frame_loss : float
+        Probability that a receiver misses every broadcast of a sample.
+    nan_rate, outlier_rate : float
+        Probability per agent and sample that one component of its measured state is NaN,
+        or off by ``outlier_size`` (either sign).
+    outlier_size : float
+        Size of an outlier, in the component's unit.
     wind_mean : (ax, ay)
         Mean wind acceleration [m/s^2].
     wind_gust : float
@@ -131,6 +156,10 @@ class Realism:
     velocity_noise: float = 0.0
     delay: float = 0.0
     packet_loss: float = 0.0
+    frame_loss: float = 0.0
+    nan_rate: float = 0.0
+    outlier_rate: float = 0.0
+    outlier_size: float = 1.0
     wind_mean: tuple[float, float] = (0.0, 0.0)
     wind_gust: float = 0.0
     wind_tau: float = WIND_TAU
@@ -153,7 +182,12 @@ class Realism:
     @property
     def network(self) -> bool:
         """Whether the neighbours' positions may be stale (each agent computes its own cell)."""
-        return self.delay > 0 or self.packet_loss > 0
+        return self.delay > 0 or self.packet_loss > 0 or self.frame_loss > 0
+
+    @property
+    def glitches(self) -> bool:
+        """Whether measurements may be NaN or outliers (``nan_rate``, ``outlier_rate``)."""
+        return self.nan_rate > 0 or self.outlier_rate > 0
 
     @property
     def wind(self) -> bool:
@@ -166,7 +200,7 @@ class Realism:
 
     @property
     def enabled(self) -> bool:
-        return self.disturbed_plant or self.sensor_noise or self.network
+        return self.disturbed_plant or self.sensor_noise or self.network or self.glitches
 
     def plant_substeps(self, Ts: float, substeps: int) -> int:
         """RK4 sub-steps per sampling period: ``substeps``, or more with rotor lag, so that

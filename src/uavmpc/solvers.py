@@ -27,6 +27,8 @@ from uavmpc.native import (
 
 
 class QpStatus(IntEnum):
+    #: no QP was solved: the agent had no measurement to act on (it hovers)
+    SKIPPED = -1
     OPTIMAL = 0
     INFEASIBLE = 1
     MAX_ITER = 2

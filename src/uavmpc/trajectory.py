@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from uavmpc.agent.controller import MODE_NAMES
+from uavmpc.agent.settings import MODE_NAMES
 from uavmpc.geometry import Workspace
 
 if TYPE_CHECKING:

@@ -60,12 +60,13 @@ Documented choices
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
+from uavmpc.agent.checks import MSG_JOINING, MSG_LEAVING, MSG_LEFT, MSG_MEMBER
 from uavmpc.agent.estimation import KalmanEstimator
-from uavmpc.design import SLACK_GROUPS
+from uavmpc.agent.measurement import HELD, NO_MEASUREMENT, OwnState
+from uavmpc.agent.settings import SLACK_NAMES, SLACK_TOL, ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, NX, rotor_effectiveness
 from uavmpc.solvers import MpcSolution, MpcSolver, QpStatus
@@ -81,119 +82,6 @@ JOIN_MARGIN = 0.2
 #: criteria (deploy, seeds 0-3); at 3 m/s 0, 5 ms and 0.1 s failed again. The paper's
 #: design tracks its target at once, as in Section IV.
 OBJECTIVE_SPEED = 2.0
-#: A slack above this counts as an activation of its soft constraint.
-SLACK_TOL = 1e-6
-#: Names of the soft-constraint slacks of ``MpcSolution.slacks``, in order.
-SLACK_NAMES = SLACK_GROUPS
-
-
-class Mode(IntEnum):
-    """Control mode of an agent (Section IV); the values are stored in trajectories."""
-
-    DEPLOY = 0
-    AVOID = 1
-    OUTGOING = 2
-    INCOMING = 3
-    LEFT = 4
-
-
-MODE_NAMES = tuple(m.name for m in Mode)
-
-
-class Fallback(IntEnum):
-    """What an agent applied after a failed QP solve."""
-
-    SHIFTED_PLAN = 0
-    HOVER = 1
-
-
-@dataclass(frozen=True)
-class ControllerSettings:
-    """Run-time settings of the control laws.
-
-    Attributes
-    ----------
-    lam : float
-        Contraction factor of the terminal set ``V_lambda`` (23f), ``0 <= lam < 1``.
-    w : float
-        Base barycenter weight of IV-B, ``w > 0``.
-    kappa : float
-        Barycenter weight multiplier of IV-B, ``kappa > 1``.
-    exit_radius : float
-        A faulty agent outside W and closer than this to its exit target has left [m].
-    avoidance : str
-        How the cooperating agents avoid outgoing agents (IV-B): ``"barycenter"``, the
-        paper's weighted barycenter of the neighbours, or ``"regions"``, the working regions
-        of Chevet et al. 2020 (``uavmpc.agent.regions``).
-    joining : str
-        How joining agents outside W approach it (IV-C): ``"direct"``, the paper's, or
-        ``"cells"``: each ends its prediction (23f) in its own cell of the Voronoi
-        tessellation of the joining agents and the formation (in a box around all of them),
-        so that two joining agents, or a joining agent and the formation, keep apart; the
-        target stays the closest point of W. Not in the paper: with ``"direct"`` two agents
-        joining near one corner of W came 0.87 m apart in a campaign (``uavmpc-sweep``).
-    design : str
-        The controller design: ``"paper"`` (the paper's model, eq. 15, acting on the
-        measurement) or ``"flight"`` (``MpcDesign.flight``: the motor lag and a disturbance
-        in the model, acting on a Kalman estimate, ``uavmpc.agent.estimation``; neighbours'
-        broadcasts predicted to the present from their time stamp and velocity). Each has
-        its own generated solver (``generated/`` and ``generated/flight``).
-    corridor : float
-        Half-width ``d`` of the corridor around each outgoing agent's path left free by
-        ``"regions"`` [m]: 1.5, the 1.0 m safety distance of the scenarios and a 0.5 m
-        margin. Measured (``outgoing`` and ``multi-outgoing``, seeds 0-19): the cooperating
-        agents come no closer than about ``corridor`` + 0.1 m to an outgoing one (1.13,
-        1.61, 2.08 m for 1.0, 1.5, 2.0), every run meeting its criteria.
-    side_margin : float
-        Hysteresis of ``"regions"``' sides [m] (0.25: ``uavmpc.agent.regions`` says why).
-    """
-
-    #: Contraction factor of the terminal set V_lambda (23f); not in the paper's text. The
-    #: terminal constraint is the part of (23) that keeps each agent's predicted end point in
-    #: its own cell, hence away from the others. Measured: in deploy and incoming every lam in
-    #: [0.3, 0.9] gives the same trajectories (seeds 0, 4, 8): with Np Ts = 2 s the predicted
-    #: end point is already well inside the cell, so the constraint never binds; lam = 0 binds
-    #: it and the angles overshoot more (0.029 rad over the bound instead of 0.006). In outgoing
-    #: (seeds 0-19) a smaller lam binds while the faulty agent sweeps through the cells and
-    #: drives agents into their state bounds (lam = 0.3: up to 0.18 rad over the angle bound,
-    #: 0.5: 0.05) without keeping them clear of the faulty agent (closest approach 0.87-1.00 m
-    #: at every lam). 0.9, RECONSTRUCTION.md's starting value, keeps a 10 % margin from the
-    #: faces and never fights the tracking cost.
-    lam: float = 0.9
-    w: float = 1.0
-    kappa: float = 3.0
-    exit_radius: float = 0.5
-    avoidance: str = "barycenter"
-    corridor: float = 1.5
-    joining: str = "direct"
-    design: str = "paper"
-    side_margin: float = 0.25
-
-    def __post_init__(self) -> None:
-        for name, (ok, allowed) in SETTING_RULES.items():
-            value = getattr(self, name)
-            if not ok(value):
-                raise ValueError(f"{name} must be {allowed}, got {value!r}")
-
-
-#: The values of ``ControllerSettings.avoidance``.
-AVOIDANCE = ("barycenter", "regions")
-#: How joining agents approach W (``ControllerSettings.joining``).
-JOINING = ("direct", "cells")
-#: The controller designs (``ControllerSettings.design``).
-DESIGNS = ("paper", "flight")
-#: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).
-SETTING_RULES = {
-    "lam": (lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
-    "w": (lambda v: v > 0, "a positive number"),
-    "kappa": (lambda v: v > 1, "a number > 1"),
-    "exit_radius": (lambda v: v > 0, "a positive number"),
-    "avoidance": (lambda v: v in AVOIDANCE, " or ".join(map(repr, AVOIDANCE))),
-    "corridor": (lambda v: v > 0, "a positive number"),
-    "joining": (lambda v: v in JOINING, " or ".join(map(repr, JOINING))),
-    "design": (lambda v: v in DESIGNS, " or ".join(map(repr, DESIGNS))),
-    "side_margin": (lambda v: 0 <= v < float("inf"), "a number >= 0"),
-}
 
 
 @dataclass(frozen=True)
@@ -234,6 +122,9 @@ class Neighbourhood:
         barycenter rule.
     workspace : Workspace or None
         The polygon of (23d) set by the working regions; None: W.
+    alone : bool
+        The agent heard others but none for the timeout (``NeighbourTables.alone``): it
+        holds its position (``UAVMPC_AGENT_ALONE``).
     """
 
     index: int
@@ -243,6 +134,7 @@ class Neighbourhood:
     leaving: Leaving | None
     target: np.ndarray | None = None
     workspace: Workspace | None = None
+    alone: bool = False
 
     @property
     def cell(self) -> VoronoiCell:
@@ -283,6 +175,12 @@ def uses_cell(mode: Mode) -> bool:
     return mode in (Mode.DEPLOY, Mode.AVOID)
 
 
+def uses_neighbourhood(mode: Mode) -> bool:
+    """Whether an agent in ``mode`` reads a neighbourhood: its own cell (``uses_cell``), or
+    a joining agent's cell (``joining = "cells"``)."""
+    return uses_cell(mode) or mode == Mode.INCOMING
+
+
 def in_tessellation(mode: Mode, inside: bool) -> bool:
     """Whether an agent in ``mode`` owns a Voronoi cell: the formation, and a faulty agent
     while it is still inside W."""
@@ -318,6 +216,8 @@ class AgentController:
         self.params = solver.design.params  # the model the solver was generated for
         #: the flight design's estimate (None: the paper's design acts on the measurement)
         self.estimator = KalmanEstimator(self.design) if self.design.nx > NX else None
+        #: what it takes itself to be: its measurement checked, else what stands in for it
+        self.own = OwnState(settings, self.params, self.estimator)
         self._objective: np.ndarray | None = None  # the governed objective (flight design)
         self.mode = mode
         self.effectiveness = np.ones(NU)
@@ -328,6 +228,8 @@ class AgentController:
         self._u_prev = np.zeros(NU)
         self._plan: np.ndarray | None = None
         self._next = 0  # index of the next unused input of the plan
+        self.fault_time = 0.0
+        self._hold: np.ndarray | None = None  # where it holds while alone
 
     @property
     def hover_input(self) -> np.ndarray:
@@ -339,38 +241,76 @@ class AgentController:
         """Per-rotor bound on ``|u_tilde|``: ``input_bound / eta`` (Section V-B)."""
         return self._input_bound / self.effectiveness
 
-    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
-        """Perfect diagnosis of a rotor fault: become ``OUTGOING`` towards ``exit_target``."""
+    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray, t: float = 0.0) -> None:
+        """Perfect diagnosis of a rotor fault at ``t``: become ``OUTGOING`` towards
+        ``exit_target``."""
         eta = rotor_effectiveness(effectiveness)
-        if self.estimator is not None:
+        if self.estimator is not None and self.estimator.x is not None:
             self.estimator.rotor_fault(self.effectiveness, eta, self.params.hover_input())
         self.effectiveness = eta
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode = Mode.OUTGOING
+        self.fault_time = t
         self._plan = None
 
-    def update_mode(self, position: np.ndarray, inside: bool, avoiding: bool) -> Mode:
-        """Mode switches of Section IV from the agent's own position and the broadcasts.
+    def measure(self, t: float, x: np.ndarray) -> int:
+        """The sample's own measurement ``x`` (12, absolute) at ``t`` (``OwnState``);
+        returns its flags. An estimate restarted after ``hold_time`` without a measurement
+        restarts the reference governor from it (no step in the tracking error)."""
+        flags = self.own.measure(t, x)
+        if self.own.restarted:
+            self._objective = None
+        return flags
+
+    def message(self, inside: bool) -> dict[str, object]:
+        """What the agent broadcasts (``agent.h``'s message fields), ``inside`` W or not."""
+        mode, member = self.mode, in_tessellation(self.mode, inside)
+        leaving = mode == Mode.OUTGOING and inside
+        flags = (MSG_MEMBER if member else 0) | (MSG_LEAVING if leaving else 0)
+        flags |= MSG_JOINING if mode == Mode.INCOMING else 0
+        flags |= MSG_LEFT if mode == Mode.LEFT else 0
+        x = self.own.x
+        return {
+            "flags": flags,
+            "stamp": self.own.stamp,
+            "position": x[:2],
+            "velocity": x[6:8],
+            "site": self.workspace.closest_point(x[:2]),
+            "exit_target": np.zeros(2) if self.exit_target is None else self.exit_target,
+            "fault_time": self.fault_time,
+        }
+
+    def switch_mode(self, position: np.ndarray, inside: bool) -> Mode:
+        """The agent's own mode switches of Section IV from its position: into ``DEPLOY``
+        once inside W (IV-C), ``LEFT`` at its exit target (IV-B).
 
         Parameters
         ----------
         position : (2,) ndarray
         inside : bool
             Whether ``position`` is in W.
-        avoiding : bool
-            Whether a faulty agent is inside W (IV-B).
         """
         if self.mode == Mode.INCOMING and inside:
             self.mode = Mode.DEPLOY
         elif self.mode == Mode.OUTGOING and not inside:
             if np.linalg.norm(position - self.exit_target) <= self.settings.exit_radius:
                 self.mode = Mode.LEFT
+        return self.mode
+
+    def avoid(self, avoiding: bool) -> Mode:
+        """``AVOID`` while the agent knows of a faulty agent inside W (IV-B), else ``DEPLOY``
+        (an agent in either)."""
         if uses_cell(self.mode):
             self.mode = Mode.AVOID if avoiding else Mode.DEPLOY
         return self.mode
 
     def target(self, position: np.ndarray, view: Neighbourhood | None) -> np.ndarray:
         """Position of the objective ``x_obj`` in the current mode."""
+        if uses_cell(self.mode) and view.alone:  # heard nobody for the timeout: hold
+            if self._hold is None:
+                self._hold = self.workspace.closest_point(self.own.x[:2])
+            return self._hold
+        self._hold = None
         if self.mode == Mode.DEPLOY:
             return view.center
         if self.mode == Mode.AVOID and view.target is not None:
@@ -394,23 +334,33 @@ class AgentController:
             return self.workspace.closest_point(position)
         return self.exit_target
 
-    def step(self, x: np.ndarray, view: Neighbourhood | None) -> Command:
-        """Solve the QP (23) of the current mode at the absolute state ``x`` (12,).
+    def step(self, x: np.ndarray, view: Neighbourhood | None, t: float | None = None) -> Command:
+        """Solve the QP (23) of the current mode at the absolute measured state ``x`` (12,)
+        of time ``t`` (default: the last sample's plus Ts, from 0).
 
         ``view`` is required in ``DEPLOY`` and ``AVOID`` (the modes that use a cell).
         """
-        self.prepare(x, view)
-        return self.finish(self.solver.solve_filled())
+        self.measure(self.own.next_time() if t is None else t, x)
+        self.prepare(view)
+        return self.finish(None if self.skips else self.solver.solve_filled())
 
-    def prepare(self, x: np.ndarray, view: Neighbourhood | None) -> None:
-        """The first half of :meth:`step`: write the QP's parameters into the solver, to be
-        solved by ``solver.solve_filled()`` or with the swarm's ``QpBatch``."""
+    @property
+    def skips(self) -> bool:
+        """Whether the prepared QP is not to be solved: no measurement for ``hold_time``
+        (``NO_MEASUREMENT``: :meth:`finish` hovers), or, in the paper design (no estimate),
+        one held (``HELD``: it goes on with the plan it made from the last accepted one)."""
+        held = self.estimator is None and self.own.flags & HELD
+        return bool(self.own.flags & NO_MEASUREMENT or held)
+
+    def prepare(self, view: Neighbourhood | None) -> None:
+        """The first half of :meth:`step`, after :meth:`measure`: write the QP's parameters
+        into the solver, to be solved by ``solver.solve_filled()`` or with the swarm's
+        ``QpBatch`` (unless it :attr:`skips`)."""
         if uses_cell(self.mode) and view is None:
             raise ValueError(f"an agent in {self.mode.name} needs its Neighbourhood")
-        x_model = x.copy()
-        x_model[2] -= self.params.z_bar
-        if self.estimator is not None:
-            x_model = self.estimator.correct(x_model)
+        x_model = self.own.model_state
+        if view is None or not view.alone:
+            self._hold = None
         target = np.asarray(self.target(x_model[:2], view), dtype=float)
         if self.estimator is not None:
             target = self._governed(target, x_model[:2])
@@ -423,7 +373,8 @@ class AgentController:
             x_obj = self.design.objective(x_obj, self.estimator.disturbance)
         bound = self.input_bounds
         polygons = {}
-        if view is not None and (uses_cell(self.mode) or self.mode == Mode.INCOMING):
+        holding = view is not None and view.alone and uses_cell(self.mode)
+        if view is not None and not holding and uses_neighbourhood(self.mode):
             # the terminal set (23f); a joining agent has a view with joining = "cells"
             cells = view.cells
             polygons = {
@@ -454,16 +405,24 @@ class AgentController:
         self._objective = target
         return target
 
-    def finish(self, sol: MpcSolution) -> Command:
-        """The second half of :meth:`step`: apply the solution of the prepared QP."""
-        if sol.ok:
+    def finish(self, sol: MpcSolution | None) -> Command:
+        """The second half of :meth:`step`: apply the solution of the prepared QP (None: it
+        was not solved, :attr:`skips`: hover)."""
+        if sol is None:
+            if self.own.flags & NO_MEASUREMENT:
+                self._plan = None
+            fallback, u = self._fallback()
+            status, slacks, solve_time = QpStatus.SKIPPED, np.full(len(SLACK_NAMES), np.nan), 0.0
+        elif sol.ok:
             self._plan, self._next, fallback, u = sol.inputs, 1, None, sol.u
         else:
             fallback, u = self._fallback()
+        if sol is not None:
+            status, slacks, solve_time = sol.status, sol.slacks, sol.solve_time
         self._u_prev = u
-        if self.estimator is not None:
+        if self.estimator is not None and self.estimator.x is not None:
             self.estimator.predict(self.effectiveness * u)
-        return Command(u, self._target, sol.status, fallback, sol.slacks, sol.solve_time)
+        return Command(u, self._target, status, fallback, slacks, solve_time)
 
     def _fallback(self) -> tuple[Fallback, np.ndarray]:
         """The previous plan shifted by one step if any is left, else hover."""

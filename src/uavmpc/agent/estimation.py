@@ -74,8 +74,8 @@ class EstimatorSettings:
     disturbance_drift: float = 0.05
 
 
-def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
-    """Stationary gain ``L`` (nx, 12) of the filter ``x += L (y - C x)``, ``C = [I 0]``."""
+def _prior_covariance(design: MpcDesign, settings: EstimatorSettings) -> tuple[np.ndarray, ...]:
+    """The filter's stationary prior covariance ``P`` (Riccati), its ``C`` and its ``V``."""
     F, _ = design.prediction_model()
     nx, s, Ts = design.nx, settings, design.params.Ts
     C = np.eye(NX, nx)
@@ -91,15 +91,28 @@ def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
         W[list(ROTOR_STATES)] = s.rotor_noise**2
     if design.disturbance:
         W[list(DISTURBANCE_STATES)] = s.disturbance_drift**2
-    P = scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V)
+    return scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V), C, V
+
+
+def kalman_gain(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
+    """Stationary gain ``L`` (nx, 12) of the filter ``x += L (y - C x)``, ``C = [I 0]``."""
+    P, C, V = _prior_covariance(design, settings)
     return P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+
+
+def innovation_information(design: MpcDesign, settings: EstimatorSettings) -> np.ndarray:
+    """``S^-1`` (12, 12): the inverse of the innovation's stationary covariance ``S = C P C'
+    + V``, whose quadratic form is the chi-square statistic of the outlier gate."""
+    P, C, V = _prior_covariance(design, settings)
+    S = C @ P @ C.T + V
+    return np.linalg.inv(0.5 * (S + S.T))
 
 
 @cache
 def _filter(design: MpcDesign, settings: EstimatorSettings) -> tuple[np.ndarray, ...]:
-    """``(F, G, L)``, once per design and settings (an expm and a Riccati equation)."""
+    """``(F, G, L, S^-1)``, once per design and settings (an expm and Riccati equations)."""
     F, G = design.prediction_model()
-    return F, G, kalman_gain(design, settings)
+    return F, G, kalman_gain(design, settings), innovation_information(design, settings)
 
 
 class KalmanEstimator:
@@ -121,7 +134,7 @@ class KalmanEstimator:
     def __init__(self, design: MpcDesign, settings: EstimatorSettings | None = None) -> None:
         self.design = design
         self.settings = settings or EstimatorSettings()
-        self.F, self.G, self.L = _filter(design, self.settings)
+        self.F, self.G, self.L, self.S_inv = _filter(design, self.settings)
         self.x: np.ndarray | None = None
 
     @property
@@ -139,6 +152,18 @@ class KalmanEstimator:
         else:
             self.x = self.x + self.L @ (y - self.x[:NX])
         return self.x.copy()
+
+    def innovation(self, y: np.ndarray) -> float:
+        """The chi-square statistic ``r' S^-1 r`` of the innovation ``r = y - x[:12]`` of the
+        measurement ``y`` (12, model coordinates), 12 degrees of freedom: large for an outlier
+        (the outlier gate, ``ControllerSettings.gate``)."""
+        r = np.asarray(y, dtype=float) - self.x[:NX]
+        return float(r @ (self.S_inv @ r))
+
+    def restart(self, y: np.ndarray) -> None:
+        """Start the estimate anew from ``y`` after a gap without measurements: its quadrotor
+        states are ``y``, the rotors and the disturbance are kept."""
+        self.x[:NX] = np.asarray(y, dtype=float)
 
     def predict(self, v: np.ndarray) -> None:
         """The estimate at the next sample for the effective input ``v = eta * u_tilde``."""

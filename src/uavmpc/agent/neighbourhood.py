@@ -8,8 +8,9 @@ once, in one call of the generated code for the cells and one for the LPs:
 * :meth:`Neighbourhoods.shared`: the one tessellation of the agents' measured positions
   (each agent's view when all agents see the same positions), or, with the ``"regions"``
   avoidance while faulty agents are inside W, the safety regions of ``uavmpc.agent.regions``;
-* :meth:`Neighbourhoods.received`: each agent's cell from the positions it received (delay,
-  packet loss: ``uavmpc.sim.disturbances.Network`` is every agent's inbox);
+* :meth:`Neighbourhoods.received`: each agent's cell from what its neighbour table holds
+  (``uavmpc.agent.neighbours``: what reached it over a lossy, delayed network, senders gone
+  silent dropped after the timeout);
 * :meth:`Neighbourhoods.joining`: the cells of the joining agents with
   ``ControllerSettings.joining = "cells"`` (IV-C, not in the paper).
 
@@ -21,21 +22,29 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from uavmpc.agent.cells import coincident, receiver_sites, tessellate, tessellate_views
-from uavmpc.agent.controller import ControllerSettings, Leaving, Mode, Neighbourhood, uses_cell
+from uavmpc.agent.checks import MSG_LEAVING
+from uavmpc.agent.controller import Leaving, Neighbourhood
+from uavmpc.agent.neighbours import NeighbourTables, ghost_sites
 from uavmpc.agent.regions import Corridors, SideMemory, safety_regions
-from uavmpc.geometry import Workspace
+from uavmpc.agent.settings import ControllerSettings, Mode
+from uavmpc.geometry import EDGE_TOL, Workspace
 from uavmpc.native import SolverLibrary
 from uavmpc.solvers import LpStatus, chebyshev_centers
 from uavmpc.voronoi import Tessellation
 
 #: ``view(i)``: the agents i takes for members of the tessellation and their positions.
 View = Callable[[int], tuple[np.ndarray, np.ndarray]]
-#: ``leaving_position(i, j)``: where i takes the leaving agent j to be.
-LeavingPosition = Callable[[int, int], np.ndarray]
+#: ``ghosts_of(i, exclude=0)``: the ghosts i keeps (but those flagged ``exclude``), their ids
+#: and last known positions in W.
+GhostsOf = Callable[..., tuple[np.ndarray, np.ndarray]]
+#: ``leaving_of(i)``: the outgoing agents i knows of, in the order they failed: each one's id,
+#: where i takes it to be (not projected) and its exit target.
+LeavingOf = Callable[[int], list[tuple[int, np.ndarray, np.ndarray]]]
 
 #: Margin of the box of the joining agents' tessellation around them and W [m].
 JOINING_BOX_MARGIN = 5.0
@@ -134,14 +143,9 @@ class Neighbourhoods:
         beyond = coincident(positions, W) and not coincident(xm[members], W)
         if beyond and not regions:  # distinct agents projected onto one point of W's border
             ids = np.asarray(members)
+            first = (leaving[0], xm[leaving[0]], exit_targets[leaving[0]]) if leaving else None
             return self.own(
-                members,
-                xm,
-                W,
-                lambda i: (ids[ids != i], xm[ids[ids != i]]),
-                lambda i, j: xm[j],
-                leaving[0] if leaving else None,
-                exit_targets,
+                members, xm, W, lambda i: (ids[ids != i], xm[ids[ids != i]]), lambda i: first
             )
         if regions:
             targets = [exit_targets[j] for j in leaving]
@@ -182,41 +186,45 @@ class Neighbourhoods:
     def received(
         self,
         members: list[int],
-        measured: np.ndarray,
+        tables: NeighbourTables,
+        own: np.ndarray,
         W: Workspace,
-        inbox,
         now: float,
-        leaving: int | None,
-        exit_targets: dict[int, np.ndarray],
+        outgoing: set[int],
     ) -> dict[int, Neighbourhood]:
-        """Every member's own cell from the positions it received: ``inbox`` (a
-        ``uavmpc.sim.disturbances.Network`` after its exchange) holds what each agent last
-        received of each other; the flight design predicts each broadcast to ``now``, the
-        paper's uses it as it is. The fault alarm is reliable; the leaving agent's position
-        is the last one received, if any."""
+        """Every member's own cell from what its neighbour table holds (``tables``, each
+        agent's own, as the onboard agent's): the members it keeps, where it takes them to
+        be (``NeighbourTables.positions``), and the outgoing agents it knows of, the first
+        to fail avoided (the barycenter rule) or all of them (the working regions; the
+        ``outgoing`` members, faulty themselves, then have no cell). ``own`` (N, >= 2): each
+        agent's own position, as it broadcasts it."""
         if not members:
             return {}
-        predict = self.settings.design == "flight"
-
-        def received(i: int, senders: np.ndarray) -> np.ndarray:
-            if predict:
-                return inbox.predicted(i, senders, now)
-            return inbox.position[i, senders]
+        regions = self.settings.avoidance == "regions"
 
         def view(i: int) -> tuple[np.ndarray, np.ndarray]:
-            senders = inbox.neighbours(i)
-            senders = senders[senders != i]
-            return senders, received(i, senders)
+            senders = tables.members(i)
+            return senders, tables.positions(i, senders, now)
 
-        def leaving_position(i: int, j: int) -> np.ndarray:
-            return received(i, np.array([j]))[0] if inbox.known[i, j] else measured[j, :2]
+        def ghosts_of(i: int, exclude: int = 0) -> tuple[np.ndarray, np.ndarray]:
+            ids = tables.ghosts(i, exclude)
+            return ids, W.closest_point(tables.positions(i, ids, now))
 
-        if self.settings.avoidance == "regions" and leaving is not None:
-            return self.own_regions(
-                members, measured[:, :2], W, view, leaving_position, exit_targets
-            )
-        self.memory.keep({})
-        return self.own(members, measured[:, :2], W, view, leaving_position, leaving, exit_targets)
+        def leaving_of(i: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
+            found = tables.leaving(i)
+            paths = tables.positions(i, np.array(found, dtype=int), now)
+            return [(j, p, tables.exit_target[i, j]) for j, p in zip(found, paths, strict=True)]
+
+        avoiding = [i for i in members if regions and i not in outgoing and tables.leaving(i)]
+        views = self.own_regions(avoiding, own[:, :2], W, view, leaving_of, ghosts_of)
+        plain = [i for i in members if i not in avoiding and not (regions and i in outgoing)]
+        if not avoiding:
+            self.memory.keep({})
+        first = (lambda i: (leaving_of(i) or [None])[0]) if not regions else (lambda i: None)
+        views |= self.own(plain, own[:, :2], W, view, first, ghosts_of)
+        for i in views:
+            views[i] = replace(views[i], alone=tables.alone(i))
+        return views
 
     def own_regions(
         self,
@@ -224,37 +232,42 @@ class Neighbourhoods:
         measured: np.ndarray,
         W: Workspace,
         view: View,
-        leaving_position: LeavingPosition,
-        exit_targets: dict[int, np.ndarray],
+        leaving_of: LeavingOf,
+        ghosts_of: GhostsOf,
     ) -> dict[int, Neighbourhood]:
         """With the ``"regions"`` avoidance, each cooperating member's safety region in its
-        working region from its own view (:meth:`own`): the members it received but the
-        faulty ones, which lie in no tessellation, and the corridors of the faulty agents
-        where it takes them to be (their last received positions, else where they are: the
-        alarm is reliable). Each keeps its own sides with the hysteresis (``memory``); the
-        other sites of its view are assigned afresh (it does not know what they kept)."""
-        leaving, edges = list(exit_targets), self.library.design.max_workspace_edges
+        working region from its own view (:meth:`own`): the members it keeps but the faulty
+        ones, which lie in no tessellation, and the corridors of the faulty agents it knows
+        of, where it takes them to be. Each keeps its own sides with the hysteresis
+        (``memory``); the other sites of its view are assigned afresh (it does not know what
+        they kept)."""
+        edges = self.library.design.max_workspace_edges
         views, kept = {}, {}
-        for i in (i for i in members if i not in exit_targets):
+        for i in members:
+            found = leaving_of(i)
+            leaving = [j for j, _, _ in found]
             senders, received = view(i)
             keep = ~np.isin(senders, leaving)
             local = receiver_sites([i], measured[[i]], [senders[keep]], [received[keep]], W)
-            _, sites, index = local[0]
-            paths = np.array([leaving_position(i, j) for j in leaving])
-            targets = [exit_targets[j] for j in leaving]
-            corridors = Corridors.through(paths, targets, self.settings.corridor)
+            self.probe.sites([i], local)
+            _, sites, index, _ = self._with_ghosts(local[0], W, *ghosts_of(i, MSG_LEAVING))
+            paths = np.array([p for _, p, _ in found])
+            corridors = Corridors.through(paths, [t for _, _, t in found], self.settings.corridor)
             previous = np.full((len(sites), len(leaving)), -1, dtype=np.int8)
             previous[index] = self.memory.previous(i, leaving)
             margin = self.settings.side_margin
-            found = safety_regions(sites, W, corridors, self.library, previous, margin)
-            kept[i] = (leaving, found.sides[index])
-            self.probe.sites([i], local)
-            own = Tessellation.from_cells([found.cells.cell(index)], self.library.dims["max_faces"])
+            found_regions = safety_regions(sites, W, corridors, self.library, previous, margin)
+            kept[i] = (leaving, found_regions.sides[index])
+            own = Tessellation.from_cells(
+                [found_regions.cells.cell(index)], self.library.dims["max_faces"]
+            )
             center = self._timed_centers([i], own)[0]
-            objective = found.target(index, sites[index], center, self.settings.lam)
-            region = found.workspace(index, sites[index], W, edges)
-            views[i] = Neighbourhood(index, sites, found.cells, center, None, objective, region)
-        self.memory.keep(kept)
+            objective = found_regions.target(index, sites[index], center, self.settings.lam)
+            region = found_regions.workspace(index, sites[index], W, edges)
+            cells = found_regions.cells
+            views[i] = Neighbourhood(index, sites, cells, center, None, objective, region)
+        if members:
+            self.memory.keep(kept)
         return views
 
     def own(
@@ -263,37 +276,55 @@ class Neighbourhoods:
         measured: np.ndarray,
         W: Workspace,
         view: View,
-        leaving_position: LeavingPosition,
-        leaving: int | None,
-        exit_targets: dict[int, np.ndarray],
+        leaving_of: Callable[[int], tuple[int, np.ndarray, np.ndarray] | None],
+        ghosts_of: GhostsOf | None = None,
     ) -> dict[int, Neighbourhood]:
         """Each member's cell in the tessellation of its own view of the others: ``view(i)``
-        gives the agents i takes for members and their positions, ``leaving_position(i, j)``
-        where i takes the leaving agent j to be if it is not among them. The sites are made
-        safe by ``cells.receiver_sites``; all the tessellations are one call of the
-        generated code (``cells.tessellate_views``), all the LPs another."""
+        gives the agents i takes for members and their positions, ``leaving_of(i)`` the
+        leaving agent it avoids (its id, where it takes it to be, its exit target) or None.
+        The sites are made safe by ``cells.receiver_sites``, and ``ghosts_of(i)`` adds the
+        keep-outs of the ghosts i keeps (:meth:`_with_ghosts`); all the tessellations are
+        one call of the generated code (``cells.tessellate_views``), all the LPs another."""
+        if not members:
+            return {}
         t0 = time.perf_counter()
         senders, received = zip(*(view(i) for i in members), strict=True)
         local = receiver_sites(members, measured[members], senders, received, W)
-        tessellations = tessellate_views([sites for _, sites, _ in local], W, self.library)
-        own = [t.cell(index) for t, (_, _, index) in zip(tessellations, local, strict=True)]
-        cells = Tessellation.from_cells(own, self.library.dims["max_faces"])
         self.probe.sites(members, local)
+        ghosts = ghosts_of or (lambda i: (np.zeros(0, int), np.zeros((0, 2))))
+        local = [self._with_ghosts(v, W, *ghosts(i)) for i, v in zip(members, local, strict=True)]
+        tessellations = tessellate_views([sites for _, sites, _, _ in local], W, self.library)
+        own = [t.cell(index) for t, (_, _, index, _) in zip(tessellations, local, strict=True)]
+        cells = Tessellation.from_cells(own, self.library.dims["max_faces"])
         self.probe.geometry(time.perf_counter() - t0)
         centers = self._timed_centers(members, cells)
         views = {}
         for n, i in enumerate(members):
-            (agents, positions, index), broadcast = local[n], None
+            (agents, _, index, positions), broadcast = local[n], None
+            leaving = leaving_of(i)
             if leaving is not None:
-                hit = np.flatnonzero(agents == leaving)
+                lv, where, exit_target = leaving
+                hit = np.flatnonzero(agents == lv)
                 if hit.size:
                     j = int(hit[0])
                 else:  # not among its sites: an extra row, in no cell
-                    p = W.closest_point(leaving_position(i, leaving))
-                    positions, j = np.vstack([positions, p]), len(positions)
-                broadcast = Leaving(j, positions[j], exit_targets[leaving])
+                    positions, j = np.vstack([positions, W.closest_point(where)]), len(positions)
+                broadcast = Leaving(j, positions[j], exit_target)
             views[i] = Neighbourhood(index, positions, tessellations[n], centers[n], broadcast)
         return views
+
+    def _with_ghosts(self, local: tuple, W: Workspace, ids: np.ndarray, ghosts: np.ndarray):
+        """An agent's view (``receiver_sites``' agents, sites, index) with the virtual sites
+        of its ghosts (``neighbours.ghost_sites``: their bisectors are the keep-outs), which
+        its cell is clipped with, and the points of its view (the sites, the ghosts where
+        they are: the barycenter's points of IV-B)."""
+        agents, sites, index = local
+        if not len(ids):
+            return agents, sites, index, sites
+        tol = EDGE_TOL * W.diameter
+        virtual, ok = ghost_sites(sites[index], ghosts, self.safety_distance, tol)
+        agents = np.concatenate([agents, ids[ok]])
+        return agents, np.vstack([sites, virtual]), index, np.vstack([sites, ghosts[ok]])
 
     def joining(
         self, joining: list[int], others: list[int], measured: np.ndarray, W: Workspace
@@ -326,12 +357,6 @@ class Neighbourhoods:
         return {
             i: Neighbourhood(j, positions, sub, centers[j], None) for j, i in enumerate(joining)
         }
-
-
-def uses_neighbourhood(mode: Mode) -> bool:
-    """Whether an agent in ``mode`` reads a neighbourhood: its own cell (``uses_cell``), or
-    a joining agent's cell (``joining = "cells"``)."""
-    return uses_cell(mode) or mode == Mode.INCOMING
 
 
 def joining_agents(modes: dict[int, Mode]) -> tuple[list[int], list[int]]:

@@ -23,17 +23,27 @@ from functools import cache
 import numpy as np
 
 from uavmpc.agent.cells import coincident
-from uavmpc.agent.controller import Mode
+from uavmpc.agent.checks import CHECK_BITS, CHECKS, MSG_LEAVING, MSG_MEMBER
+from uavmpc.agent.measurement import HELD, NO_MEASUREMENT
+from uavmpc.agent.neighbours import ALONE, NEIGHBOUR_LOST, message_type
+from uavmpc.agent.settings import Mode
 from uavmpc.geometry import Workspace
 from uavmpc.model import NU, QuadrotorParams, rotor_effectiveness
 from uavmpc.native import Address, agent_qp_params, agent_struct_sizes, bind, call
 from uavmpc.voronoi import check_agents
 
-#: ``UAVMPC_MSG_*``
-MSG_MEMBER, MSG_LEAVING, MSG_JOINING, MSG_LEFT = 1, 2, 4, 8
-#: ``UAVMPC_AGENT_*`` step flags
-LP_FALLBACK, TOO_MANY_FACES, COINCIDENT, BAD_WORKSPACE = 1, 2, 4, 8
+#: ``UAVMPC_AGENT_*`` step flags (the input checks' are ``checks.CHECK_BITS``; ``HELD``,
+#: ``NO_MEASUREMENT``: ``uavmpc.agent.measurement``; ``ALONE``: ``uavmpc.agent.neighbours``)
+LP_FALLBACK, TOO_MANY_FACES, COINCIDENT = 1, 2, 4
 TOO_MANY_OUTGOING, NO_REGION, BLOCKED, NO_JOINING_TARGET = 16, 32, 64, 128
+#: every flag of a step: name -> bit (the log's names)
+STEP_FLAGS = {
+    "lp_fallback": LP_FALLBACK, "too_many_faces": TOO_MANY_FACES, "coincident": COINCIDENT,
+    "neighbour_lost": NEIGHBOUR_LOST, "too_many_outgoing": TOO_MANY_OUTGOING,
+    "no_region": NO_REGION, "blocked": BLOCKED, "no_joining_target": NO_JOINING_TARGET,
+    **{f"rejected_{name}": bit for name, bit in CHECK_BITS.items()},
+    "held": HELD, "no_measurement": NO_MEASUREMENT, "alone": ALONE,
+}  # fmt: skip
 #: ``UAVMPC_AVOID_*``, ``UAVMPC_JOIN_*``: the C codes of ``ControllerSettings.avoidance`` and
 #: ``.joining``
 AVOIDANCE_CODES = {"barycenter": 0, "regions": 1}
@@ -51,18 +61,7 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
     f8, r, i4, ptr = np.float64, real, np.intc, np.uintp
     qp_info = _record([("status", i4), ("iterations", i4), ("n_active", i4), ("time", f8)])
     return {
-        "message": _record(
-            [
-                ("id", i4),
-                ("flags", i4),
-                ("stamp", f8),
-                ("position", r, 2),
-                ("velocity", r, 2),
-                ("site", r, 2),
-                ("exit_target", r, 2),
-                ("fault_time", f8),
-            ]
-        ),
+        "message": message_type(real),
         "config": _record(
             [
                 ("id", i4),
@@ -78,6 +77,10 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("joining", i4),
                 ("safety_distance", r),
                 ("side_margin", r),
+                ("neighbour_timeout", f8),
+                ("prediction_limit", f8),
+                ("hold_time", f8),
+                ("gate", r),
             ]
         ),
         "input": _record(
@@ -94,7 +97,6 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("exit_target", r, 2),
                 ("inbox", ptr),
                 ("n", i4),
-                ("sorted", i4),
             ]
         ),
         "output": _record(
@@ -118,6 +120,8 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("fallback", i4),
                 ("slacks", r, n_slacks),
                 ("qp_info", qp_info),
+                ("neighbours", i4),
+                ("rejections", np.uintc, len(CHECKS)),
             ]
         ),
     }
@@ -219,8 +223,9 @@ class OnboardSwarm:
         s = self.settings
         config = np.zeros(1, self.types["config"])
         rules = (AVOIDANCE_CODES[s.avoidance], s.corridor, JOINING_CODES[s.joining])
+        table = (s.neighbour_timeout, s.prediction_limit, s.hold_time, s.gate)
         config[0] = (slot, mode, s.lam, s.w, s.kappa, s.exit_radius, *self.limits, *rules,
-                     self.safety_distance, s.side_margin)  # fmt: skip
+                     self.safety_distance, s.side_margin, *table)  # fmt: skip
         if call(self.library, "agent_init", self.work(slot), _addr(config)) != 0:
             raise ValueError(f"agent {slot}: the onboard agent refused its config {config[0]}")
 
@@ -261,21 +266,33 @@ class OnboardSwarm:
             a = agents[j]
             a.fault_pending, inp[j]["fault"] = False, 1
             inp[j]["effectiveness"], inp[j]["exit_target"] = a.effectiveness, a.exit_target
-        sorted_ = self._timed(b.broadcast) == 0
+        unsent = self._timed(b.broadcast)
         if faulty:
             inp["fault"][faulty] = 0
         msgs = _frozen_copy(b.msgs) if copy else b.views[0]
-        if deliver is None:
-            b.hear_all(sorted_)
+        if deliver is None and not unsent:
+            b.hear_all()
         else:
-            inbox, start, count = deliver(msgs)
+            sent = np.ones(len(agents), dtype=bool) if unsent == 0 else msgs["stamp"] > -np.inf
+            inbox, start, count = (deliver or everyone)(msgs, sent)
             b.inbox = inbox  # alive while the C agents read it
             inp["inbox"] = _addr(inbox) + start.astype(np.uintp) * np.uintp(inbox.itemsize)
-            inp["n"], inp["sorted"] = count, 0
+            inp["n"] = count
         self._timed(b.step)
         outs = _frozen_copy(b.outs) if copy else b.views[1]
         check_distinct(msgs, outs, workspace)
         return msgs, outs
+
+    def seen(self, agents: list[OnboardAgent], msgs: np.ndarray, N: int) -> np.ndarray:
+        """(N, N, 2): where each of ``agents`` (with their last broadcasts ``msgs``) that is
+        a member takes the members of its table to be, and itself (NaN elsewhere; the
+        realism record ``RealismRecord.seen``, ``uavmpc_agent_seen_batch``)."""
+        seen = np.full((N, N, 2), np.nan)
+        slots = np.array([a.slot for a in agents], dtype=np.intc)
+        m = np.ascontiguousarray(msgs)
+        base = Address(self.work(0))
+        call(self.library, "agent_seen_batch", len(agents), base, slots, m, N, seen)
+        return seen
 
     def _timed(self, call_c: Callable[[], int]) -> int:
         t0 = time.perf_counter()
@@ -311,21 +328,24 @@ class _Batch:
         for v in self.views:
             v.flags.writeable = False
         lib, base, args = swarm.library, Address(swarm.work(0)), (self.slots, self.inp)
-        # the messages sorted by site (uavmpc_agent_sort_inbox), from the last sample's order
-        self.order, self.sorted = np.arange(n, dtype=np.intc), np.zeros(n, t["message"])
-        sorting = (self.msgs, self.order, self.sorted)
-        self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, *sorting)
+        self.broadcast = bind(lib, "agent_broadcast_batch", n, base, *args, self.msgs)
         self.step = bind(lib, "agent_step_batch", n, base, *args, self.outs)
+        #: every message twice: agent j reads twice[j + 1 : j + n], all but its own
+        self.twice = np.zeros(2 * n, t["message"])
         self.W: Workspace | None = None
         self.altitude: float | None | str = "unset"
         self.inbox: np.ndarray | None = None
 
-    def hear_all(self, sorted_: bool) -> None:
-        """Every agent's inbox: every message of the sample, the sorted copy if it was made."""
-        box = self.sorted if sorted_ else self.msgs
-        if self.inbox is not box:
-            self.inbox, inp = box, self.inp
-            inp["inbox"], inp["n"], inp["sorted"] = _addr(box), len(box), int(sorted_)
+    def hear_all(self) -> None:
+        """Every agent's inbox: every other agent's message of the sample (a window of the
+        messages written twice, which starts after its own)."""
+        n, twice = len(self.msgs), self.twice
+        twice[:n], twice[n:] = self.msgs, self.msgs
+        if self.inbox is not twice:
+            self.inbox, inp = twice, self.inp
+            after = np.arange(1, n + 1, dtype=np.uintp)
+            inp["inbox"] = _addr(twice) + np.uintp(twice.itemsize) * after
+            inp["n"] = n - 1
 
     def set_workspace(self, W: Workspace, real: type) -> None:
         self.W = W
@@ -335,9 +355,25 @@ class _Batch:
         inp["m_W"] = len(W.theta)
 
 
-#: A network for :meth:`OnboardSwarm.sample`: from the sample's messages, every agent's
-#: inbox as ``(messages, start, count)``: agent j received ``messages[start[j]:][:count[j]]``.
-Deliver = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+#: A network for :meth:`OnboardSwarm.sample`: from the sample's messages (and which were
+#: sent), every agent's inbox as ``(messages, start, count)``: agent j received
+#: ``messages[start[j]:][:count[j]]``, what arrived since its last step.
+Deliver = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def inboxes(receivers: np.ndarray, arrivals: np.ndarray, n: int):
+    """The inboxes of ``n`` agents (``Deliver``'s value) from what arrived, ``arrivals[j]``
+    at agent index ``receivers[j]`` (sorted by receiver)."""
+    count = np.bincount(receivers, minlength=n).astype(np.intc)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
+    return np.concatenate([arrivals, np.zeros(1, arrivals.dtype)]), start, count
+
+
+def everyone(msgs: np.ndarray, sent: np.ndarray):
+    """The perfect network as a ``Deliver``: every message that was sent to every other agent."""
+    n = len(msgs)
+    rows, cols = np.nonzero(sent[None, :] & ~np.eye(n, dtype=bool))
+    return inboxes(rows, msgs[cols], n)
 
 
 class OnboardAgent:
@@ -362,8 +398,9 @@ class OnboardAgent:
         #: Flight altitude to hold [m]; None: ``z_bar``.
         self.altitude: float | None = None
 
-    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray) -> None:
-        """A rotor fault, diagnosed: passed to the C agent at the next sample."""
+    def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray, t: float = 0.0) -> None:
+        """A rotor fault, diagnosed (at ``t``: the C agent's clock says when): passed to the
+        C agent at its next sample."""
         self.effectiveness = rotor_effectiveness(effectiveness)
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode, self.fault_pending = Mode.OUTGOING, True
@@ -412,4 +449,7 @@ def check_rules(msgs: np.ndarray, outs: np.ndarray) -> None:
     raise ValueError(f"agent {agent}: its contracted joining cell has no interior")
 
 
-__all__ = ["OnboardAgent", "OnboardSwarm", "check_distinct", "check_rules", "layouts"]
+__all__ = [
+    "OnboardAgent", "OnboardSwarm", "check_distinct", "check_rules", "everyone", "inboxes",
+    "layouts",
+]  # fmt: skip

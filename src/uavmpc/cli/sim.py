@@ -13,7 +13,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from uavmpc.agent.controller import DESIGNS
+from uavmpc.agent.settings import DESIGNS
 from uavmpc.cli.common import Parser, UserError, fresh_directory
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
 from uavmpc.sim.metrics import check_success, summarize

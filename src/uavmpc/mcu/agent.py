@@ -23,11 +23,11 @@ from uavmpc.mcu.build import Build, McuError, _dims, _real, execute
 from uavmpc.model import NX
 from uavmpc.sim.simulator import simulate
 
-MAGIC, VERSION = 0x47414D55, 3
+MAGIC, VERSION = 0x47414D55, 4
 #: the config's reals, in the replay's order (mcu/agent_replay.c)
 CONFIG_REALS = (
     "lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance",
-    "side_margin",
+    "side_margin", "neighbour_timeout", "prediction_limit", "hold_time", "gate",
 )  # fmt: skip
 #: what the simulator's answers and the replay's outputs both hold
 OUTPUT_FIELDS = ("mode", "flags", "qp_status", "fallback", "has_cell", "lp_status")
@@ -42,13 +42,15 @@ class AgentSamples:
     config : dict
         ``lam``, ``w``, ``kappa``, ``exit_radius``, ``max_iter``, ``time_budget_s``, and the
         rules: ``avoidance`` and ``joining`` (their ``agent.h`` codes), ``corridor``,
-        ``safety_distance``, ``side_margin``.
+        ``safety_distance``, ``side_margin``, and how it takes bad data and silent
+        neighbours: ``neighbour_timeout``, ``prediction_limit``, ``hold_time``, ``gate``.
     inputs : structured array
         Per sample: ``agent``, ``mode0`` (its initial mode), ``fault``, ``m_W``, ``t``,
         ``x``, ``W_v``, ``W_H``, ``W_theta``, ``altitude``, ``effectiveness``,
         ``exit_target`` (W padded to the generated edges).
     messages : list of structured arrays
-        Per sample, the messages it received (``uavmpc.agent.onboard.layouts``' ``message``).
+        Per sample, the messages that arrived since its last sample
+        (``uavmpc.agent.onboard.layouts``' ``message``).
     answers : structured array
         Per sample, the simulator's ``uavmpc_agent_output``.
     """
@@ -98,7 +100,9 @@ class _Recorder:
             if pending:
                 row["fault"], row["effectiveness"], row["exit_target"] = 1, eta, target
         self.rows.append(rows)
-        self.messages += [msgs.copy()] * len(agents)  # a perfect network: all hear all
+        # a perfect network: each hears every other agent that had something to send
+        heard = ~np.eye(len(agents), dtype=bool) & (msgs["stamp"] > -np.inf)[None, :]
+        self.messages += [msgs[heard[j]].copy() for j in range(len(agents))]
         self.answers.append(outs.copy())
 
 
@@ -150,7 +154,8 @@ def record_agent_samples(scenario) -> AgentSamples:
         max_iter=max_iter, time_budget_s=budget,
         avoidance=AVOIDANCE_CODES[s.avoidance], joining=JOINING_CODES[s.joining],
         corridor=s.corridor, safety_distance=rec.swarm.safety_distance,
-        side_margin=s.side_margin,
+        side_margin=s.side_margin, neighbour_timeout=s.neighbour_timeout,
+        prediction_limit=s.prediction_limit, hold_time=s.hold_time, gate=s.gate,
     )  # fmt: skip
     answers = np.concatenate(rec.answers)[order]
     return AgentSamples(config, inputs[order], [rec.messages[i] for i in order], answers)

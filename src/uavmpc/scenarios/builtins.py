@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uavmpc.agent.controller import ControllerSettings
+from uavmpc.agent.settings import ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule
 from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios.model import Scenario
@@ -38,6 +38,8 @@ DURATIONS = {
     "multi-outgoing": 60.0,
     "noisy": 60.0,
     "qball": 80.0,
+    "silent": 60.0,
+    "lost-link": 70.0,
 }
 BUILTINS = tuple(DURATIONS)
 #: The ``noisy`` built-in: ``deploy`` with every realism option on, at the levels of an
@@ -91,6 +93,12 @@ PAPER_EXIT_X = 40.0
 #: seed 5 the three are at (6.8, 6.8), (-2.0, -1.8) and (3.4, 1.5) when they fail: two paths
 #: run 8 m across W and their corridors cross, while the paths themselves do not (the
 #: method does not keep two outgoing agents apart, ``uavmpc.agent.regions``).
+#: The ``silent`` and ``lost-link`` built-ins: ``deploy`` with agent 5 falling silent at 20 s
+#: (it drops out, announcing nothing), or losing its link at 20 s for ``LOST_LINK_DURATION``:
+#: longer than the agents' 2 s ``neighbour_timeout``, so that the others drop it and spread
+#: while it holds its position, then take it back when it is heard again.
+SILENT_FAULT = {"agent": 4, "time": 20.0}
+LOST_LINK_DURATION = 10.0
 MULTI_FAULTS = (
     (0, 0, 0.6, (PAPER_EXIT_X, None)),
     (1, 2, 0.7, (-PAPER_EXIT_X, None)),
@@ -120,6 +128,10 @@ def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
         faults = tuple(FaultSpec(*f[:3], PAPER_FAULT["time"], f[3]) for f in MULTI_FAULTS)
     if name == "incoming":
         agents += [AgentSpec(p) for p in INCOMING_STARTS]
+    if name == "silent":
+        faults = (FaultSpec.silent(**SILENT_FAULT),)
+    if name == "lost-link":
+        faults = (FaultSpec.lost_link(**SILENT_FAULT, duration=LOST_LINK_DURATION),)
     schedule = None
     if name == "shrinking":
         schedule = WorkspaceSchedule(

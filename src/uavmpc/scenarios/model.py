@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.agent.controller import SETTING_RULES, ControllerSettings
+from uavmpc.agent.settings import SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
 from uavmpc.realism import Realism
 from uavmpc.scenarios.limits import generated_settings, max_workspace_edges
@@ -19,6 +19,7 @@ from uavmpc.scenarios.reader import _SETTING_KEYS, _STRING_SETTINGS, Reader, rea
 from uavmpc.scenarios.specs import (
     DEFAULT_SAFETY_DISTANCE,
     DEFAULT_SEED,
+    FAULT_KINDS,
     AgentSpec,
     FaultSpec,
     ScenarioError,
@@ -43,6 +44,8 @@ class Scenario:
         Seed of the random starts (recorded even when every start is explicit).
     lam, w, kappa, exit_radius, corridor, side_margin : float
         Controller settings (:class:`~uavmpc.agent.controller.ControllerSettings`).
+    neighbour_timeout, prediction_limit, hold_time, gate : float
+        How the agents take bad data and silent neighbours (``ControllerSettings``).
     avoidance : str
         ``"barycenter"`` (IV-B) or ``"regions"`` (``ControllerSettings.avoidance``).
     joining : str
@@ -78,6 +81,10 @@ class Scenario:
     joining: str = ControllerSettings.joining
     design: str = ControllerSettings.design
     side_margin: float = ControllerSettings.side_margin
+    neighbour_timeout: float = ControllerSettings.neighbour_timeout
+    prediction_limit: float = ControllerSettings.prediction_limit
+    hold_time: float = ControllerSettings.hold_time
+    gate: float = ControllerSettings.gate
     safety_distance: float = DEFAULT_SAFETY_DISTANCE
     substeps: int = 10
     workspace_schedule: WorkspaceSchedule | None = None
@@ -132,15 +139,23 @@ class Scenario:
             raise ScenarioError(
                 src, f"{key}.agent", f"got {f.agent + 1}; allowed: 1..{len(self.agents)}"
             )
+        if not self.agents[f.agent].join_time <= f.time < self.duration:
+            raise ScenarioError(
+                src, f"{key}.time", f"got {f.time!r}; allowed: [the agent's join_time, duration)"
+            )
+        if f.kind == "lost_link" and not f.duration > 0:
+            raise ScenarioError(
+                src, f"{key}.duration", f"got {f.duration!r}; allowed: a number of seconds > 0"
+            )
+        if f.kind == "rotor":
+            self._check_rotor_fault(src, key, f)
+
+    def _check_rotor_fault(self, src: str, key: str, f: FaultSpec) -> None:
         if not 0 <= f.rotor < 4:
             raise ScenarioError(src, f"{key}.rotor", f"got {f.rotor + 1}; allowed: 1..4")
         if not 0 < f.effectiveness < 1:
             raise ScenarioError(
                 src, f"{key}.effectiveness", f"got {f.effectiveness!r}; allowed: (0, 1)"
-            )
-        if not self.agents[f.agent].join_time <= f.time < self.duration:
-            raise ScenarioError(
-                src, f"{key}.time", f"got {f.time!r}; allowed: [the agent's join_time, duration)"
             )
         W = self.workspace
         if self.workspace_schedule is not None:
@@ -166,6 +181,10 @@ class Scenario:
             self.joining,
             self.design,
             self.side_margin,
+            self.neighbour_timeout,
+            self.prediction_limit,
+            self.hold_time,
+            self.gate,
         )
 
     def altitude_at(self, t: float) -> float | None:
@@ -202,16 +221,7 @@ class Scenario:
                     }
                     for a in self.agents
                 ],
-                "faults": [
-                    {
-                        "agent": f.agent + 1,
-                        "rotor": f.rotor + 1,
-                        "effectiveness": f.effectiveness,
-                        "time": f.time,
-                        "exit_target": ["current" if c is None else c for c in f.exit_target],
-                    }
-                    for f in self.faults
-                ],
+                "faults": [_fault_dict(f) for f in self.faults],
                 "controller": {
                     **{k: getattr(self, k) for k in _SETTING_KEYS},
                     **generated_settings(self.design),
@@ -315,16 +325,25 @@ def _check_values(sc: Scenario, src: str) -> None:
         key = f"faults[{k + 1}]"
         if not isinstance(f, FaultSpec):
             raise ScenarioError(src, key, f"got {type(f).__name__}; allowed: a FaultSpec")
-        for name, allowed in (("agent", "an agent index"), ("rotor", "a rotor index 0..3")):
-            if not is_index(getattr(f, name)):
+        if f.kind not in FAULT_KINDS:
+            allowed = ", ".join(map(repr, FAULT_KINDS))
+            raise ScenarioError(src, f"{key}.kind", f"got {f.kind!r}; allowed: {allowed}")
+        checks = [
+            ("agent", is_index, "an agent index"),
+            ("time", is_finite_real, "a finite number >= 0"),
+        ]
+        if f.kind == "rotor":
+            checks += [("rotor", is_index, "a rotor index 0..3")]
+            checks += [("effectiveness", is_finite_real, "(0, 1)")]
+        if f.kind == "lost_link":
+            checks += [("duration", is_finite_real, "a number of seconds > 0")]
+        for name, ok, allowed in checks:
+            if not ok(getattr(f, name)):
                 raise ScenarioError(
                     src, f"{key}.{name}", f"got {getattr(f, name)!r}; allowed: {allowed}"
                 )
-        for name, allowed in (("effectiveness", "(0, 1)"), ("time", "a finite number >= 0")):
-            if not is_finite_real(getattr(f, name)):
-                raise ScenarioError(
-                    src, f"{key}.{name}", f"got {getattr(f, name)!r}; allowed: {allowed}"
-                )
+        if f.kind != "rotor":
+            continue
         t = f.exit_target
         ok = isinstance(t, tuple | list) and len(t) == 2
         if not (ok and all(c is None or is_finite_real(c) for c in t) and list(t).count(None) < 2):
@@ -333,6 +352,21 @@ def _check_values(sc: Scenario, src: str) -> None:
                 f"{key}.exit_target",
                 f"got {t!r}; allowed: (x, y), finite numbers, at most one None ('current')",
             )
+
+
+def _fault_dict(f: FaultSpec) -> dict[str, Any]:
+    """A fault's ``[[faults]]`` table (1-based numbers; ``kind`` only where not "rotor")."""
+    if f.kind == "silent":
+        return {"kind": f.kind, "agent": f.agent + 1, "time": f.time}
+    if f.kind == "lost_link":
+        return {"kind": f.kind, "agent": f.agent + 1, "time": f.time, "duration": f.duration}
+    return {
+        "agent": f.agent + 1,
+        "rotor": f.rotor + 1,
+        "effectiveness": f.effectiveness,
+        "time": f.time,
+        "exit_target": ["current" if c is None else c for c in f.exit_target],
+    }
 
 
 def _outside(W: Workspace, target: tuple[float | None, float | None]) -> bool:

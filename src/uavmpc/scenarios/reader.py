@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.agent.controller import DESIGNS
+from uavmpc.agent.settings import DESIGNS
 from uavmpc.geometry import Workspace, WorkspaceSchedule
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
 from uavmpc.scenarios.limits import check_generated, max_workspace_edges
@@ -45,9 +45,16 @@ _WORKSPACE_KEYS = ("vertices", "H", "theta", "keyframes")
 _KEYFRAME_KEYS = ("time", "vertices", "H", "theta")
 _RANDOM_KEYS = ("count", "min_separation", "margin")
 _AGENT_KEYS = ("position", "velocity", "join_time")
-_FAULT_KEYS = ("agent", "rotor", "effectiveness", "time", "exit_target")
+_FAULT_KEYS = ("kind", "agent", "rotor", "effectiveness", "time", "exit_target", "duration")
+#: the keys each kind of fault takes (``FaultSpec``)
+_KIND_KEYS = {
+    "rotor": ("kind", "agent", "rotor", "effectiveness", "time", "exit_target"),
+    "silent": ("kind", "agent", "time"),
+    "lost_link": ("kind", "agent", "time", "duration"),
+}
 _SETTING_KEYS = ("lam", "w", "kappa", "exit_radius", "avoidance", "corridor", "joining")
 _SETTING_KEYS += ("design", "side_margin", "safety_distance", "substeps")
+_SETTING_KEYS += ("neighbour_timeout", "prediction_limit", "hold_time", "gate")
 _STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
 #: Settings baked into the generated solver: allowed only with the generated value.
@@ -268,12 +275,28 @@ class Reader:
         return AgentSpec(position, velocity, join)
 
     def fault(self, t: dict, key: str) -> FaultSpec:
+        kind = t.get("kind", "rotor")
+        if kind not in _KIND_KEYS:
+            allowed = ", ".join(f'"{k}"' for k in _KIND_KEYS)
+            self.fail(f"{key}.kind", f"got {kind!r}; allowed: {allowed}")
+        for k in t:
+            if k not in _KIND_KEYS[kind]:
+                allowed = ", ".join(_KIND_KEYS[kind])
+                self.fail(
+                    f"{key}.{k}", f'not a key of a fault of kind "{kind}"; allowed: {allowed}'
+                )
         agent = self.get(t, "agent", key, lambda v, k: self.integer(v, k, 1))
+        time = self.get(t, "time", key, lambda v, k: self.number(v, k, _nonneg, "a number >= 0"))
+        if kind == "silent":
+            return FaultSpec.silent(agent - 1, time)
+        if kind == "lost_link":
+            positive = (lambda v: v > 0, "a number of seconds > 0")
+            duration = self.get(t, "duration", key, lambda v, k: self.number(v, k, *positive))
+            return FaultSpec.lost_link(agent - 1, time, duration)
         rotor = self.get(t, "rotor", key, lambda v, k: self.integer(v, k, 1, 4))
         eta = self.get(
             t, "effectiveness", key, lambda v, k: self.number(v, k, _unit, "a number in (0, 1)")
         )
-        time = self.get(t, "time", key, lambda v, k: self.number(v, k, _nonneg, "a number >= 0"))
         target = self.get(t, "exit_target", key, lambda v, k: self.point(v, k, current=True))
         if target == (None, None):
             self.fail(f"{key}.exit_target", 'at most one coordinate may be "current"')

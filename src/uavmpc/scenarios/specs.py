@@ -1,6 +1,6 @@
-"""The parts of a scenario: its agents (:class:`AgentSpec`), its rotor faults
-(:class:`FaultSpec`), the random starts (:func:`random_positions`), the defaults, and the
-error a wrong scenario raises (:class:`ScenarioError`)."""
+"""The parts of a scenario: its agents (:class:`AgentSpec`), its faults (:class:`FaultSpec`:
+rotor faults, silent failures and lost links), the random starts (:func:`random_positions`),
+the defaults, and the error a wrong scenario raises (:class:`ScenarioError`)."""
 
 from __future__ import annotations
 
@@ -65,23 +65,41 @@ class AgentSpec:
     join_time: float = 0.0
 
 
+#: The kinds of fault (``FaultSpec.kind``)
+FAULT_KINDS = ("rotor", "silent", "lost_link")
+
+
 @dataclass(frozen=True)
 class FaultSpec:
-    """A loss of rotor effectiveness, diagnosed at once (Section V-B).
+    """A fault of one agent at ``time``, of one of three kinds.
+
+    ``"rotor"`` (Section V-B), the default: a loss of rotor effectiveness, diagnosed at once;
+    the agent leaves W towards its exit target (IV-B).
+    ``"silent"`` (:meth:`silent`): the agent stops broadcasting and drops out of the
+    simulation at once (it crashed, or landed below the formation): nobody hears from it
+    again, and it announces nothing; the others drop it from their tables after their
+    ``neighbour_timeout``.
+    ``"lost_link"`` (:meth:`lost_link`): for ``duration`` seconds the agent neither hears nor
+    is heard, then its link is back.
 
     Attributes
     ----------
     agent : int
         Agent index (0-based).
     rotor : int
-        Rotor index (0-based).
+        Rotor index (0-based); ``"rotor"`` only.
     effectiveness : float
-        Remaining effectiveness ``eta`` in (0, 1): thrust ``eta K u``.
+        Remaining effectiveness ``eta`` in (0, 1): thrust ``eta K u``; ``"rotor"`` only.
     time : float
         Fault time [s].
     exit_target : (x or None, y or None)
         The faulty agent's target outside W; None takes that coordinate from the agent's
-        position at the fault (the paper's ``(40, y(20 s))`` is ``(40.0, None)``).
+        position at the fault (the paper's ``(40, y(20 s))`` is ``(40.0, None)``);
+        ``"rotor"`` only.
+    kind : str
+        One of ``FAULT_KINDS``.
+    duration : float
+        How long a lost link lasts [s]; ``"lost_link"`` only.
     """
 
     agent: int
@@ -89,6 +107,23 @@ class FaultSpec:
     effectiveness: float
     time: float
     exit_target: tuple[float | None, float | None]
+    kind: str = "rotor"
+    duration: float = 0.0
+
+    @classmethod
+    def silent(cls, agent: int, time: float) -> FaultSpec:
+        """Agent ``agent`` falls silent and drops out at ``time``."""
+        return cls(agent, 0, 1.0, time, (None, None), kind="silent")
+
+    @classmethod
+    def lost_link(cls, agent: int, time: float, duration: float) -> FaultSpec:
+        """Agent ``agent`` neither hears nor is heard from ``time`` for ``duration``."""
+        return cls(agent, 0, 1.0, time, (None, None), kind="lost_link", duration=duration)
+
+    @property
+    def leaves(self) -> bool:
+        """Whether the agent leaves the formation for good (a rotor fault or silent)."""
+        return self.kind != "lost_link"
 
 
 def is_index(value: Any) -> bool:

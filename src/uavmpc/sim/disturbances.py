@@ -9,11 +9,12 @@ from collections import deque
 
 import numpy as np
 
+from uavmpc.agent.checks import MSG_LEAVING
 from uavmpc.model import NU, NX
 from uavmpc.realism import Realism
 
 #: The random streams, one per model: ``default_rng([seed, STREAMS[model]])``.
-STREAMS = {"sensors": 1, "network": 2, "wind": 3}
+STREAMS = {"sensors": 1, "network": 2, "wind": 3, "frames": 4, "glitches": 5}
 
 
 # --- the sensors ----------------------------------------------------------------------------
@@ -41,7 +42,8 @@ class Sensors:
 
 # --- the network ----------------------------------------------------------------------------
 class Network:
-    """What every agent last received from every other one (module docstring).
+    """What reaches whom at every sample (module docstring of ``uavmpc.realism``): it only
+    delivers; what each agent keeps of it is its own (``uavmpc.agent.neighbours``).
 
     Parameters
     ----------
@@ -51,84 +53,109 @@ class Network:
         Samples between a broadcast and its arrival.
     packet_loss : float
         Probability that one receiver misses one broadcast.
+    frame_loss : float
+        Probability that one receiver misses every broadcast of a sample.
     seed : int
         The scenario's seed.
-
-    Attributes
-    ----------
-    known : (n, n) bool array
-        ``known[r, s]``: receiver r got at least one broadcast from s.
-    position, velocity : (n, n, 2) arrays
-        Last position and velocity r received from s (NaN if none).
-    stamp : (n, n) array
-        When s sent that broadcast [s] (its time stamp).
-    member : (n, n) bool array
-        Whether s was in the tessellation when it sent that broadcast.
     """
 
-    def __init__(self, n: int, delay_steps: int, packet_loss: float, seed: int) -> None:
-        self.n, self.delay_steps, self.packet_loss = n, delay_steps, packet_loss
+    def __init__(
+        self, n: int, delay_steps: int, packet_loss: float, frame_loss: float, seed: int
+    ) -> None:
+        self.n, self.delay_steps = n, delay_steps
+        self.packet_loss, self.frame_loss = packet_loss, frame_loss
         self.rng = np.random.default_rng([seed, STREAMS["network"]])
-        self.known = np.zeros((n, n), dtype=bool)
-        self.position = np.full((n, n, 2), np.nan)
-        self.velocity = np.full((n, n, 2), np.nan)
-        self.stamp = np.full((n, n), np.nan)
-        self.member = np.zeros((n, n), dtype=bool)
-        self._in_flight: deque[tuple[np.ndarray, ...]] = deque()
+        self.frames = np.random.default_rng([seed, STREAMS["frames"]])
+        self._in_flight: deque[tuple[np.ndarray, np.ndarray]] = deque()
 
     def exchange(
-        self,
-        positions: np.ndarray,
-        member: np.ndarray,
-        sent: np.ndarray,
-        listening: np.ndarray,
-        velocities: np.ndarray | None = None,
-        time: float = np.nan,
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, msgs: np.ndarray, sent: np.ndarray, listening: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One sample: send this sample's broadcasts, deliver those sent ``delay_steps`` ago.
 
         Parameters
         ----------
-        positions : (n, 2) array
-            What each agent broadcasts, with its ``velocities`` (n, 2) and the ``time``.
-        member : (n,) bool array
-            Whether each sender is in the tessellation.
-        sent : (n,) bool array
-            Which agents broadcast (the present ones).
-        listening : (n,) bool array
-            Which agents receive (the present ones).
+        msgs : (n,) record array
+            What each agent broadcasts (``agent.h``'s message; row i agent i's).
+        sent, listening : (n,) bool arrays
+            Which agents broadcast and which receive (the present ones with a link).
 
         Returns
         -------
         attempted, delivered : (n, n) bool arrays
-            ``[r, s]``: a broadcast of s reached r's antenna / was received (not lost).
+            ``[r, s]``: a broadcast of s reached r's antenna / was received (not lost); the
+            alarms, delivered apart, are in neither.
+        receivers, arrivals : (m,) int array, (m,) record array
+            What arrived: ``arrivals[j]`` at ``receivers[j]``, by receiver, the alarms (this
+            sample's broadcasts of faulty agents inside W, at once and never lost) after the
+            delayed broadcasts.
         """
         n = self.n
-        v = np.full_like(positions, np.nan) if velocities is None else velocities
-        self._in_flight.append((positions.copy(), v.copy(), time, member.copy(), sent.copy()))
+        alarm = sent & ((msgs["flags"] & MSG_LEAVING) != 0)
+        self._in_flight.append((msgs.copy(), sent & ~alarm))
         lost = self.rng.random((n, n)) < self.packet_loss  # drawn at every sample
+        if self.frame_loss > 0:
+            lost |= (self.frames.random(n) < self.frame_loss)[:, None]
         attempted = np.zeros((n, n), dtype=bool)
-        if len(self._in_flight) <= self.delay_steps:
-            return attempted, attempted.copy()
-        pos, vel, when, mem, snt = self._in_flight.popleft()
-        attempted = listening[:, None] & snt[None, :] & ~np.eye(n, dtype=bool)
-        delivered = attempted & ~lost
-        self.position = np.where(delivered[..., None], pos[None], self.position)
-        self.velocity = np.where(delivered[..., None], vel[None], self.velocity)
-        self.stamp = np.where(delivered, when, self.stamp)
-        self.member = np.where(delivered, mem[None], self.member)
-        self.known |= delivered
-        return attempted, delivered
+        delivered = attempted.copy()
+        then = msgs[:0]
+        if len(self._in_flight) > self.delay_steps:
+            then, was_sent = self._in_flight.popleft()
+            attempted = listening[:, None] & was_sent[None, :] & ~np.eye(n, dtype=bool)
+            delivered = attempted & ~lost
+        rows, cols = np.nonzero(delivered)
+        a_rows, a_cols = np.nonzero(listening[:, None] & alarm[None, :] & ~np.eye(n, dtype=bool))
+        receivers = np.concatenate([rows, a_rows])
+        arrivals = np.concatenate([then[cols], msgs[a_cols]])
+        order = np.argsort(receivers, kind="stable")
+        return attempted, delivered, receivers[order], arrivals[order]
 
-    def predicted(self, receiver: int, senders: np.ndarray, now: float) -> np.ndarray:
-        """Where ``receiver`` takes ``senders`` to be at ``now``: each last broadcast moved
-        on at its velocity for its age (the flight design's stale-information rule)."""
-        age = now - self.stamp[receiver, senders]
-        return self.position[receiver, senders] + self.velocity[receiver, senders] * age[:, None]
 
-    def neighbours(self, receiver: int) -> np.ndarray:
-        """Agents ``receiver`` believes to be in the tessellation (sorted)."""
-        return np.flatnonzero(self.known[receiver] & self.member[receiver])
+def everyone_hears(msgs: np.ndarray, sent: np.ndarray, listening: np.ndarray):
+    """The perfect network: every broadcast of the sample reaches every other listening
+    agent at once: ``(receivers, arrivals)`` as :meth:`Network.exchange`'s."""
+    n = len(msgs)
+    rows, cols = np.nonzero(listening[:, None] & sent[None, :] & ~np.eye(n, dtype=bool))
+    return rows, msgs[cols]
+
+
+# --- the sensors' glitches ------------------------------------------------------------------
+#: The components a motion capture measures (x, y, z, the angles, the velocity): an outlier
+#: (a marker swap) is one of them
+MOCAP = 9
+
+
+class Glitches:
+    """Measurements gone wrong: at each sample and agent, with probability ``nan_rate`` one
+    component is NaN, with probability ``outlier_rate`` one of those a motion capture gives
+    (position, attitude, velocity; not the gyro's body rates) is off by ``+-outlier_size``
+    (``uavmpc.realism``).
+
+    Parameters
+    ----------
+    realism : Realism
+    seed : int
+        The scenario's seed.
+    """
+
+    def __init__(self, realism: Realism, seed: int) -> None:
+        self.nan_rate, self.outlier_rate = realism.nan_rate, realism.outlier_rate
+        self.size = realism.outlier_size
+        self.rng = np.random.default_rng([seed, STREAMS["glitches"]])
+
+    def corrupt(self, xm: np.ndarray) -> np.ndarray:
+        """The measurements ``xm`` (N, 12) with this sample's glitches (a copy)."""
+        n = len(xm)
+        draw = self.rng.random((n, 2))  # drawn at every sample
+        component = self.rng.integers(0, NX, (n, 2)) % [NX, MOCAP]
+        sign = self.rng.choice([-1.0, 1.0], n)
+        out = np.array(xm, dtype=float)
+        rows = np.arange(n)
+        hit = draw[:, 1] < self.outlier_rate
+        out[rows[hit], component[hit, 1]] += sign[hit] * self.size
+        nan = draw[:, 0] < self.nan_rate
+        out[rows[nan], component[nan, 0]] = np.nan
+        return out
 
 
 # --- the wind -------------------------------------------------------------------------------
@@ -177,11 +204,12 @@ class Disturbances:
         self.sensors = Sensors(r, seed) if r.sensor_noise else None
         self.network = None
         if r.network:
-            self.network = Network(n, r.delay_steps(Ts), r.packet_loss, seed)
+            self.network = Network(n, r.delay_steps(Ts), r.packet_loss, r.frame_loss, seed)
+        self.glitches = Glitches(r, seed) if r.glitches else None
         self.wind = Wind(r, n, Ts, seed) if r.wind else None
         self.rotor = np.full((n, NU), np.nan) if r.disturbed_plant else None
         shapes = {
-            "measured": ((T, n, NX), self.sensors),
+            "measured": ((T, n, NX), self.sensors or self.glitches),
             "rotor": ((T, n, NU), self.rotor),
             "wind": ((T, n, 2), self.wind),
             "seen": ((T, n, n, 2), self.network),
@@ -191,19 +219,24 @@ class Disturbances:
             self.rec |= {k: np.zeros((T, n, n), bool) for k in ("attempted", "delivered")}
 
     def measure(self, k: int, x: np.ndarray) -> np.ndarray:
-        """What every agent measures at sample k: ``x`` itself without sensor noise."""
-        if self.sensors is None:
+        """What every agent measures at sample k: ``x`` itself without sensor noise or
+        glitches."""
+        if self.sensors is None and self.glitches is None:
             return x
-        xm = self.sensors.measure(x)
+        xm = x if self.sensors is None else self.sensors.measure(x)
+        if self.glitches is not None:
+            xm = self.glitches.corrupt(xm)
         self.rec["measured"][k] = xm
         return xm
 
-    def exchange(self, k: int, xm, member, present, now: float) -> None:
-        """Every present agent broadcasts its measured position (and whether it is a
-        ``member`` of the tessellation); the network delivers what it delivers."""
-        self.rec["attempted"][k], self.rec["delivered"][k] = self.network.exchange(
-            xm[:, :2], member, present, present, xm[:, 6:8], now
-        )
+    def exchange(
+        self, k: int, msgs: np.ndarray, sent: np.ndarray, listening: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The network's sample k (:meth:`Network.exchange`), its attempts and deliveries
+        recorded; returns what arrived, ``(receivers, arrivals)``."""
+        attempted, delivered, receivers, arrivals = self.network.exchange(msgs, sent, listening)
+        self.rec["attempted"][k], self.rec["delivered"][k] = attempted, delivered
+        return receivers, arrivals
 
     def plant_inputs(self, k: int, present: list[int], hover: np.ndarray) -> dict:
         """The disturbed plant's arguments for sample k (``Plant.advance``: ``rotor``,

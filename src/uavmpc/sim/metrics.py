@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from uavmpc.agent.controller import MODE_NAMES, SLACK_NAMES, Fallback, Mode
+from uavmpc.agent.settings import MODE_NAMES, SLACK_NAMES, Fallback, Mode
 
 if TYPE_CHECKING:
     from uavmpc.realism import Realism
@@ -296,8 +296,10 @@ def check_success(traj: Trajectory) -> list[str]:
 
     * every agent that is not faulty ends in the formation (``DEPLOY``), within
       ``CONVERGENCE_TOL`` of its Chebyshev center and slower than ``FIXED_POINT_SPEED``
-      (a fixed point of the deployment); an incoming agent must so have entered W;
-    * every faulty agent left W and reached its exit target area (``LEFT``);
+      (a fixed point of the deployment); an incoming agent must so have entered W, and an
+      agent whose link was lost for a while must so have rejoined;
+    * every agent with a rotor fault left W and reached its exit target area (``LEFT``); a
+      silent agent, which dropped out, is in no criterion;
     * no two agents ever come closer than the safety distance;
     * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
       for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL``, ``|psi|`` within
@@ -312,7 +314,8 @@ def check_success(traj: Trajectory) -> list[str]:
     """
     sc = traj.scenario
     failures = []
-    faulty = {f.agent for f in sc.faults}
+    faulty = {f.agent for f in sc.faults if f.kind == "rotor"}
+    gone = {f.agent for f in sc.faults if f.kind == "silent"}
     mode = traj.mode[-1]
     window = rest_window(traj)
     dist = distance_to_centers(traj, window)[-1]
@@ -320,6 +323,8 @@ def check_success(traj: Trajectory) -> list[str]:
     over = f" (mean over the last {window:g} s)" if window else ""
     for i in range(len(sc.agents)):
         n = i + 1
+        if i in gone:
+            continue
         if i in faulty:
             if mode[i] != Mode.LEFT:
                 failures.append(f"faulty agent {n} did not leave W and reach its exit target")

@@ -1,25 +1,25 @@
 """The simulator's side of the onboard C agent (``uavmpc.agent.onboard``): whether it can
-run a scenario (:func:`onboard_scope`, :func:`onboard_swarm`) and what a run records of its
-outputs (:class:`Account`)."""
+run a scenario (:func:`onboard_scope`, :func:`onboard_swarm`), its sample in a run
+(:class:`OnboardAgents`) and what a run records of its outputs (:class:`Account`)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from uavmpc.agent.controller import SLACK_TOL, ControllerSettings, Fallback, Mode
 from uavmpc.agent.onboard import (
     LP_FALLBACK,
-    MSG_JOINING,
-    MSG_LEAVING,
-    MSG_MEMBER,
     TOO_MANY_FACES,
     Deliver,
+    OnboardAgent,
     OnboardSwarm,
+    inboxes,
 )
+from uavmpc.agent.settings import SLACK_TOL, Fallback, Mode
 from uavmpc.geometry import Workspace
 from uavmpc.native import SolverLibrary, agent_limits, bind
 from uavmpc.scenarios import Scenario
-from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.recording import Recorder
 from uavmpc.solvers import LpStatus, QpStatus
 from uavmpc.voronoi import check_faces
@@ -35,7 +35,7 @@ def onboard_scope(scenario: Scenario, library: SolverLibrary) -> str | None:
             f"the {library.design.name!r} design's generated tree has no working regions nor "
             "joining cells (generated before they were onboard); run `uavmpc-codegen`"
         )
-    faulty = len({f.agent for f in scenario.faults})
+    faulty = len({f.agent for f in scenario.faults if f.kind == "rotor"})
     if s.avoidance == "regions" and faulty > (limit := agent_limits(library)["max_outgoing"]):
         return (
             f"{faulty} agents may be outgoing at once, but the onboard agent keeps clear of "
@@ -122,6 +122,8 @@ class Account:
                 a, mode = agents[j], Mode(int(outs["mode"][j]))
                 rec.log(present[j], "mode", f"{a.mode.name} -> {mode.name}")
                 a.mode = mode
+        if flags is not None or rec.flags.any():
+            rec.log_flags(self.agent, outs["flags"])
         if flags is not None:
             _lp_failures(rec, present, outs)
         if bits & RECORD_FALLBACK:
@@ -170,96 +172,57 @@ def _remember(rec: Recorder, present: list[int], agents: list, outs: np.ndarray,
     )
 
 
-def network_delivery(
-    realism: Disturbances,
-    rec: Recorder,
-    xm: np.ndarray,
-    present: list[int],
-    W: Workspace,
-    now: float,
-    settings: ControllerSettings,
-    message: np.dtype,
-) -> Deliver:
-    """The realism network (``Disturbances.network``: delay and loss) for the C agents'
-    sample: every broadcast enters the network, and each agent's inbox holds the last message
-    it received from each agent it takes for a member, plus every fault alarm (reliable: the
-    faulty agent's last received position, else its current one), as the Python agents'
-    ``Neighbourhoods.received``. With ``joining = "cells"`` a joining agent's inbox is every
-    broadcast of the sample, as the Python agents' ``Neighbourhoods.joining`` reads the
-    measured positions. ``rec.seen`` keeps where each member took the others to be (the
-    flight design moves them on at their velocity for their age; with the working regions
-    the outgoing agents, in no tessellation, take part in no view)."""
-    predict = settings.design == "flight"
-    regions = settings.avoidance == "regions"
-    joining = settings.joining == "cells"
+class OnboardAgents:
+    """The onboard C agents of a run (``uavmpc.agent.onboard``): each sample two foreign calls
+    for the whole swarm (every agent checks its inputs and broadcasts, then every agent
+    steps on what arrived since its last step) and one that writes their outputs into the
+    records (:class:`Account`).
 
-    def deliver(msgs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        net, n, P = realism.network, len(xm), np.asarray(present)
-        sent, member = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        sent[present] = True
-        member[msgs["id"][(msgs["flags"] & MSG_MEMBER) != 0]] = True
-        realism.exchange(rec.k, xm, member, sent, now)
-        box, rows = _inboxes(net, P, xm, now, msgs[(msgs["flags"] & MSG_LEAVING) != 0], message)
-        box["site"] = W.closest_point(box["position"])  # as each sender sent it
-        if joining:
-            box, rows = _joining_inboxes(box, rows, msgs)
-        if rec.seen is not None:
-            _see(rec, P, msgs, box, rows, xm, W, now, predict, regions)
-        count = np.bincount(rows, minlength=len(P)).astype(np.intc)
-        start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.intp)
-        return np.concatenate([box, np.zeros(1, message)]), start, count
+    Parameters
+    ----------
+    run : uavmpc.sim.simulator._Run
+    swarm : OnboardSwarm
+    """
 
-    return deliver
+    def __init__(self, run, swarm: OnboardSwarm) -> None:
+        self.run, self.swarm = run, swarm
+        self.account = Account(run.rec, run.library, run.x, run.u_bar, run.inside)
 
+    def join(self, i: int, mode: Mode) -> OnboardAgent:
+        self.swarm.init(i, mode)
+        return OnboardAgent(i, mode, self.run.params)
 
-def _inboxes(net, P: np.ndarray, xm, now: float, alarms: np.ndarray, message: np.dtype):
-    """Every receiver's inbox, in one array by receiver (``rows``) then sender: the last
-    message from each agent it takes for a member, and the alarms' senders (their last
-    received message, else where they are now)."""
-    heard = net.known[P] & net.member[P]
-    heard[np.arange(len(P)), P] = False
-    listed = heard.copy()
-    for alarm in alarms:
-        listed[:, int(alarm["id"])] = P != int(alarm["id"])
-    rows, cols = np.nonzero(listed)
-    box = np.zeros(len(rows), message)
-    known = net.known[P[rows], cols]
-    box["id"], box["flags"] = cols, np.where(heard[rows, cols], MSG_MEMBER, 0)
-    box["stamp"] = np.where(known, net.stamp[P[rows], cols], now)
-    box["position"] = np.where(known[:, None], net.position[P[rows], cols], xm[cols, :2])
-    box["velocity"] = np.where(known[:, None], net.velocity[P[rows], cols], xm[cols, 6:8])
-    for alarm in alarms:
-        a = cols == int(alarm["id"])
-        box["flags"][a] |= MSG_LEAVING
-        box["exit_target"][a], box["fault_time"][a] = alarm["exit_target"], alarm["fault_time"]
-    return box, rows
+    def sample(self, k: int) -> None:
+        """Sample k up to the commands: the C agents' calls and their records."""
+        run, swarm = self.run, self.swarm
+        t0, c0, now = time.perf_counter(), swarm.c_time, float(run.t[k])
+        deliver = None if run.deliveries.perfect else self.deliver(k)
+        msgs, outs = swarm.sample(now, run.xm[run.rows], run.agents, run.W, run.altitude,
+                                  deliver, copy=False)  # fmt: skip
+        self.account(run.present, run.agents, outs, swarm, run.W)
+        if run.rec.seen is not None:
+            run.rec.seen[k] = swarm.seen(run.agents, msgs, len(run.x))
+        inside = swarm.c_time - c0
+        run.rec.phase["agents"] += inside
+        run.rec.phase["qp"] += time.perf_counter() - t0 - inside
+
+    def deliver(self, k: int) -> Deliver:
+        """What reaches each present C agent at sample k (the run's ``Deliveries``), as the
+        ``Deliver`` of :meth:`OnboardSwarm.sample`: its inbox, in its row."""
+        run = self.run
+        present, n = np.asarray(run.present), len(run.x)
+
+        def deliver(msgs: np.ndarray, sent: np.ndarray):
+            full = np.zeros(n, msgs.dtype)
+            full[present] = msgs
+            out, on = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+            out[present], on[present] = sent, True
+            receivers, arrivals = run.deliveries(k, full, out, on)
+            row = np.full(n, -1)
+            row[present] = np.arange(len(present))
+            return inboxes(row[receivers], arrivals, len(present))
+
+        return deliver
 
 
-def _joining_inboxes(box: np.ndarray, rows: np.ndarray, msgs: np.ndarray):
-    """The inboxes with every joining agent's (``MSG_JOINING``) replaced by all of this
-    sample's broadcasts (its own among them: the C agent skips it)."""
-    joining = np.flatnonzero(msgs["flags"] & MSG_JOINING)
-    if not joining.size:
-        return box, rows
-    keep = ~np.isin(rows, joining)
-    rows = np.concatenate([rows[keep], np.repeat(joining, len(msgs))])
-    order = np.argsort(rows, kind="stable")
-    return np.concatenate([box[keep], np.tile(msgs, len(joining))])[order], rows[order]
-
-
-def _see(rec: Recorder, P, msgs, box, rows, xm, W: Workspace, now, predict, regions) -> None:
-    """Where each member took the others (and itself) to be, as the Python agents record;
-    with the working regions an outgoing agent neither sees nor is seen."""
-    viewer = (msgs["flags"] & MSG_MEMBER) != 0
-    seen = (box["flags"] & MSG_MEMBER) != 0
-    if regions and np.any(msgs["flags"] & MSG_LEAVING):
-        viewer &= (msgs["flags"] & MSG_LEAVING) == 0
-        seen &= (box["flags"] & MSG_LEAVING) == 0
-    pick = viewer[rows] & seen
-    m = box[pick]
-    p = m["position"] + m["velocity"] * (now - m["stamp"])[:, None] if predict else m["position"]
-    if len(m):
-        rec.seen[rec.k, P[rows[pick]], m["id"]] = W.closest_point(p)
-    own = P[viewer]
-    if len(own):
-        rec.seen[rec.k, own, own] = W.closest_point(xm[own, :2])
+__all__ = ["Account", "OnboardAgents", "onboard_scope", "onboard_swarm"]

@@ -11,20 +11,25 @@ from functools import cache
 import numpy as np
 from scipy.spatial import cKDTree
 
-from uavmpc.agent.controller import (
-    SLACK_NAMES,
-    AgentController,
-    Command,
-    Fallback,
-    Mode,
-    slack_activations,
-    uses_cell,
-)
+from uavmpc.agent.checks import CHECK_BITS
+from uavmpc.agent.controller import AgentController, Command, slack_activations, uses_cell
+from uavmpc.agent.measurement import HELD, NO_MEASUREMENT
 from uavmpc.agent.neighbourhood import Probe
+from uavmpc.agent.neighbours import ALONE, NEIGHBOUR_LOST
+from uavmpc.agent.settings import SLACK_NAMES, Fallback, Mode
 from uavmpc.model import NU, NX
 from uavmpc.solvers import LpStatus
 from uavmpc.trajectory import Event, RealismRecord, RecordedInstances, Trajectory
 from uavmpc.voronoi import Tessellation
+
+#: The states of an agent the log records when they begin (``uavmpc_agent_output.flags``)
+FLAG_STATES = (
+    (HELD, "held", "its measurement rejected: acts on the held or predicted state"),
+    (NO_MEASUREMENT, "no_measurement", "no measurement for the hold time: hovers, no QP"),
+    (ALONE, "alone", "heard nobody for the timeout: holds its position"),
+)
+#: Every flag the log reads
+LOGGED_FLAGS = sum(CHECK_BITS.values()) | NEIGHBOUR_LOST | HELD | NO_MEASUREMENT | ALONE
 
 #: The parts of the loop whose wall time ``Trajectory.phase_times`` reports.
 PHASES = ("events_modes", "geometry", "lp", "qp", "integrate", "agents")
@@ -74,6 +79,7 @@ class Recorder(Probe):
         self.phase = dict.fromkeys(PHASES, 0.0)
         self.max_faces = max_faces
         self.seen = seen
+        self.flags = np.zeros(n, dtype=np.int64)  # each agent's logged flags, last sample
         self.recording: dict[str, list] | None = (
             {f.name: [] for f in dataclasses.fields(RecordedInstances)} if record else None
         )
@@ -81,6 +87,24 @@ class Recorder(Probe):
     def log(self, agent: int, kind: str, detail: str) -> None:
         """An entry of the event log at the current sample."""
         self.events.append(Event(float(self.t[self.k]), agent, kind, detail))
+
+    def log_flags(self, agents: np.ndarray, flags: np.ndarray) -> None:
+        """What the agents ``agents`` did with bad inputs and silent neighbours this sample
+        (their ``uavmpc_agent_output.flags``): the inputs rejected, a neighbour dropped, and
+        when it began, a held state, hovering without a measurement, being alone."""
+        flags = np.asarray(flags, dtype=np.int64) & LOGGED_FLAGS
+        before = self.flags[agents]
+        for j in np.flatnonzero(flags | before):
+            i, f = int(agents[j]), int(flags[j])
+            rejected = [name for name, bit in CHECK_BITS.items() if f & bit]
+            if rejected:
+                self.log(i, "rejected", ", ".join(rejected))
+            if f & NEIGHBOUR_LOST:
+                self.log(i, "neighbour_lost", "dropped a neighbour silent longer than the timeout")
+            for bit, kind, detail in FLAG_STATES:
+                if f & bit and not before[j] & bit:
+                    self.log(i, kind, detail)
+        self.flags[agents] = flags
 
     # --- the probe of the agents' cells ----------------------------------------------------
     def geometry(self, seconds: float) -> None:

@@ -8,10 +8,14 @@ inputs are held over ``Ts`` (zero-order hold). At every sample ``t_k = k Ts``, i
 0. a time-varying workspace (``Scenario.workspace_schedule``) takes its shape ``W(t_k)``,
    used by every agent until the next sample (the QP assumes it constant over its horizon);
 1. scheduled events: agents join (present from then on), rotor faults hit the plant and
-   the faulty agent's controller at once (perfect diagnosis, as in the paper); an event
-   time that is not a sample instant takes effect at the next sample (and the run covers
-   ``ceil(duration / Ts)`` periods);
-2. every agent updates its mode (``AgentController.update_mode``);
+   the faulty agent's controller at once (perfect diagnosis, as in the paper), a silent
+   agent drops out of the run (it neither broadcasts nor flies on: crashed, or landed below
+   the formation), a lost link cuts an agent off (it neither hears nor is heard) until it
+   comes back; an event time that is not a sample instant takes effect at the next sample
+   (and the run covers ``ceil(duration / Ts)`` periods);
+2. every agent checks its measurement, switches its own modes and broadcasts; the network
+   delivers (``uavmpc.sim.network``); each agent merges what reached it into its neighbour
+   table and knows from it whether to avoid a faulty agent (IV-B);
 3. the Voronoi cells (19) of the agents in the tessellation, and one Chebyshev LP (21)
    per cell, all in one call of the generated code each (with the ``"regions"`` avoidance
    while faulty agents are inside W: the cooperating agents' cells cut by their working
@@ -20,8 +24,10 @@ inputs are held over ``Ts`` (zero-order hold). At every sample ``t_k = k Ts``, i
    the generated code (each agent keeps its own solver workspace and warm start);
 5. the plant moves to ``t_{k+1}`` (except after the last sample).
 
-The tessellation is computed once for all agents, which gives every agent the cell it
-would compute from its neighbours' positions. A formation agent that its soft W
+Steps 2-4 are the onboard C agents' (``uavmpc.sim.onboard.OnboardAgents``) or the Python
+agents' (``uavmpc.sim.python_agents.PythonAgents``, the reference). Where every agent hears
+every other at once the Python agents' tessellation is computed once for all, which gives
+every agent the cell it would compute from its table. A formation agent that its soft W
 constraint let drift a little outside W takes part with its projection onto W; if two such
 projections coincide (two agents pushed beyond one corner), each of the two computes its
 cell without the other (``agent.cells.receiver_sites``) instead of the run stopping (agents
@@ -29,10 +35,10 @@ that do coincide still stop it).
 
 ``Scenario.realism`` (``uavmpc.realism``, all off by default) adds: first-order rotors and
 wind in the plant (step 5, the generated ``uavmpc_plant_advance_disturbed``); sensor noise
-on what every agent measures, controls from and broadcasts (drawn after step 2); delayed
-and lost broadcasts, with which every agent computes its own cell from what it received
-(step 3, instead of the one shared tessellation, which is exact only when all agents see
-the same positions). With every option off the run is the paper's, bit for bit.
+and glitches on what every agent measures, controls from and broadcasts (drawn before
+step 2); delayed and lost broadcasts, with which every agent computes its own cell from what
+it received (step 3, instead of the one shared tessellation, which is exact only when all
+agents see the same positions). With every option off the run is the paper's, bit for bit.
 """
 
 from __future__ import annotations
@@ -42,11 +48,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from uavmpc.agent.controller import AgentController, Mode, Neighbourhood, in_tessellation
-from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents, uses_neighbourhood
-from uavmpc.agent.onboard import OnboardAgent
+from uavmpc.agent.settings import Mode
 from uavmpc.model import NU, NX, hover_state
-from uavmpc.native import QpBatch, SolverLibrary, load_library
+from uavmpc.native import SolverLibrary, load_library
 from uavmpc.scenarios import FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import (
@@ -55,10 +59,11 @@ from uavmpc.sim.metrics import (
     realism_rest_window,
     window_samples,
 )
-from uavmpc.sim.onboard import Account, network_delivery, onboard_swarm
+from uavmpc.sim.network import Deliveries
+from uavmpc.sim.onboard import OnboardAgents, onboard_swarm
 from uavmpc.sim.plant import Plant, PlantStep
-from uavmpc.sim.recording import Recorder, cell_centers
-from uavmpc.solvers import MpcSolver
+from uavmpc.sim.python_agents import PythonAgents
+from uavmpc.sim.recording import Recorder
 from uavmpc.trajectory import RealismRecord, Trajectory
 
 
@@ -68,8 +73,8 @@ class SimulationError(RuntimeError):
 
 class _Run:
     """One simulation while it runs: the loop of Section V (:meth:`step`, the module
-    docstring), over the agents' controllers and cells (``uavmpc.agent``), the plant, the
-    realism models and the records."""
+    docstring), over the agents (``agents``: the onboard C agents or the Python ones), the
+    network, the plant, the realism models and the records."""
 
     def __init__(
         self,
@@ -81,43 +86,50 @@ class _Run:
         self.scenario = sc = scenario
         self.library = library
         self.params = p = library.design.params
+        N = len(sc.agents)
+        if N > (limit := library.dims["max_agents"]):
+            raise ValueError(
+                f"the scenario has {N} agents, but the generated tree {library.src} takes "
+                f"{limit} at most (the onboard agent's neighbour table); run "
+                f"`uavmpc-codegen --max-agents {N}`"
+            )
         self.plant = Plant(library)
         self.W = sc.workspace
         self.altitude: float | None = None  # in effect at the last sample (None: z_bar)
         self.settings = sc.controller_settings
         n_steps = int(np.ceil(sc.duration / p.Ts - 1e-9))
         t = np.round(np.arange(n_steps + 1) * p.Ts, 9)
-        N = len(sc.agents)
         self.x = np.full((N, NX), np.nan)
         self.xm = self.x  # what the agents measure: the truth (the same array) without noise
         self.eta = np.ones((N, NU))
-        self.controllers: list[AgentController | None] = [None] * N
+        self.controllers: list = [None] * N
         self._present: list[int] = []
+        self.agents: list = []  # the present agents' controllers
         self.rows: slice | np.ndarray = slice(0, 0)  # of the present agents (_joined)
         self.u_bar = np.full((N, NU), np.nan)  # every agent's hover input (eq. 15)
         self.inside = np.zeros(N, dtype=bool)
         self.fault_order: list[int] = []
-        self.joins: dict[int, list[int]] = {}  # sample -> the agents joining then
+        self.events: dict[int, list[tuple[str, object]]] = {}  # sample -> its events
         for i, a in enumerate(sc.agents):
-            self.joins.setdefault(self._step_of(a.join_time), []).append(i)
-        self.faults: dict[int, list[FaultSpec]] = {}  # sample -> the faults then
+            self._schedule(a.join_time, "join", i)
         for f in sc.faults:
-            self.faults.setdefault(self._step_of(f.time), []).append(f)
-        self.last_event = max([*self.joins, *self.faults], default=0)
+            self._schedule(f.time, f.kind, f)
+            if f.kind == "lost_link":
+                self._schedule(f.time + f.duration, "link_back", f)
+        self.last_event = max(self.events, default=0)
         self.rest_samples = window_samples(realism_rest_window(sc.realism), p.Ts)
         self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
+        self.deliveries = Deliveries(self.realism, N, self.settings.joining == "cells")
         self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
         seen = self.realism.rec.get("seen")
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
-        self.cells = Neighbourhoods(library, self.settings, sc.safety_distance, self.rec)
-        self.onboard = onboard_swarm(sc, library, onboard)
-        self.qp = QpBatch(N, library) if self.onboard is None else None
-        account = Account(self.rec, library, self.x, self.u_bar, self.inside)
-        self.account = None if self.onboard is None else account
+        swarm = onboard_swarm(sc, library, onboard)
+        self.swarm = PythonAgents(self) if swarm is None else OnboardAgents(self, swarm)
         self._plant_step: PlantStep | None = None
 
-    def _step_of(self, when: float) -> int:
-        return int(np.ceil(when / self.params.Ts - 1e-9))
+    def _schedule(self, when: float, kind: str, what: object) -> None:
+        step = int(np.ceil(when / self.params.Ts - 1e-9))
+        self.events.setdefault(step, []).append((kind, what))
 
     @property
     def t(self) -> np.ndarray:
@@ -125,7 +137,7 @@ class _Run:
 
     @property
     def present(self) -> list[int]:
-        """The agents that have joined, in order (kept by :meth:`join`)."""
+        """The agents in the run, in order (kept by :meth:`_arrange`)."""
         return self._present
 
     def step(self, k: int) -> None:
@@ -135,18 +147,14 @@ class _Run:
         self.move_workspace(k)
         if self.apply_events(k):  # otherwise the last sub-step saw these positions
             self.rec.watch(self.t[k], self.present, self.x[self.present, :2])
-        self.update_modes()
         self.sense(k)
         self.rec.phase["events_modes"] += time.perf_counter() - t0
         try:
-            if self.onboard is not None:
-                self.onboard_control(k)
-            else:
-                self.control(self.neighbourhoods(k) | self.joining_neighbourhoods())
+            self.swarm.sample(k)
         except ValueError as err:  # e.g. agents at one point, a cell beyond max_faces
             raise SimulationError(f"at t = {self.t[k]:g} s: {err}") from err
 
-    # --- 0. the workspace, 1. events, 2. modes ---------------------------------------------
+    # --- 0. the workspace, 1. events --------------------------------------------------------
     def move_workspace(self, k: int) -> None:
         """W(t_k) of a time-varying workspace and the flight altitude at t_k, for every
         agent from sample k on."""
@@ -158,18 +166,24 @@ class _Run:
         self.W, self.altitude = W, z
 
     def apply_events(self, k: int) -> bool:
-        """Joins and faults of sample k; returns whether an agent joined."""
-        joining = self.joins.get(k)
+        """Joins, faults and links of sample k; returns whether an agent joined."""
+        events = self.events.get(k, ())
+        joining = [i for kind, i in events if kind == "join"]
         if joining:
             self.join(k, joining)
-        for fault in self.faults.get(k, ()):
-            self.inject(fault)
+        for kind, f in events:
+            if kind == "rotor":
+                self.inject(f)
+            elif kind == "silent":
+                self.drop(f)
+            elif kind in ("lost_link", "link_back"):
+                self.deliveries.linked[f.agent] = kind == "link_back"
+                detail = "neither hears nor is heard" if kind == "lost_link" else "hears again"
+                self.rec.log(f.agent, kind, detail)
         return bool(joining)
 
     def join(self, k: int, joining: list[int]) -> None:
-        """The agents ``joining`` at sample k, hovering where their specs say; then what is
-        kept per set of present agents: their rows (a slice while they are the first ones)
-        and the bound plant call."""
+        """The agents ``joining`` at sample k, hovering where their specs say."""
         specs = [self.scenario.agents[i] for i in joining]
         new = np.asarray(joining)
         self.x[new] = hover_state(np.zeros(2), self.params)
@@ -180,19 +194,26 @@ class _Run:
         altitude = self.scenario.altitude_at(float(self.t[k]))
         for i, spec in zip(joining, specs, strict=True):
             mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
-            if self.onboard is not None:
-                self.onboard.init(i, mode)
-                self.controllers[i] = OnboardAgent(i, mode, self.params)
-            else:
-                solver = MpcSolver(batch=self.qp, slot=i)
-                self.controllers[i] = AgentController(solver, self.W, self.settings, mode)
+            self.controllers[i] = self.swarm.join(i, mode)
             self.controllers[i].altitude = altitude
             where = "inside" if self.inside[i] else "outside"
             self.rec.log(i, "join", f"at ({spec.position[0]:g}, {spec.position[1]:g}), {where} W")
-        self._present = present = sorted([*self._present, *joining])
+        self._arrange(sorted([*self._present, *joining]))
+
+    def drop(self, fault: FaultSpec) -> None:
+        """A silent failure: the agent drops out of the run (and of the plant) at once."""
+        i = fault.agent
+        self.rec.log(i, "silent", "stops broadcasting; drops out")
+        self.x[i] = np.nan
+        self._arrange([j for j in self._present if j != i])
+
+    def _arrange(self, present: list[int]) -> None:
+        """What is kept per set of present agents: their rows (a slice while they are the
+        first ones), their controllers, and the bound plant call (made again)."""
+        self._present = present
         n = len(present)
-        self.rows = slice(0, n) if present == list(range(n)) else np.asarray(present)
-        self._agents = [self.controllers[i] for i in present]
+        self.rows = slice(0, n) if present == list(range(n)) else np.asarray(present, dtype=int)
+        self.agents = [self.controllers[i] for i in present]
         self._plant_step = None
 
     def inject(self, fault: FaultSpec) -> None:
@@ -200,7 +221,7 @@ class _Run:
         self.eta[i, fault.rotor] = fault.effectiveness
         self.u_bar[i] = self.params.hover_input(self.eta[i])
         target = [self.x[i, a] if c is None else c for a, c in enumerate(fault.exit_target)]
-        self.controllers[i].fail(self.eta[i].copy(), np.asarray(target))
+        self.controllers[i].fail(self.eta[i].copy(), np.asarray(target), float(self.t[self.rec.k]))
         self.fault_order.append(i)
         detail = (
             f"rotor {fault.rotor + 1} effectiveness {fault.effectiveness:g}; "
@@ -208,106 +229,11 @@ class _Run:
         )
         self.rec.log(i, "fault", detail)
 
-    def update_modes(self) -> None:
-        """Who entered or left W and the Python agents' modes (the C agents switch their own;
-        ``Account`` logs their crossings of W's border from the same states)."""
-        if self.onboard is not None:
-            return
-        present, rows = self.present, self.rows
-        inside = self.W.contains_finite(self.x[rows, :2])
-        changed = inside != self.inside[rows]
-        if changed.any():
-            for j in np.flatnonzero(changed):
-                self.rec.log(present[j], "enter_w" if inside[j] else "exit_w", "")
-            self.inside[rows] = inside
-        avoiding = bool(self.leaving_agents())
-        for i in present:
-            c = self.controllers[i]
-            before = c.mode
-            if c.update_mode(self.x[i, :2], bool(self.inside[i]), avoiding) != before:
-                self.rec.log(i, "mode", f"{before.name} -> {c.mode.name}")
-
-    def leaving_agents(self) -> list[int]:
-        """The faulty agents inside W, in the order they failed."""
-        return [
-            i
-            for i in self.fault_order
-            if self.controllers[i].mode == Mode.OUTGOING and self.inside[i]
-        ]
-
     def sense(self, k: int) -> None:
-        """What every agent measures at sample k (sensor noise)."""
+        """What every agent measures at sample k (sensor noise and glitches)."""
         self.xm = self.realism.measure(k, self.x)
 
-    # --- 3. the cells ----------------------------------------------------------------------
-    def neighbourhoods(self, k: int) -> dict[int, Neighbourhood]:
-        """What each agent with a cell knows (``Neighbourhoods``): from what it received
-        with a realistic network, else from the one shared tessellation."""
-        leaving = self.leaving_agents()
-        targets = {j: self.controllers[j].exit_target for j in leaving}
-        if self.realism.network is not None:
-            members = [i for i in self.present if in_tessellation(self.mode(i), self.inside[i])]
-            present = np.zeros(len(self.x), dtype=bool)
-            present[self.present] = True
-            member = np.zeros(len(self.x), dtype=bool)
-            member[members] = True
-            now = float(self.t[k])
-            self.realism.exchange(k, self.xm, member, present, now)
-            first = leaving[0] if leaving else None
-            return self.cells.received(
-                members, self.xm, self.W, self.realism.network, now, first, targets
-            )
-        regions = self.settings.avoidance == "regions" and bool(leaving)
-        members = [
-            i for i in self.present if in_tessellation(self.mode(i), self.inside[i] and not regions)
-        ]
-        return self.cells.shared(members, self.xm, self.W, leaving, targets, regions)
-
-    def joining_neighbourhoods(self) -> dict[int, Neighbourhood]:
-        """The joining agents' cells (``ControllerSettings.joining``)."""
-        joining, others = joining_agents({i: self.mode(i) for i in self.present})
-        return self.cells.joining(joining, others, self.xm, self.W)
-
-    def mode(self, i: int) -> Mode:
-        return self.controllers[i].mode
-
-    # --- 4. control, 5. plant --------------------------------------------------------------
-    def control(self, views: dict[int, Neighbourhood]) -> None:
-        """Every present agent's QP (23), all solved in one call of the generated code."""
-        t0 = time.perf_counter()
-        present = self.present
-        controllers = [self.controllers[i] for i in present]
-        for i, c in zip(present, controllers, strict=True):
-            view = views.get(i) if uses_neighbourhood(c.mode) else None
-            c.prepare(self.xm[i], view)
-        qp = self.qp
-        status = qp.solve(np.asarray(present))
-        self.rec.qps(qp.params[present], present, controllers)
-        commands = [
-            c.finish(c.solver.solution(status[j], qp.z[j], qp.y[j], qp.info[j]))
-            for j, c in enumerate(controllers)
-        ]
-        centers = cell_centers(views, self.controllers)
-        self.rec.controls(present, controllers, commands, centers, self.x)
-        self.rec.phase["qp"] += time.perf_counter() - t0
-
-    def onboard_control(self, k: int) -> None:
-        """Steps 2-4 by the C agents: two foreign calls for the whole swarm, and one that
-        writes their outputs into the records (``Account``)."""
-        t0, c0 = time.perf_counter(), self.onboard.c_time
-        present, agents, now, deliver = self.present, self._agents, float(self.t[k]), None
-        if self.realism.network is not None:
-            types = self.onboard.types["message"]
-            deliver = network_delivery(
-                self.realism, self.rec, self.xm, present, self.W, now, self.settings, types
-            )
-        xm = self.xm[self.rows]
-        _, outs = self.onboard.sample(now, xm, agents, self.W, self.altitude, deliver, copy=False)
-        self.account(present, agents, outs, self.onboard, self.W)
-        inside = self.onboard.c_time - c0
-        self.rec.phase["agents"] += inside
-        self.rec.phase["qp"] += time.perf_counter() - t0 - inside
-
+    # --- 5. the plant -------------------------------------------------------------------------
     def integrate(self, k: int) -> None:
         """Move the plant to ``t_{k+1}`` in one call of the generated code, which watches the
         closest approach and the largest ``|state|`` at every sub-step."""

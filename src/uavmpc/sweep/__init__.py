@@ -1,8 +1,9 @@
 """``uavmpc-sweep``: Monte Carlo campaigns of random trials of the Section V scenarios.
 
-A campaign runs ``--trials`` random trials of one scenario kind (``deploy``, ``outgoing``
-or ``incoming``) and writes one row per trial to ``DIR/trials.csv`` (or ``.parquet``), then
-``DIR/summary.json``, a printed summary and two figures::
+A campaign runs ``--trials`` random trials of one scenario kind (``deploy``, ``outgoing``,
+``incoming``, ``silent`` or ``lost-link``) and writes one row per trial to
+``DIR/trials.csv`` (or ``.parquet``), then ``DIR/summary.json``, a printed summary and two
+figures::
 
     uavmpc-sweep --scenario outgoing --trials 1000 --agents 5:30 --out DIR
 
@@ -17,8 +18,16 @@ Execution: a local ``concurrent.futures.ProcessPoolExecutor`` with ``--workers``
 the trials finish, so an interrupted campaign keeps its finished rows, and rerunning the
 same command with the same ``--out`` runs only the seeds that are not in the table yet
 (also to extend a campaign with a larger ``--trials``). ``DIR/campaign.json`` records what
-the table holds (kind, ``--agents``, ``--duration``, format); a rerun asking for another
-campaign in the same folder is refused.
+the rows depend on: the kind, ``--agents``, ``--duration``, the format, ``--avoidance``,
+``--joining``, ``--design``, the realism the trials ran with (every field: ``--realism``'s
+table, or else the default ``Realism()``, everything off), the package's version
+(``uavmpc_version``) and the design's generated C that the trials load
+(``generated_code``: its manifest's ``design_digest`` and
+:func:`uavmpc.native.generated_sources_digest`; with ``--scheduler``, this machine's copy,
+which the workers are trusted to share). A rerun into the same folder with any of these
+different is refused, naming each differing key with its recorded and its new value (of
+the realism, the differing fields); so is a folder whose ``campaign.json`` an older
+``uavmpc-sweep`` wrote without some of these keys.
 
 A trial that raises (a ``SimulationError``, an impossible placement, ...) gives a row with
 its seed, its ``error`` message and missing values (NaN / NA) for the measurements; a trial
@@ -41,6 +50,10 @@ Documented choices of the random trials
   [0.4, 0.8] (a 20-60 % loss; the paper's is 40 %) from a uniform time in [15, 25] s (the
   paper's is 20 s); it leaves towards a random side of W, ``(+-40, y(t_fault))`` or
   ``(x(t_fault), +-40)`` (the paper's ``(40, y(20 s))`` on any of the four sides).
+* ``silent``: one random agent falls silent and drops out at a uniform time in [15, 25] s
+  (``FaultSpec.silent``); ``lost-link``: one random agent's link is down from a uniform
+  time in [15, 25] s for a uniform 1-10 s (``LINK_DOWN``: from shorter than the 2 s
+  neighbour timeout to five times it). Both last as long as ``outgoing``.
 * ``incoming``: N counts the formation and 1-3 joining agents (at most N - 1). These start
   at rest beyond one random side of W, 5-15 m outside it, at lateral coordinates uniform in
   [-9, 9] m (so that the closest point of W lies on that side, 1 m from its corners) and at

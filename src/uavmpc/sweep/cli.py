@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import math
 import os
@@ -12,9 +13,10 @@ from typing import Any
 
 from tqdm import tqdm
 
-from uavmpc.agent.controller import AVOIDANCE, DESIGNS
-from uavmpc.agent.controller import JOINING as JOINING_RULES
+from uavmpc.agent.settings import AVOIDANCE, DESIGNS
+from uavmpc.agent.settings import JOINING as JOINING_RULES
 from uavmpc.cli.common import Parser, UserError, fresh_directory
+from uavmpc.native import generated_manifest, generated_sources_digest
 from uavmpc.realism import Realism
 from uavmpc.scenarios import (
     ScenarioError,
@@ -23,9 +25,8 @@ from uavmpc.scenarios import (
 from uavmpc.sweep.summary import campaign_summary, format_summary, save_figures
 from uavmpc.sweep.table import FORMATS, TABLE, TrialTable
 from uavmpc.sweep.trials import (
-    FAULT_TIME,
-    JOIN_TIME,
     KINDS,
+    LATEST_EVENT,
     MAX_AGENTS,
     MIN_AGENTS,
     N_PAPER,
@@ -38,6 +39,8 @@ from uavmpc.sweep.trials import (
 from uavmpc.trajectory import json_safe
 
 PROG = "uavmpc-sweep"
+#: The keys of ``campaign.json`` that say which code made the rows (the rest: the options).
+CODE_KEYS = ("uavmpc_version", "generated_code")
 
 
 # --- the command line ------------------------------------------------------------------------
@@ -113,7 +116,7 @@ def _options(args: argparse.Namespace) -> tuple[int, int]:
         raise UserError(f"--seed: got {args.seed}; allowed: an integer >= 0")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers: got {args.workers}; allowed: an integer >= 1")
-    latest = {"deploy": 0.0, "outgoing": FAULT_TIME[1], "incoming": JOIN_TIME[1]}[args.scenario]
+    latest = LATEST_EVENT[args.scenario]
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > latest):
         raise UserError(
             f"--duration: got {args.duration:g}; allowed: a number > {latest:g} s for "
@@ -131,19 +134,83 @@ def _realism(path: Path) -> Realism:
         raise UserError(f"--realism: {err}") from None
 
 
+def _code(design: str) -> dict[str, Any]:
+    """The code the trials run: the package's version and the design's generated C (the
+    tree :func:`uavmpc.native.load_library` compiles)."""
+    return {
+        "uavmpc_version": importlib.metadata.version("uavmpc"),
+        "generated_code": {
+            "design_digest": generated_manifest(design)["design_digest"],
+            "sources_digest": generated_sources_digest(design),
+        },
+    }
+
+
+def _difference(key: str, before: Any, now: Any, design: str) -> str:
+    """One differing key of ``campaign.json``, its recorded value and the new one (of a
+    table, the realism or the code's digests, its differing entries)."""
+    if isinstance(before, dict) and isinstance(now, dict):
+        fields = [f for f in {**before, **now} if before.get(f) != now.get(f)]
+        head = f"{key}: "
+        if key == "generated_code":
+            head += f"the generated C of the {design!r} design changed since the rows were made, "
+        return head + ", ".join(
+            f"{f} recorded {before.get(f)!r}, now {now.get(f)!r}" for f in fields
+        )
+    return f"{key}: recorded {before!r}, now {now!r}"
+
+
 def _check_campaign(out: Path, campaign: dict[str, Any]) -> None:
-    """Refuse to mix campaigns in one folder; record this one's identity."""
+    """Refuse to mix campaigns in one folder; record this one's identity.
+
+    Parameters
+    ----------
+    out : Path
+        The ``--out`` folder; ``out/campaign.json`` is written unless refused.
+    campaign : dict
+        What the rows depend on: the options, the realism, the version and the generated
+        code (:func:`_code`).
+
+    Raises
+    ------
+    UserError
+        ``out/campaign.json`` cannot be read, lacks keys of ``campaign`` (an older
+        ``uavmpc-sweep`` wrote it) or records other values (each differing key is named
+        with its recorded value and the new one).
+    """
     path = out / "campaign.json"
     if path.exists():
         try:
             before = json.loads(path.read_text())
-        except (OSError, ValueError):
-            before = None
-        if before != campaign:
+        except (OSError, ValueError) as err:
             raise UserError(
-                f"--out: {out} holds another campaign ({before}); use another folder or "
-                f"the same --scenario, --agents, --duration, --format, --avoidance, "
-                f"--joining, --design and --realism ({campaign})"
+                f"--out: cannot read {path} ({err}); use another --out folder"
+            ) from None
+        if not isinstance(before, dict):
+            raise UserError(f"--out: {path} is not a campaign's record; use another --out folder")
+        missing = [k for k in campaign if k not in before]
+        if missing:
+            raise UserError(
+                f"--out: {out} holds a campaign recorded by an older {PROG}: its campaign.json "
+                f"lacks {', '.join(missing)}, so its rows may come from another design, "
+                "realism or code; use another --out folder"
+            )
+        differing = [k for k in {**campaign, **before} if before.get(k) != campaign.get(k)]
+        if before["design"] != campaign["design"] and "generated_code" in differing:
+            differing.remove("generated_code")  # another design has other code: no news
+        if differing:
+            detail = "; ".join(
+                _difference(k, before.get(k), campaign.get(k), campaign["design"])
+                for k in differing
+            )
+            if set(differing) <= set(CODE_KEYS):  # the same options, other code
+                raise UserError(
+                    f"--out: {out} holds rows made by other code ({detail}); use another --out "
+                    "folder"
+                )
+            raise UserError(
+                f"--out: {out} holds another campaign ({detail}); use another --out folder or "
+                "the recorded options"
             )
     out.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(campaign, indent=2) + "\n")
@@ -162,10 +229,11 @@ def main(argv: list[str] | None = None) -> int:
             settings = (("avoidance", args.avoidance), ("joining", args.joining))
             settings += (("design", args.design),)
             campaign |= dict(settings)
+            # without --realism a trial runs with the Scenario's default, Realism()
+            realism = Realism() if args.realism is None else _realism(args.realism)
             if args.realism is not None:
-                realism = _realism(args.realism)
                 settings += (("realism", realism),)
-                campaign["realism"] = realism.to_dict()
+            campaign |= {"realism": realism.to_dict(), **_code(args.design)}
             _check_campaign(args.out, campaign)
             table = TrialTable(args.out / f"{TABLE}.{args.format}")
             done = set(table.read()["seed"].dropna().astype(int))

@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from uavmpc.agent.controller import SLACK_NAMES, Fallback
+from uavmpc.agent.settings import SLACK_NAMES, Fallback
 from uavmpc.cli.common import UserError
 
 #: Table file and the other outputs in ``--out``.
@@ -29,6 +29,7 @@ COLUMNS: dict[str, str] = {
     "effectiveness": "float64",
     "fault_time": "float64",
     "exit_side": "string",
+    "link_down": "float64",  # lost-link: how long [s]
     "duration": "float64",
     "success": "boolean",  # check_success met every criterion
     "converged": "boolean",  # every agent ended where it should, at its center

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.agent.controller import SLACK_NAMES
+from uavmpc.agent.settings import SLACK_NAMES
 from uavmpc.cli.common import UserError
 from uavmpc.geometry import Workspace
 from uavmpc.scenarios import (
@@ -30,7 +30,7 @@ from uavmpc.sim.simulator import simulate
 from uavmpc.sweep.table import COLUMNS
 from uavmpc.trajectory import Trajectory
 
-KINDS = ("deploy", "outgoing", "incoming")
+KINDS = ("deploy", "outgoing", "incoming", "silent", "lost-link")
 #: Side of the square workspace W [m] (Section V-A).
 SIDE = 20.0
 #: Random starts of the formation: distance apart and from the border of W [m].
@@ -42,11 +42,15 @@ N_PAPER = 7
 MAX_AGENTS = 50
 #: Fewest agents per kind: a faulty agent needs someone to avoid it, a joining agent a
 #: formation to join.
-MIN_AGENTS = {"deploy": 1, "outgoing": 2, "incoming": 2}
+MIN_AGENTS = {"deploy": 1, "outgoing": 2, "incoming": 2, "silent": 2, "lost-link": 2}
 #: outgoing: remaining effectiveness of the faulty rotor, fault time [s], exit distance [m].
 EFFECTIVENESS = (0.4, 0.8)
 FAULT_TIME = (15.0, 25.0)
 EXIT_DISTANCE = 40.0
+#: lost-link: how long the link is down [s]; from shorter than the agents' 2 s neighbour
+#: timeout (nobody drops it) to five times it (they drop it and spread, it holds, and is
+#: taken back when heard again). silent draws its agent and time as outgoing.
+LINK_DOWN = (1.0, 10.0)
 #: incoming: number of joining agents, distance outside W [m], largest |lateral
 #: coordinate| [m], lateral separation [m], join time [s].
 JOINING = (1, 3)
@@ -96,6 +100,9 @@ SIDE_NAMES = ("+x", "+y", "-x", "-y")
 #: an N = 30 trial at ~140x real time (1.1 s for 150 s) when this was written, and a trial
 #: stops once settled.
 DURATIONS = {"deploy": (120.0, 180.0), "outgoing": (150.0, 240.0), "incoming": (150.0, 300.0)}
+#: A silent failure or a lost link re-organises the formation as a faulty agent's leaving
+#: does: outgoing's durations.
+DURATIONS |= {"silent": DURATIONS["outgoing"], "lost-link": DURATIONS["outgoing"]}
 #: A trial stops once every event is past and the swarm has rested on its Chebyshev
 #: centers for this long [s] (``simulate(settle=...)``), by the rest criteria of
 #: ``check_success`` (under random excitation, their means over ``metrics.REST_WINDOW``):
@@ -105,6 +112,12 @@ DURATIONS = {"deploy": (120.0, 180.0), "outgoing": (150.0, 240.0), "incoming": (
 #: (deploy seeds 0-39 flown on to 300 s: 3 re-organisations, an agent's 5 s mean more than
 #: 0.25 m from its center, in 2.8 swarm-hours after the first 10 s at rest).
 SETTLE = 10.0
+#: When a trial's events are over at the latest, by kind [s]: a shorter ``--duration`` is
+#: refused.
+LATEST_EVENT = {
+    "deploy": 0.0, "outgoing": FAULT_TIME[1], "incoming": JOIN_TIME[1], "silent": FAULT_TIME[1],
+    "lost-link": FAULT_TIME[1] + LINK_DOWN[1],
+}  # fmt: skip
 #: The N up to which a trial gets the short duration, and from which the long one.
 DURATION_RAMP = (10, 15)
 #: Seconds to wait for a Dask scheduler to answer.
@@ -136,7 +149,7 @@ def trial_scenario(kind: str, n_agents: int, seed: int) -> Scenario:
     Parameters
     ----------
     kind : str
-        ``deploy``, ``outgoing`` or ``incoming`` (the module docstring says what is drawn).
+        One of ``KINDS`` (the package docstring says what is drawn).
     n_agents : int
         N, every agent of the scenario (for ``incoming``, the formation and the joining
         agents).
@@ -172,6 +185,14 @@ def trial_scenario(kind: str, n_agents: int, seed: int) -> Scenario:
         normal = SIDES[int(rng.integers(len(SIDES)))]
         target = tuple(None if c == 0 else EXIT_DISTANCE * c for c in normal)
         faults = (FaultSpec(agent, rotor, eta, when, target),)
+    elif kind in ("silent", "lost-link"):
+        agent, when = int(rng.integers(n_agents)), float(rng.uniform(*FAULT_TIME))
+        fault = (
+            FaultSpec.silent(agent, when)
+            if kind == "silent"
+            else FaultSpec.lost_link(agent, when, float(rng.uniform(*LINK_DOWN)))
+        )
+        faults = (fault,)
     elif kind == "incoming":
         agents += _joining_agents(rng, n_join)
     return Scenario(
@@ -235,7 +256,10 @@ def describe(scenario: Scenario) -> dict[str, Any]:
         "n_joining": sum(outside),
         "duration": scenario.duration,
     }
-    if scenario.faults:
+    if scenario.faults and scenario.faults[0].kind != "rotor":
+        f = scenario.faults[0]
+        row |= {"fault_agent": f.agent + 1, "fault_time": f.time, "link_down": f.duration}
+    elif scenario.faults:
         f = scenario.faults[0]
         axis = 0 if f.exit_target[0] is not None else 1
         normal = [0, 0]
@@ -256,10 +280,13 @@ def measure(traj: Trajectory) -> dict[str, Any]:
     summary = summarize(traj)
     swarm = summary["swarm"]
     failures = check_success(traj)
-    faulty = {f.agent for f in traj.scenario.faults}
+    faults = traj.scenario.faults
+    faulty = {f.agent for f in faults if f.kind == "rotor"}
+    gone = {f.agent for f in faults if f.kind == "silent"}
     placed = all(
         a["final_mode"] == ("LEFT" if i in faulty else "DEPLOY")
         for i, a in enumerate(summary["agents"])
+        if i not in gone
     )
     t_conv = swarm["convergence_time"]
     excess = swarm["bound_excess"]
