@@ -48,7 +48,12 @@ typedef struct {
     int slot[UAVMPC_MAX_AGENTS];                   /* where sender id is in order, -1: none */
     int order[UAVMPC_MAX_AGENTS]; /* the live senders, order[0 .. n), then the ghosts */
     int n, ghosts;
-    int fresh; /* how many live entries are stamped with the last merge's time */
+    /* copies of the entries' stamps and sort keys, by id: the loops over the table in its
+     * order read these, not the entries (a large table's entries come from memory) */
+    double stamp[UAVMPC_MAX_AGENTS];
+    uavmpc_real key[UAVMPC_MAX_AGENTS];
+    int fresh; /* how many live entries are stamped fresh_t, the last merge's time */
+    double fresh_t;
     int heard; /* whether any message was ever accepted */
 } uavmpc_neighbours;
 

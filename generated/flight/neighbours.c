@@ -38,8 +38,7 @@ static int message_check(const uavmpc_neighbours *nb, const uavmpc_agent_message
     if (!fields_ok(m)) return UAVMPC_CHECK_MSG_FIELD;
     if (m->stamp > t + UAVMPC_CHECK_CLOCK_SKEW) return UAVMPC_CHECK_MSG_FUTURE;
     if (!(t - m->stamp <= timeout)) return UAVMPC_CHECK_MSG_OLD;
-    if (nb->slot[m->id] >= 0 && !(m->stamp > nb->entry[m->id].stamp))
-        return UAVMPC_CHECK_MSG_DUPLICATE;
+    if (nb->slot[m->id] >= 0 && !(m->stamp > nb->stamp[m->id])) return UAVMPC_CHECK_MSG_DUPLICATE;
     return -1;
 }
 
@@ -59,9 +58,14 @@ static void live(uavmpc_neighbours *nb, int id) {
     ++nb->n;
 }
 
+static uavmpc_real sort_key(const uavmpc_agent_message *m) {
+    return m->flags & UAVMPC_MSG_LEAVING ? -UAVMPC_HUGE : m->site[0];
+}
+
 int uavmpc_neighbours_merge(uavmpc_neighbours *nb, int self, double t, double timeout,
                             const uavmpc_agent_message *inbox, int n, unsigned *counts) {
     int flags = 0;
+    if (t != nb->fresh_t) nb->fresh = 0, nb->fresh_t = t; /* entries of earlier samples */
     for (int k = 0; k < n; ++k) {
         const uavmpc_agent_message *m = inbox + k;
         int kind = message_check(nb, m, self, t, timeout);
@@ -69,20 +73,23 @@ int uavmpc_neighbours_merge(uavmpc_neighbours *nb, int self, double t, double ti
             ++counts[kind], flags |= UAVMPC_CHECK_BIT(kind);
             continue;
         }
-        live(nb, m->id);
-        nb->entry[m->id] = *m;
+        int id = m->id, was_fresh = nb->slot[id] >= 0 && nb->slot[id] < nb->n && nb->stamp[id] == t;
+        live(nb, id);
+        nb->entry[id] = *m;
+        nb->stamp[id] = m->stamp, nb->key[id] = sort_key(m);
+        nb->fresh += (m->stamp == t) - was_fresh;
         nb->heard = 1;
     }
-    nb->fresh = 0;
-    for (int k = 0; k < nb->n; ++k) nb->fresh += uavmpc_neighbour(nb, k)->stamp == t;
     return flags;
 }
 
 int uavmpc_neighbours_expire(uavmpc_neighbours *nb, double t, double timeout) {
-    int kept = 0, n = nb->n, ghosts = nb->ghosts, fresh_ghosts[UAVMPC_MAX_AGENTS], g = 0;
+    int kept = 0, n = nb->n, ghosts = nb->ghosts, fresh_ghosts[UAVMPC_MAX_AGENTS], g = 0, old = 0;
+    for (int k = 0; k < n && !old; ++k) old = t - nb->stamp[nb->order[k]] > timeout;
+    if (!old) return 0;
     for (int k = 0; k < n; ++k) {
         int id = nb->order[k];
-        if (!(t - nb->entry[id].stamp > timeout)) {
+        if (!(t - nb->stamp[id] > timeout)) {
             place(nb, id, kept++);
         } else if (nb->entry[id].flags & UAVMPC_MSG_MEMBER) {
             fresh_ghosts[g++] = id;
@@ -96,16 +103,13 @@ int uavmpc_neighbours_expire(uavmpc_neighbours *nb, double t, double timeout) {
     return n - kept;
 }
 
-static uavmpc_real sort_key(const uavmpc_agent_message *m) {
-    return m->flags & UAVMPC_MSG_LEAVING ? -UAVMPC_HUGE : m->site[0];
-}
-
 void uavmpc_neighbours_sort(uavmpc_neighbours *nb) {
     int *order = nb->order;
+    const uavmpc_real *keys = nb->key;
     for (int a = 1; a < nb->n; ++a) {
         int id = order[a], b = a;
-        uavmpc_real key = sort_key(nb->entry + id);
-        for (; b > 0 && sort_key(nb->entry + order[b - 1]) > key; --b) order[b] = order[b - 1];
+        uavmpc_real key = keys[id];
+        for (; b > 0 && keys[order[b - 1]] > key; --b) order[b] = order[b - 1];
         order[b] = id;
     }
     for (int k = 0; k < nb->n; ++k) nb->slot[order[k]] = k;
