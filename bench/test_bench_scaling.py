@@ -22,6 +22,8 @@ def library(n_agents: int):
     if n_agents <= MpcDesign().max_agents:
         return None
     return library_for(replace(MpcDesign(), max_agents=1 << (n_agents - 1).bit_length()))
+
+
 #: Simulated seconds per run: the first 4 s of deployment (20 steps), its busiest part.
 DURATION = 4.0
 

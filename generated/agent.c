@@ -157,7 +157,7 @@ static int measure(uavmpc_agent_work *work, const uavmpc_real *x) {
 static void check_sample(uavmpc_agent_work *work, const uavmpc_agent_input *in) {
     int flags = 0;
     double t = in->t;
-    if (!(t > -HUGE_VAL && t < HUGE_VAL) || (work->started && t < work->t)) {
+    if (!(fabs(t) <= UAVMPC_CHECK_TIME_RANGE) || (work->started && t < work->t)) {
         flags |= reject(work, UAVMPC_CHECK_TIME);
         t = work->started ? work->t + UAVMPC_TS : 0;
     }

@@ -56,6 +56,7 @@ int uavmpc_check_fault(int fault, const uavmpc_real effectiveness[4],
     if (fault == 0) return 1;
     if (fault != 1) return 0;
     for (int j = 0; j < 4; ++j)
-        if (!(effectiveness[j] > 0 && effectiveness[j] <= 1)) return 0;
+        if (!(effectiveness[j] >= UAVMPC_R(UAVMPC_MIN_EFFECTIVENESS) && effectiveness[j] <= 1))
+            return 0;
     return uavmpc_check_within(exit_target[0], RANGE) && uavmpc_check_within(exit_target[1], RANGE);
 }

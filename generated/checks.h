@@ -19,12 +19,12 @@ extern "C" {
 #endif
 
 /* The kinds of rejection: own inputs of a sample, then a received message's */
-#define UAVMPC_CHECK_TIME 0           /* t not finite, or before the last sample's */
+#define UAVMPC_CHECK_TIME 0           /* t beyond UAVMPC_CHECK_TIME_RANGE, or before the last */
 #define UAVMPC_CHECK_STATE 1          /* own state not finite or outside the ranges below */
 #define UAVMPC_CHECK_OUTLIER 2        /* own state failed the innovation gate (flight design) */
 #define UAVMPC_CHECK_WORKSPACE 3      /* W not a convex CCW polygon of 3..MAX_WORKSPACE_EDGES */
 #define UAVMPC_CHECK_ALTITUDE 4       /* altitude not NaN (z_bar) and not a finite height */
-#define UAVMPC_CHECK_FAULT 5          /* fault not 0/1, effectiveness not in (0, 1], bad target */
+#define UAVMPC_CHECK_FAULT 5          /* fault not 0/1, effectiveness out of range, bad target */
 #define UAVMPC_CHECK_MSG_FIELD 6      /* a message field not finite or out of range, bad flags */
 #define UAVMPC_CHECK_MSG_ID 7         /* sender id outside [0, UAVMPC_MAX_AGENTS) */
 #define UAVMPC_CHECK_MSG_OWN 8        /* the agent's own id */
@@ -48,6 +48,13 @@ extern "C" {
 #ifndef UAVMPC_CHECK_RATE
 #define UAVMPC_CHECK_RATE 50.0
 #endif
+/* |t| at most this [s] (32 years): a double's resolution there, 0.1 us, keeps t + Ts > t */
+#ifndef UAVMPC_CHECK_TIME_RANGE
+#define UAVMPC_CHECK_TIME_RANGE 1e9
+#endif
+/* A rotor's effectiveness at least this (model.py's MIN_EFFECTIVENESS): below it the hover
+ * input m g / (4 K eta) is over 100 times a healthy rotor's, and near zero it overflows. */
+#define UAVMPC_MIN_EFFECTIVENESS 0.01
 /* How far ahead of the agent's clock a message's stamp may be [s]: the swarm's clocks agree
  * to this (a stamp ahead is taken as of now). */
 #ifndef UAVMPC_CHECK_CLOCK_SKEW
@@ -69,8 +76,8 @@ int uavmpc_check_workspace(const uavmpc_real *v, const uavmpc_real *H, const uav
 /* Whether altitude is NaN (hold z_bar) or a finite height within the range. */
 int uavmpc_check_altitude(uavmpc_real altitude);
 
-/* Whether a fault command is usable: fault 0, or 1 with every effectiveness in (0, 1] and an
- * exit target within the range. */
+/* Whether a fault command is usable: fault 0, or 1 with every effectiveness in
+ * [UAVMPC_MIN_EFFECTIVENESS, 1] and an exit target within the range. */
 int uavmpc_check_fault(int fault, const uavmpc_real effectiveness[4],
                        const uavmpc_real exit_target[2]);
 

@@ -16,7 +16,7 @@ from uavmpc.agent.neighbours import ALONE, NEIGHBOUR_LOST, NeighbourTables
 from uavmpc.agent.onboard import layouts
 from uavmpc.agent.settings import ControllerSettings, Fallback, Mode
 from uavmpc.geometry import Workspace
-from uavmpc.model import hover_state
+from uavmpc.model import hover_state, rotor_effectiveness
 from uavmpc.native import Address, call, load_library
 from uavmpc.solvers import QpStatus
 
@@ -357,10 +357,17 @@ def test_an_altitude_a_fault_or_a_clock_gone_wrong_is_rejected() -> None:
     assert out["flags"] & CHECK_BITS["fault"] and out["mode"] == Mode.DEPLOY
     _, _, out = agent.sample(0.6, (5, 5), fault=7)
     assert out["flags"] & CHECK_BITS["fault"] and out["mode"] == Mode.DEPLOY
+    for eta in (5e-324, 1e-41, 0.0099):  # subnormal or below MIN_EFFECTIVENESS: hover overflows
+        _, _, out = agent.sample(0.6, (5, 5), fault=1, effectiveness=(1, eta, 1, 1))
+        assert out["flags"] & CHECK_BITS["fault"] and out["mode"] == Mode.DEPLOY, eta
+    with pytest.raises(ValueError, match=r"\[0.01, 1\]"):
+        rotor_effectiveness((1, 0.0099, 1, 1))
     _, msg, out = agent.sample(0.1, (5, 5))  # the clock went back: taken as 0.6 + Ts
     assert out["flags"] & CHECK_BITS["time"] and msg["stamp"] == pytest.approx(0.8)
     _, msg, out = agent.sample(np.nan, (5, 5))
     assert out["flags"] & CHECK_BITS["time"] and msg["stamp"] == pytest.approx(1.0)
+    _, msg, out = agent.sample(3.4e106, (5, 5))  # finite, but t + Ts would equal t
+    assert out["flags"] & CHECK_BITS["time"] and msg["stamp"] == pytest.approx(1.2)
 
 
 def test_before_any_measurement_there_is_nothing_to_send() -> None:

@@ -146,19 +146,25 @@ QP_CASES = {
         Z12,
         Z12,
         {"effectiveness": np.r_[0.0, 1, 1, 1]},
-        ["effectiveness must be 4 values in (0, 1]"],
+        ["effectiveness must be 4 values in [0.01, 1]"],
     ),
     "effectiveness 1.1": (
         Z12,
         Z12,
         {"effectiveness": np.r_[1.0, 1.1, 1, 1]},
-        ["effectiveness must be 4 values in (0, 1]"],
+        ["effectiveness must be 4 values in [0.01, 1]"],
+    ),
+    "effectiveness subnormal": (
+        Z12,
+        Z12,
+        {"effectiveness": np.r_[1.0, 1, 1, 1e-320]},
+        ["effectiveness must be 4 values in [0.01, 1]"],
     ),
     "effectiveness negative": (
         Z12,
         Z12,
         {"effectiveness": np.r_[1.0, 1, -0.5, 1]},
-        ["effectiveness must be 4 values in (0, 1]"],
+        ["effectiveness must be 4 values in [0.01, 1]"],
     ),
     "effectiveness NaN": (
         Z12,
@@ -550,12 +556,12 @@ SCENARIO_ERRORS = {
     "effectiveness 1": (
         {"faults": (fault(effectiveness=1.0),)},
         "faults[1].effectiveness",
-        ["got 1.0", "(0, 1)"],
+        ["got 1.0", "[0.01, 1)"],
     ),
     "effectiveness NaN": (
         {"faults": (fault(effectiveness=np.nan),)},
         "faults[1].effectiveness",
-        ["(0, 1)"],
+        ["[0.01, 1)"],
     ),
     "exit target inside W": (
         {"faults": (fault(exit_target=(0.0, 5.0)),)},
@@ -653,7 +659,7 @@ DICT_ERRORS = {
             ]
         },
         "faults[1].effectiveness",
-        ["got 'x'", "a number in (0, 1)"],
+        ["got 'x'", "a number in [0.01, 1)"],
     ),
     "fault exit target all current": (
         {

@@ -95,7 +95,7 @@ def test_toml_scenario_reads_and_round_trips(tmp_path) -> None:
         (
             lambda t: t.replace("effectiveness = 0.7", "effectiveness = 1.5"),
             "faults[1].effectiveness",
-            "(0, 1)",
+            "[0.01, 1)",
         ),
         (
             lambda t: t.replace('["current", -30.0]', '["current", 3.0]'),

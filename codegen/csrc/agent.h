@@ -152,7 +152,7 @@ typedef struct {
     int m_W;
     uavmpc_real altitude;         /* altitude to hold [m]; NaN: z_bar */
     int fault;                    /* 1: a rotor fault diagnosed at this sample */
-    uavmpc_real effectiveness[4]; /* with fault: the rotors' effectiveness, in (0, 1] */
+    uavmpc_real effectiveness[4]; /* with fault: the rotors' effectiveness, in [0.01, 1] */
     uavmpc_real exit_target[2];   /* with fault: where to leave W to */
     /* the messages that arrived since the last step (step only): inbox[0 .. n), any order,
      * any senders, repeats and stale ones included */

@@ -472,21 +472,24 @@ static int violated_candidate(uavmpc_qp_work *work, int *side) {
     return best;
 }
 
-/* Whether row i holds at the current point to tol */
-static int row_holds(const uavmpc_qp_work *work, int i, uavmpc_real tol) {
+/* Whether row i holds at the current point to feasibility_check_tol, relative to the
+ * half-width of a two-sided row narrower than 2 (an input bound of 0.015 must not pass
+ * 1e-2 off in float), never below primal_tol */
+static int row_holds(const uavmpc_qp_work *work, int i) {
     const uavmpc_qp_scratch *sc = work->s;
-    uavmpc_real v = row_value(work, i, sc->y);
+    uavmpc_real v = row_value(work, i, sc->y), half = UAVMPC_R(0.5) * (sc->hi[i] - sc->lo[i]);
+    uavmpc_real tol = work->settings.feasibility_check_tol * (half < 1 ? half : 1);
+    if (tol < work->settings.primal_tol) tol = work->settings.primal_tol;
     return !(v - sc->hi[i] > tol || sc->lo[i] - v > tol);
 }
 
 /* The working-set rows hold as equalities only as far as the LDL' solve is accurate: check
  * them too before calling a point optimal (an ill-conditioned W must not pass silently). */
 static int working_set_holds(const uavmpc_qp_work *work) {
-    uavmpc_real tol = work->settings.feasibility_check_tol;
     for (int k = 0; k < work->nw; ++k)
-        if (!row_holds(work, work->ws_row[k], tol)) return 0;
+        if (!row_holds(work, work->ws_row[k])) return 0;
     for (int i = 0; i < NR && work->s->nexcluded > 0; ++i) /* and the rows set aside */
-        if (work->s->excluded[i] && !row_holds(work, i, tol)) return 0;
+        if (work->s->excluded[i] && !row_holds(work, i)) return 0;
     return 1;
 }
 

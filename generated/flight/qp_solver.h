@@ -51,7 +51,8 @@ typedef struct {
     int max_iter;           /* active-set changes allowed per solve */
     double time_budget_s;   /* <= 0: none; checked once per iteration through uavmpc_clock_s */
     uavmpc_real primal_tol; /* allowed row violation, in the rows' units */
-    uavmpc_real feasibility_check_tol; /* allowed violation of a working-set row at the end */
+    uavmpc_real feasibility_check_tol; /* allowed violation of a working-set row at the end
+                                        * (times the half-width of a row narrower than 2) */
     uavmpc_real dual_tol;              /* allowed wrong-sign multiplier */
     uavmpc_real zero_tol;              /* relative pivot below which a row counts as dependent */
     int hot_start;                     /* 1: start from the previous working set, 0: cold */

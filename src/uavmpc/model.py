@@ -7,7 +7,7 @@ Qball-X4 parameters, plus configuration with rotors 1/2 on the body y axis (roll
 rotors 3/4 on the body x axis (pitch pair).
 
 State ``x = [x y z phi theta psi vx vy vz wx wy wz]``, input ``u = [u1 u2 u3 u4]`` (rotor
-"voltages", thrust ``T_i = eta_i K u_i`` with the rotor effectiveness ``eta_i`` in (0, 1]).
+"voltages", thrust ``T_i = eta_i K u_i`` with the rotor effectiveness ``eta_i`` in [0.01, 1]).
 """
 
 from __future__ import annotations
@@ -201,17 +201,26 @@ def discretize(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
     return zoh(*linearize(p), p.Ts)
 
 
-#: Extra prediction states of the flight design: the four rotors' (effective) inputs, which
-#: follow the commands with the motor lag of eq. (14), then a constant horizontal
-#: acceleration disturbance (wind) on vx and vy.
+#: Smallest rotor effectiveness the model takes (C: ``UAVMPC_MIN_EFFECTIVENESS``): below
+#: it the hover input m g / (4 K eta) is over 100 times a healthy rotor's, far past any
+#: rotor's bound, and near zero it overflows.
+MIN_EFFECTIVENESS = 0.01
+
+
 def rotor_effectiveness(effectiveness: np.ndarray) -> np.ndarray:
-    """The four rotors' effectiveness of a fault as floats, each in (0, 1]; ValueError else."""
+    """The four rotors' effectiveness of a fault as floats, each in [MIN_EFFECTIVENESS, 1];
+    ValueError else."""
     eta = np.asarray(effectiveness, dtype=float)
-    if eta.shape != (NU,) or not np.all((eta > 0) & (eta <= 1)):
-        raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+    if eta.shape != (NU,) or not np.all((eta >= MIN_EFFECTIVENESS) & (eta <= 1)):
+        raise ValueError(
+            f"effectiveness must be 4 values in [{MIN_EFFECTIVENESS}, 1], got {effectiveness!r}"
+        )
     return eta
 
 
+#: Extra prediction states of the flight design: the four rotors' (effective) inputs, which
+#: follow the commands with the motor lag of eq. (14), then a constant horizontal
+#: acceleration disturbance (wind) on vx and vy.
 ROTOR_STATES = tuple(range(NX, NX + NU))
 DISTURBANCE_STATES = (NX + NU, NX + NU + 1)
 

@@ -12,7 +12,7 @@ from enum import IntEnum
 import numpy as np
 
 from uavmpc.forms import FORMS, QpData
-from uavmpc.model import NU
+from uavmpc.model import NU, rotor_effectiveness
 from uavmpc.model import QuadrotorParams as _Params
 from uavmpc.native import (
     QpBatch,
@@ -414,14 +414,12 @@ class MpcSolver:
         x_bounds : (lo, hi), optional
             Bounds on phi, theta, psi, vx, vy, vz (16-17); default ``+-state_bounds``.
         effectiveness : (4,) array, optional
-            Rotor effectiveness in (0, 1]; default 1.
+            Rotor effectiveness in [0.01, 1]; default 1.
         soft : bool
             Soft state, workspace and terminal constraints (exact penalty); False makes
             them hard, which can be infeasible.
         """
-        eta = _vector("effectiveness", effectiveness, NU, default=1.0)
-        if not np.all((eta > 0) & (eta <= 1)):
-            raise ValueError(f"effectiveness must be 4 values in (0, 1], got {effectiveness!r}")
+        eta = rotor_effectiveness(_vector("effectiveness", effectiveness, NU, default=1.0))
         nx = self.design.nx
         x0, x_obj = _vector("x0", x0, nx), _vector("x_obj", x_obj, nx)
         u_prev, u_obj = _vector("u_prev", u_prev, NU, 0.0), _vector("u_obj", u_obj, NU, 0.0)

@@ -13,6 +13,7 @@ import numpy as np
 
 from uavmpc.agent.settings import SETTING_RULES, ControllerSettings
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
+from uavmpc.model import MIN_EFFECTIVENESS
 from uavmpc.realism import Realism
 from uavmpc.scenarios.limits import generated_settings, max_workspace_edges
 from uavmpc.scenarios.reader import _SETTING_KEYS, _STRING_SETTINGS, Reader, read_toml
@@ -153,9 +154,11 @@ class Scenario:
     def _check_rotor_fault(self, src: str, key: str, f: FaultSpec) -> None:
         if not 0 <= f.rotor < 4:
             raise ScenarioError(src, f"{key}.rotor", f"got {f.rotor + 1}; allowed: 1..4")
-        if not 0 < f.effectiveness < 1:
+        if not MIN_EFFECTIVENESS <= f.effectiveness < 1:
             raise ScenarioError(
-                src, f"{key}.effectiveness", f"got {f.effectiveness!r}; allowed: (0, 1)"
+                src,
+                f"{key}.effectiveness",
+                f"got {f.effectiveness!r}; allowed: [{MIN_EFFECTIVENESS}, 1)",
             )
         W = self.workspace
         if self.workspace_schedule is not None:
@@ -334,7 +337,7 @@ def _check_values(sc: Scenario, src: str) -> None:
         ]
         if f.kind == "rotor":
             checks += [("rotor", is_index, "a rotor index 0..3")]
-            checks += [("effectiveness", is_finite_real, "(0, 1)")]
+            checks += [("effectiveness", is_finite_real, f"[{MIN_EFFECTIVENESS}, 1)")]
         if f.kind == "lost_link":
             checks += [("duration", is_finite_real, "a number of seconds > 0")]
         for name, ok, allowed in checks:

@@ -295,7 +295,7 @@ class Reader:
             return FaultSpec.lost_link(agent - 1, time, duration)
         rotor = self.get(t, "rotor", key, lambda v, k: self.integer(v, k, 1, 4))
         eta = self.get(
-            t, "effectiveness", key, lambda v, k: self.number(v, k, _unit, "a number in (0, 1)")
+            t, "effectiveness", key, lambda v, k: self.number(v, k, _unit, "a number in [0.01, 1)")
         )
         target = self.get(t, "exit_target", key, lambda v, k: self.point(v, k, current=True))
         if target == (None, None):

@@ -89,7 +89,7 @@ class FaultSpec:
     rotor : int
         Rotor index (0-based); ``"rotor"`` only.
     effectiveness : float
-        Remaining effectiveness ``eta`` in (0, 1): thrust ``eta K u``; ``"rotor"`` only.
+        Remaining effectiveness ``eta`` in [0.01, 1): thrust ``eta K u``; ``"rotor"`` only.
     time : float
         Fault time [s].
     exit_target : (x or None, y or None)
