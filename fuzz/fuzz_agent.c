@@ -16,9 +16,10 @@
  * Checked after every step (abort() on failure, which libFuzzer reports as a crash):
  *   - every out.u[j] and out.u_tilde[j] finite;
  *   - the agent's effectiveness eta_j (work.effectiveness) in (0, 1], and
- *     |out.u_tilde[j]| <= (UAVMPC_INPUT_BOUND + primal_tol) / eta_j, the QP's input bound
- *     (23c) on eta_j u_tilde_j within the solver's allowed row violation (uavmpc_qp_settings
- *     primal_tol: 1e-9 in double, 1e-4 in float), plus rounding;
+ *     |out.u_tilde[j]| <= (UAVMPC_INPUT_BOUND + tol) / eta_j, the QP's input bound (23c) on
+ *     eta_j u_tilde_j within the solver's allowed violation of it as a row of the working
+ *     set, tol = max(primal_tol, feasibility_check_tol * UAVMPC_INPUT_BOUND) (1.5e-8 in
+ *     double, 1.5e-4 in float: 1 % of the bound), plus rounding;
  *   - out.mode a UAVMPC_MODE_*, out.qp_status a UAVMPC_QP_* or UAVMPC_AGENT_QP_SKIPPED and
  *     the step's return value, out.fallback a UAVMPC_FALLBACK_*, with has_cell
  *     0 <= nfaces <= UAVMPC_MAX_FACES;
