@@ -98,6 +98,34 @@ def test_square_to_triangle_is_the_minkowski_combination() -> None:
     assert W.area == pytest.approx(0.75**2 * W0.area + 0.375 * mixed + 0.25**2 * W1.area)
 
 
+def test_right_after_a_keyframe_the_interpolant_stays_strictly_convex() -> None:
+    """At s = 1e-9 the other keyframe's edges are ~1e-8 m long, two of its normals 1.2e-4
+    rad from one of the first's: rounding turned one vertex the wrong way (found by
+    hypothesis). Such an edge is dropped; W stays convex and within 1e-7 m of W0."""
+    W0 = Workspace.from_vertices(
+        [
+            [13.1148053, 5.37896153],
+            [-15.45388437, 4.13484891],
+            [-18.30904256, -0.1497564],
+            [7.06314252, -7.11069196],
+        ]
+    )
+    W1 = Workspace.from_vertices(
+        [
+            [-4.47967599, -0.45596336],
+            [9.18376343, -3.46554104],
+            [18.42431305, -4.12546615],
+            [6.01453513, 0.06242549],
+            [-15.62803762, 4.44695309],
+            [-11.97780479, 1.60215619],
+        ]
+    )
+    W = WorkspaceSchedule(((0.0, W0), (1.0, W1)), max_edges=12).at(1e-9)
+    assert np.all(turns(W.vertices) > 0)
+    assert len(Workspace.from_vertices(W.vertices).theta) == len(W.theta)
+    assert W0.contains(W.vertices, tol=1e-7).all() and W.contains(W0.vertices, tol=1e-7).all()
+
+
 @st.composite
 def convex_polygons(draw: st.DrawFn) -> Workspace:
     """An affine image of a polygon inscribed in a circle: 3 to 6 vertices, convex."""

@@ -384,11 +384,19 @@ class _Segment:
         return cls(H, a, b, _meet(Hp, np.roll(a, 1), H, a), _meet(Hp, np.roll(b, 1), H, b))
 
     def at(self, s: float) -> Workspace:
-        """``W(s)`` for ``0 < s < 1``, without its edges shorter than ``EDGE_TOL * L``."""
+        """``W(s)`` for ``0 < s < 1``, without its edges shorter than ``EDGE_TOL * L`` and,
+        while a vertex turns by ``EDGE_TOL`` or less, the shorter edge at it (near a keyframe
+        an edge of the other is ``s l`` long, and rounding can turn it the wrong way)."""
         theta = (1 - s) * self.a + s * self.b
         V = (1 - s) * self.A + s * self.B
         keep = np.linalg.norm(np.roll(V, -1, axis=0) - V, axis=1) > EDGE_TOL * _diameter(V)
-        return Workspace(self.H[keep], theta[keep], V[keep])
+        H, theta, V = self.H[keep], theta[keep], V[keep]
+        while len(V) > 3 and np.any(flat := _turn_angles(V) <= EDGE_TOL):
+            k = int(np.flatnonzero(flat)[0])  # between edges k - 1 and k: drop the shorter
+            length = np.linalg.norm(np.roll(V, -1, axis=0) - V, axis=1)
+            k = k if length[k] <= length[k - 1] else (k - 1) % len(V)
+            H, theta, V = (np.delete(x, k, axis=0) for x in (H, theta, V))
+        return Workspace(H, theta, V)
 
 
 @dataclass(frozen=True, eq=False)
