@@ -82,9 +82,9 @@ def test_flight_design_trajectories_are_the_python_agents(name: str, realism: bo
     ],
 )
 def test_on_a_delayed_lossy_network_too(name: str, design: str, realism: Realism) -> None:
-    """Each C agent's inbox holds the last message it received of every agent it takes for
-    a member, and the alarm (sim.onboard.network_delivery): the trajectories are the Python
-    agents' (Neighbourhoods.received) to 1e-9 m (measured 7e-15 to 4e-11), predicting stale
+    """Each C agent's inbox holds what reached it at the sample (sim.network.Deliveries),
+    its table the rest: the trajectories are the Python agents' (their own tables,
+    Neighbourhoods.received) to 1e-9 m (measured 7e-15 to 4e-11), predicting stale
     broadcasts with the flight design, and the realism record of what each saw is the
     same."""
     sc = replace(builtin(name).with_overrides(design=design), realism=realism)

@@ -6,12 +6,15 @@ through."""
 
 from __future__ import annotations
 
+import importlib.util
 from contextlib import contextmanager
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from uavmpc.agent.settings import ControllerSettings
 from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, FaultSpec, ScenarioError, builtin, load_scenario
 from uavmpc.scenarios.model import Scenario
@@ -185,3 +188,22 @@ def test_fault_kinds_in_toml_and_their_errors(tmp_path) -> None:
         with pytest.raises(ScenarioError) as err:
             Scenario.from_toml(path)
         assert err.value.key == key, faults
+
+
+def _docs_script(name: str):
+    path = Path(__file__).resolve().parents[1] / "docs" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_normal_flight_stays_far_below_the_outlier_gate() -> None:
+    """The innovation statistic of every measurement of a Qball-X4 deploy and outgoing run
+    (flight design, noise, wind, rotor lag) stays below a quarter of the gate (measured:
+    median 1.7, max 14.1 over seeds 0-3 of three scenarios, docs/gate_statistic.py), so
+    the gate rejects no good measurement; a 1 m position outlier scores ~3900."""
+    gate_statistic = _docs_script("gate_statistic")
+    gate = ControllerSettings().gate
+    for name, settings in (("deploy", {}), ("outgoing", {"avoidance": "regions"})):
+        assert gate_statistic.statistics(name, 0, **settings).max() < gate / 4

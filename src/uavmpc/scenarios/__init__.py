@@ -1,9 +1,10 @@
 """Scenarios of Section V: the built-ins and user scenarios from TOML.
 
 A :class:`Scenario` fixes everything a run depends on: the workspace, the agents (initial
-positions and velocities, join times), the rotor faults, the duration and the controller
-settings. The simulation is deterministic, so a scenario reproduces its run exactly. Whether
-a run met the scenario's success criteria is :func:`uavmpc.sim.metrics.check_success`.
+positions and velocities, join times), the faults (rotor faults, silent failures, lost
+links), the duration and the controller settings. The simulation is deterministic, so a
+scenario reproduces its run exactly. Whether a run met the scenario's success criteria is
+:func:`uavmpc.sim.metrics.check_success`.
 
 Numbering: the dataclasses hold 0-based agent and rotor indices (as the trajectory
 arrays); the TOML / dict schema, the summary and the printed table use the paper's
@@ -43,6 +44,13 @@ Beyond the paper (any convex W, and the time-varying W of its conclusion):
     ``deploy`` on the Qball-X4 as it is (``QBALL``): its own 1/15 s rotors, 1 cm / 2 cm/s
     noise, 0.2 s delay, 10 % loss, a 0.3 m/s^2 wind with 0.05 m/s^2 gusts, flown by the
     flight design (``design = "flight"``).
+``silent`` (60 s)
+    ``deploy``, then at t = 20 s agent 5 falls silent and drops out, announcing nothing; the
+    others drop it 2 s later (``neighbour_timeout``) and redeploy as 6.
+``lost-link`` (70 s)
+    ``deploy``, then agent 5 neither hears nor is heard from t = 20 s to 30 s: it holds its
+    position once it has heard nobody for 2 s, the others spread but keep out of its way,
+    and take it back when it is heard again.
 
 TOML schema (every key but ``duration`` and ``workspace`` is optional)::
 
@@ -75,9 +83,13 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     [[faults]]
     agent = 5                       # agent number, from 1
     rotor = 1                       # 1..4
-    effectiveness = 0.6             # remaining, in (0, 1)
+    effectiveness = 0.6             # remaining, in [0.01, 1)
     time = 20.0                     # [s]
     exit_target = [40.0, "current"] # "current": that coordinate at the fault
+    # kind = "rotor" (the default, above), or with only agent and time:
+    # kind = "silent"               # stops broadcasting and drops out (FaultSpec)
+    # kind = "lost_link"            # neither hears nor is heard for duration [s], then back
+    # duration = 5.0
 
     [controller]
     lam = 0.9                       # terminal set contraction, [0, 1)
@@ -90,7 +102,11 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     design = "paper"                # or "flight": motor lag, disturbance, estimator in the MPC
     side_margin = 0.25              # "regions": a side of a path is kept unless another is
                                     # deeper by more than this [m]
-    safety_distance = 1.0           # [m]
+    safety_distance = 1.0           # [m]; also the keep-out of a silent neighbour's ghost
+    neighbour_timeout = 2.0         # a neighbour silent longer is dropped [s]
+    prediction_limit = 1.0          # flight: a stale message is predicted at most this far [s]
+    hold_time = 0.6                 # a rejected measurement is held/predicted at most [s]
+    gate = 100.0                    # flight: the outlier gate's chi-square threshold
     substeps = 10                   # RK4 steps per Ts
     # ts, horizon, q_diag, r1, r2: only the values the solver was generated for
 
@@ -100,6 +116,10 @@ TOML schema (every key but ``duration`` and ``workspace`` is optional)::
     velocity_noise = 0.05           # std of the measured vx, vy, vz per axis [m/s]
     delay = 0.2                     # age of the neighbours' positions [s], a multiple of Ts
     packet_loss = 0.1               # probability a receiver misses a broadcast, [0, 1)
+    frame_loss = 0.0                # probability a receiver misses all of a sample's, [0, 1)
+    nan_rate = 0.0                  # probability a measurement has a NaN component
+    outlier_rate = 0.0              # probability one of x..vz is off by outlier_size
+    outlier_size = 1.0              # [m, rad, m/s]
     wind_mean = [1.0, 0.0]          # mean wind acceleration [m/s^2]
     wind_gust = 0.5                 # std of the gusts per axis [m/s^2]
     wind_tau = 2.0                  # correlation time of the gusts [s]
