@@ -12,20 +12,14 @@ from pathlib import Path
 from uavmpc_codegen.emit import generate
 
 from uavmpc import _build
+from uavmpc.airframe import BUILTIN_AIRFRAMES, DEFAULT_AIRFRAME, load_airframe
 from uavmpc.design import MpcDesign
 from uavmpc.model import QuadrotorParams
+from uavmpc.trees import cache_tree
+from uavmpc.tuning import tuned
 
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
-#: each design from the command line's horizon, Ts and limits
-DESIGNS = {
-    "paper": lambda base: base,
-    "flight": lambda base: MpcDesign.flight(
-        **{
-            k: getattr(base, k)
-            for k in ("horizon", "max_faces", "max_workspace_edges", "max_agents", "params")
-        }
-    ),
-}
+DESIGNS = ("paper", "flight")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,7 +30,16 @@ def _parser() -> argparse.ArgumentParser:
         "self-contained C solvers with a manifest.",
     )
     ap.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help="output directory (default: %(default)s)"
+        "--out",
+        type=Path,
+        help=f"output directory (default: {DEFAULT_OUT} for the default airframe, the cache "
+        "tree the simulator reads for another: uavmpc.trees)",
+    )
+    ap.add_argument(
+        "--airframe",
+        default=DEFAULT_AIRFRAME,
+        help=f"a built-in airframe ({', '.join(BUILTIN_AIRFRAMES)}) or a TOML file "
+        "(default: %(default)s)",
     )
     ap.add_argument(
         "--max-faces",
@@ -113,24 +116,39 @@ def _generate_one(design: MpcDesign, out: Path, compile_it: bool) -> None:
     print(f"compiled {', '.join(sources)}\n  into {lib}")
 
 
+def _designs(args: argparse.Namespace) -> dict[str, MpcDesign]:
+    """The designs to generate, from the command line's airframe, horizon, Ts and limits."""
+    airframe = load_airframe(args.airframe)
+    limits = {
+        "horizon": args.horizon,
+        "max_faces": args.max_faces,
+        "max_workspace_edges": args.max_workspace_edges,
+        "max_agents": args.max_agents,
+        "params": QuadrotorParams(Ts=args.ts),
+    }
+    names = DESIGNS if args.design == "all" else (args.design,)
+    designs = {name: MpcDesign.for_airframe(airframe, name, **limits) for name in names}
+    if "flight" in designs:  # its weights and governor from the airframe (uavmpc.tuning)
+        designs["flight"] = tuned(designs["flight"])
+    return designs
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        base = MpcDesign(
-            horizon=args.horizon,
-            max_faces=args.max_faces,
-            max_workspace_edges=args.max_workspace_edges,
-            max_agents=args.max_agents,
-            params=QuadrotorParams(Ts=args.ts),
-        )
+        designs = _designs(args)
     except ValueError as err:
         print(f"uavmpc-codegen: {err}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    names = list(DESIGNS) if args.design == "all" else [args.design]
-    for name in names:
-        out = args.out / _build.DESIGN_DIRS[name] if args.design == "all" else args.out
-        _generate_one(DESIGNS[name](base), out, not args.no_compile)
+    for name, design in designs.items():
+        if args.out is not None:  # the paper's into OUT, the flight's into OUT/flight
+            out = args.out / _build.DESIGN_DIRS[name]
+        elif design.airframe == DEFAULT_AIRFRAME:
+            out = DEFAULT_OUT / _build.DESIGN_DIRS[name]
+        else:
+            out = cache_tree(design)
+        _generate_one(design, out, not args.no_compile)
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 

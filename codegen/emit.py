@@ -14,13 +14,14 @@ import numpy as np
 from uavmpc_codegen.plant import plant_rk4_disturbed_function, plant_rk4_function
 from uavmpc_codegen.problem import TERMS, QpProblem, param_layout
 
-from uavmpc.agent.controller import JOIN_MARGIN, OBJECTIVE_SPEED
+from uavmpc.agent.controller import JOIN_MARGIN
 from uavmpc.agent.estimation import EstimatorSettings, innovation_information, kalman_gain
 from uavmpc.agent.neighbourhood import JOINING_BOX_MARGIN
 from uavmpc.agent.settings import ControllerSettings
 from uavmpc.design import BOUNDED_STATES, SLACK_GROUPS, MpcDesign
 from uavmpc.model import NU, NX
 from uavmpc.scenarios.specs import DEFAULT_SAFETY_DISTANCE
+from uavmpc.tuning import tuning_report
 
 #: the hand-written C, copied verbatim into every generated tree
 CSRC = Path(__file__).parent / "csrc"
@@ -365,6 +366,7 @@ class Generated:
             "design": d.to_dict(),
             "design_digest": d.digest(),
             "model_digest": d.params.digest(),
+            **({"tuning": tuning_report(d).to_dict()} if d.name == "flight" else {}),
             "casadi_version": ca.__version__,
             "dims": {
                 "horizon": d.horizon,
@@ -416,7 +418,7 @@ class Generated:
         lines += [f"#define UAVMPC_ESTIMATOR {int(self.estimator)}"]
         lines += [f"#define UAVMPC_ROTOR_LAG {int(d.rotor_lag)}"]
         lines += [f"#define UAVMPC_DISTURBANCE {int(d.disturbance)}"]
-        lines += [f"#define UAVMPC_OBJECTIVE_SPEED {_c_number(OBJECTIVE_SPEED)}"]
+        lines += [f"#define UAVMPC_OBJECTIVE_SPEED {_c_number(d.objective_speed)}"]
         lines += [f"#define UAVMPC_TS {_c_number(d.params.Ts)}"]
         if self.estimator:
             lines += ["", "/* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1 */"]

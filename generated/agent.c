@@ -236,9 +236,20 @@ static void fill_polygon(uavmpc_real *H, uavmpc_real *theta, int rows, const uav
     }
 }
 
+/* The effective input deviation of every rotor that cancels the estimated vertical
+ * disturbance az, -m az / (4 K) (MpcDesign.objective_input); 0 without one. */
+static uavmpc_real objective_input(const uavmpc_agent_work *work) {
+#if UAVMPC_DISTURBANCE
+    const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
+    if (work->est_started) return -UAVMPC_MASS * d[2] / (NU * UAVMPC_THRUST_K);
+#endif
+    (void)work;
+    return 0;
+}
+
 /* The objective x_obj (23b) at the target: a hover state at the altitude, with the flight
- * design the tilt that cancels the estimated disturbance (g theta = -ax, g phi = ay) and the
- * rotors at their hover deviation 0 (MpcDesign.objective). */
+ * design the tilt that cancels the estimated horizontal disturbance (g theta = -ax, g phi =
+ * ay) and the rotors at objective_input (MpcDesign.objective). */
 static void objective(const uavmpc_agent_work *work, const uavmpc_real target[2],
                       uavmpc_real *x_obj) {
     memset(x_obj, 0, NX * sizeof(uavmpc_real));
@@ -248,7 +259,9 @@ static void objective(const uavmpc_agent_work *work, const uavmpc_real target[2]
     const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
     if (work->est_started) {
         x_obj[3] = d[1] / UAVMPC_GRAVITY, x_obj[4] = -d[0] / UAVMPC_GRAVITY;
-        x_obj[NX - 2] = d[0], x_obj[NX - 1] = d[1];
+        for (int j = 0; j < NU * UAVMPC_ROTOR_LAG; ++j)
+            x_obj[UAVMPC_PLANT_NX + j] = objective_input(work);
+        x_obj[NX - 3] = d[0], x_obj[NX - 2] = d[1], x_obj[NX - 1] = d[2];
     }
 #endif
 }
@@ -278,7 +291,7 @@ static void fill_qp(uavmpc_agent_work *work, const uavmpc_polygon_ref *ws,
     for (int j = 0; j < NU; ++j) {
         uavmpc_real bound = UAVMPC_INPUT_BOUND / eta[j];
         p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
-        p[UAVMPC_P_U_OBJ + j] = 0;
+        p[UAVMPC_P_U_OBJ + j] = objective_input(work);
         p[UAVMPC_P_U_MIN + j] = eta[j] * -bound;
         p[UAVMPC_P_U_MAX + j] = eta[j] * bound;
     }

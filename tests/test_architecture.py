@@ -17,10 +17,10 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 #: The parts, lowest first: a module may import its own layer's modules (without a circle)
 #: and lower layers', never a higher layer's (docs/architecture.md draws them).
 LAYERS = (
-    ("uavmpc._build", "uavmpc.model", "uavmpc.design", "uavmpc.forms"),
+    ("uavmpc._build", "uavmpc.model", "uavmpc.airframe", "uavmpc.design", "uavmpc.forms"),
     ("uavmpc.geometry", "uavmpc.voronoi", "uavmpc.native", "uavmpc.solvers", "uavmpc.realism"),
     ("uavmpc.trees",),
-    ("uavmpc.agent",),
+    ("uavmpc.agent", "uavmpc.tuning"),
     ("uavmpc.scenarios", "uavmpc.trajectory"),
     ("uavmpc.sim",),
     ("uavmpc.plots", "uavmpc.cli", "uavmpc.sweep"),
@@ -29,7 +29,8 @@ LAYERS = (
 #: Modules that may import no module of ours but these.
 PURE = {
     "uavmpc.model": set(),
-    "uavmpc.design": {"uavmpc.model"},
+    "uavmpc.airframe": {"uavmpc.model"},
+    "uavmpc.design": {"uavmpc.model", "uavmpc.airframe"},
     "uavmpc.geometry": {"uavmpc.design"},
     "uavmpc.voronoi": {"uavmpc.geometry", "uavmpc.design"},
 }

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from linear_loop import spectral_radius, steady_offset
 
 from uavmpc import MpcSolver, load_library
 from uavmpc.agent.checks import MSG_MEMBER
@@ -24,6 +23,7 @@ from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism, load_scenario
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
+from uavmpc.tuning import spectral_radius, steady_offset
 
 FLIGHT = MpcDesign.flight()
 
@@ -32,29 +32,35 @@ def test_prediction_model_has_the_motor_lag_and_the_disturbance() -> None:
     F, G = FLIGHT.prediction_model()
     Ts, tau = FLIGHT.params.Ts, FLIGHT.params.tau_m
     rotors, dist = list(ROTOR_STATES), list(DISTURBANCE_STATES)
-    assert F.shape == (18, 18) and G.shape == (18, 4)
+    assert F.shape == (19, 19) and G.shape == (19, 4)
     np.testing.assert_allclose(F[np.ix_(rotors, rotors)], np.exp(-Ts / tau) * np.eye(4))
     np.testing.assert_allclose(G[rotors], (1 - np.exp(-Ts / tau)) * np.eye(4))
-    np.testing.assert_allclose(F[np.ix_(dist, dist)], np.eye(2))  # a constant disturbance
-    # it accelerates vx and vy only: v += d Ts, position += d Ts^2 / 2
-    np.testing.assert_allclose(F[[6, 7], dist[0]], [Ts, 0.0])
-    np.testing.assert_allclose(F[[0, 1], dist[1]], [0.0, Ts**2 / 2])
-    assert not F[8, dist].any() and not F[np.ix_(rotors, dist)].any()
+    np.testing.assert_allclose(F[np.ix_(dist, dist)], np.eye(3))  # a constant disturbance
+    # it accelerates vx, vy and vz, each its own: v += d Ts, position += d Ts^2 / 2
+    np.testing.assert_allclose(F[np.ix_([6, 7, 8], dist)], Ts * np.eye(3))
+    np.testing.assert_allclose(F[np.ix_([0, 1, 2], dist)], Ts**2 / 2 * np.eye(3))
+    assert not F[np.ix_(rotors, dist)].any()
 
 
 def test_objective_is_the_equilibrium_that_cancels_the_disturbance() -> None:
     F, G = FLIGHT.prediction_model()
-    d = np.array([0.3, -0.2])
+    d = np.array([0.3, -0.2, -0.49])  # the last: a plant 5 % heavier than the model
     x_obj = FLIGHT.objective(np.r_[2.0, -1.0, np.zeros(NX - 2)], d)
-    np.testing.assert_allclose(F @ x_obj, x_obj, atol=1e-15)
-    g = FLIGHT.params.g
-    np.testing.assert_allclose(x_obj[[3, 4]], [d[1] / g, -d[0] / g])  # g phi = ay, g theta = -ax
+    u_obj = FLIGHT.objective_input(d)
+    np.testing.assert_allclose(F @ x_obj + G @ u_obj, x_obj, atol=1e-15)
+    p = FLIGHT.params
+    np.testing.assert_allclose(
+        x_obj[[3, 4]], [d[1] / p.g, -d[0] / p.g]
+    )  # g phi = ay, g theta = -ax
+    # the rotors' extra thrust carries the extra weight: 4 K u = -m az
+    np.testing.assert_allclose(4 * p.K * u_obj, np.full(4, -p.m * d[2]))
+    np.testing.assert_allclose(x_obj[list(ROTOR_STATES)], u_obj)
 
 
 def test_estimator_finds_a_constant_wind_and_the_rotor_states() -> None:
     F, G = FLIGHT.prediction_model()
     rng = np.random.default_rng(1)
-    truth = FLIGHT.prediction_state(np.zeros(NX), disturbance=np.array([0.4, -0.25]))
+    truth = FLIGHT.prediction_state(np.zeros(NX), disturbance=np.array([0.4, -0.25, 0.3]))
     est = KalmanEstimator(FLIGHT)
     winds, rotor_errors = [], []
     for k in range(200):
@@ -66,7 +72,7 @@ def test_estimator_finds_a_constant_wind_and_the_rotor_states() -> None:
         v = rng.uniform(-0.01, 0.01, 4)
         est.predict(v)
         truth = F @ truth + G @ v
-    np.testing.assert_allclose(np.mean(winds, axis=0), [0.4, -0.25], atol=0.01)
+    np.testing.assert_allclose(np.mean(winds, axis=0), [0.4, -0.25, 0.3], atol=0.01)
     assert np.abs(rotor_errors).max() < 2e-3  # of commands up to 1e-2
 
 
@@ -81,7 +87,7 @@ def test_a_steady_wind_leaves_no_offset_with_the_flight_design() -> None:
     """Alone in W its cell is W and its center (0, 0). The paper's design (on its ideal
     plant) has no integral action: it settles where the position error pays for the tilt
     that holds it against the wind (the linear loop's steady state, derived independently
-    in ``linear_loop``). The flight design, on the Qball-X4 with its own rotors, estimates
+    in ``uavmpc.tuning``). The flight design, on the Qball-X4 with its own rotors, estimates
     the wind and settles on the center."""
     wind = (0.5, 0.0)
     paper = simulate(_one_agent("paper", Realism(wind_mean=wind)))
@@ -121,10 +127,10 @@ def test_paper_loop_is_unstable_with_the_qball_motor_lag() -> None:
 
 def test_flight_library_is_the_flight_design() -> None:
     lib = load_library(design="flight")
-    assert lib.design == FLIGHT and lib.dims["nx"] == 18
+    assert lib.design == FLIGHT and lib.dims["nx"] == 19
     with pytest.raises(ValueError, match="controller design is 'paper'"):
         simulate(builtin("deploy"), library=lib)
-    assert MpcSolver(lib).design.nx == 18
+    assert MpcSolver(lib).design.nx == 19
 
 
 def test_qball_builtin_meets_its_criteria() -> None:

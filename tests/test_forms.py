@@ -22,11 +22,13 @@ def solver(request) -> MpcSolver:
 
 
 def _flight_instance(design, rng, x0, x_obj, kw):
-    """The flight design's states around a paper instance: rotors lagging, a wind."""
+    """The flight design's states around a paper instance: rotors lagging, a wind, a weight
+    unlike the model's."""
     eta = kw.get("effectiveness", np.ones(4))
-    d = rng.uniform(-1.0, 1.0, 2)
+    d = rng.uniform(-1.0, 1.0, 3)
     rotors = eta * rng.uniform(-design.input_bound, design.input_bound, 4)
-    return design.prediction_state(x0, rotors, d), design.objective(x_obj, d)
+    kw = {**kw, "u_obj": design.objective_input(d) / eta}  # the thrust that cancels d[2]
+    return design.prediction_state(x0, rotors, d), design.objective(x_obj, d), kw
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +74,7 @@ def test_assembled_forms_equal_casadi_differentiation(
     for k in range(40):
         x0, x_obj, kw = instance(FAMILIES[k % len(FAMILIES)], rng, solver.design)
         if solver.design.nx > len(x0):
-            x0, x_obj = _flight_instance(solver.design, rng, x0, x_obj, kw)
+            x0, x_obj, kw = _flight_instance(solver.design, rng, x0, x_obj, kw)
         p = solver.pack(x0, x_obj, soft=bool(k % 3), **kw)
         data = solver.qp_data_packed(p, form)
         P, q, A, lo, hi, offset = symbolic[form](p)

@@ -209,10 +209,14 @@ def test_delaunay_neighbour_removed_by_the_workspace() -> None:
 def test_single_agent_cell_is_the_workspace() -> None:
     W = WORKSPACES["octagon"]
     (cell,) = voronoi_cells([[3.0, -2.0]], W)
-    np.testing.assert_array_equal(cell.face_owner, -1 - np.arange(8))
-    np.testing.assert_allclose(cell.H, W.H)
-    np.testing.assert_allclose(cell.theta, W.theta)
-    np.testing.assert_allclose(cell.vertices, W.vertices)
+    # W's rows, turned to start at the normal of least angle in (-pi, pi] (as the C's)
+    start = int(-1 - cell.face_owner[0])
+    assert np.arctan2(W.H[start, 1], W.H[start, 0]) == np.arctan2(W.H[:, 1], W.H[:, 0]).min()
+    turn = (np.arange(8) + start) % 8
+    np.testing.assert_array_equal(cell.face_owner, -1 - turn)
+    np.testing.assert_allclose(cell.H, W.H[turn])
+    np.testing.assert_allclose(cell.theta, W.theta[turn])
+    np.testing.assert_allclose(cell.vertices, W.vertices[turn])
     assert cell.neighbours.size == 0
     assert _same_points(cell.border_vertices, W.vertices)
 

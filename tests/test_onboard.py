@@ -17,7 +17,7 @@ from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import hover_state
 from uavmpc.native import agent_limits, load_library
-from uavmpc.realism import Realism
+from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, AgentSpec, builtin
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.onboard import onboard_scope
@@ -52,18 +52,23 @@ def test_builtin_trajectories_are_the_python_agents(name: str) -> None:
 
 @pytest.mark.parametrize(
     ("name", "realism"),
-    [("deploy", False), ("incoming", False), ("hexagon", False), ("deploy", True)],
+    [("deploy", None), ("incoming", "lag"), ("hexagon", None), ("deploy", "qball")],
 )
-def test_flight_design_trajectories_are_the_python_agents(name: str, realism: bool) -> None:
+def test_flight_design_trajectories_are_the_python_agents(name: str, realism: str | None) -> None:
     """The flight design's C agent (its Kalman estimate, reference governor and the
     disturbance-cancelling objective: estimator.c) flies the Python agent's trajectories to
-    1e-9 m (measured 1.1e-14 to 2.7e-14), on the ideal plant and on the Qball-X4's rotor lag,
-    noise and wind (its network aside, which only the Python agent models). Not compared:
-    outgoing, whose faulty agent's loop amplifies rounding (1e-17 m to metres after 25 s,
-    in both agents alike), and incoming with noise, where the C agent tells whether it
-    entered W from its measurement, the Python one from the truth."""
+    1e-9 m (measured 1.1e-14 to 2.7e-14), on the ideal plant, on the Qball-X4's rotor lag
+    alone, and with its noise and wind too (its network aside, which only the Python agent
+    models). Not compared: outgoing, whose faulty agent's loop amplifies rounding (1e-17 m
+    to metres after 25 s, in both agents alike), incoming on the ideal plant (without the
+    rotor lag it is designed for, an incoming agent's saturated roll oscillation amplifies
+    the estimators' 1e-17 of rounding to 1e-2 m after 35 s), and incoming with noise,
+    where the C agent tells whether it entered W from its measurement, the Python one from
+    the truth."""
     sc = builtin(name).with_overrides(design="flight")
-    if realism:
+    if realism == "lag":
+        sc = replace(sc, realism=Realism(rotor_tau=ROTOR_TAU))
+    if realism == "qball":
         sc = replace(sc, realism=replace(QBALL, delay=0.0, packet_loss=0.0))
     py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
     for field in ("x", "u", "target", "cell_center"):

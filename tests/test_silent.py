@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from uavmpc.agent.settings import ControllerSettings
-from uavmpc.realism import Realism
+from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, FaultSpec, ScenarioError, builtin, load_scenario
 from uavmpc.scenarios.model import Scenario
 from uavmpc.sim import disturbances
@@ -45,9 +45,9 @@ CASES = {
     "lost-link, regions": (replace(builtin("lost-link"), avoidance="regions"), None),
     "frame loss": (builtin("deploy"), Realism(frame_loss=0.3)),
     "glitches, paper": (builtin("deploy"), Realism(nan_rate=0.02)),
-    "glitches, flight": (
+    "glitches, flight": (  # on the rotor lag it is designed for
         builtin("deploy").with_overrides(design="flight"),
-        Realism(nan_rate=0.02, outlier_rate=0.02),
+        Realism(rotor_tau=ROTOR_TAU, nan_rate=0.02, outlier_rate=0.02),
     ),
 }
 
@@ -143,19 +143,24 @@ RECOVERY = {  # design, bad value, samples: (largest deviation [m], back within 
     ("paper", "+1 m", 3): (0.6, 2.6),
     ("flight", "nan", 3): (0.01, 0.2),
     ("flight", "+1 m", 3): (0.01, 0.2),
-    ("flight", "+1 m", 5): (0.3, 9.2),
+    ("flight", "+1 m", 5): (0.65, 30.6),
 }
 
 
 @pytest.mark.parametrize(("design", "what", "burst"), RECOVERY)
 def test_after_a_burst_of_bad_measurements_the_agent_is_back_on_its_plan(design, what, burst):
     """Agent 1's measured x is NaN, or 1 m off, for 1-5 samples from t = 5 s while it
-    deploys: within the stated time after the burst it is back within 1 cm of where it
-    flies without it (measured: NaN 0.9 / 2.5 / 5.4 cm off at most for 1 / 3 samples in the
-    paper design, 0.8 cm in the flight design; +1 m for 3 samples: 0.59 m in the paper
-    design, which has no gate, 0.8 cm in the flight design; for 5 samples, longer than the
-    hold time, the flight design believes the jump and then the truth again: 0.29 m)."""
+    deploys (the flight design on the rotor lag it is designed for): within the stated time
+    after the burst it is back within 1 cm of where it flies without it (measured: NaN 0.9
+    / 4.8 cm off at most for 1 / 3 samples in the paper design, 0.5 cm in the flight design;
+    +1 m for 3 samples: 0.59 m in the paper design, which has no gate, 0.5 cm in the flight
+    design; for 5 samples, longer than the hold time, the flight design believes the jump
+    and then the truth again: 0.61 m, within 1.3 cm 1.6 s later, but its wrong broadcasts
+    pushed the others 2.5 cm, and their slow settling keeps it 1.0-1.3 cm off its clean
+    path until 30.4 s after)."""
     sc = builtin("deploy").with_overrides(design=design)
+    if design == "flight":  # on the rotor lag it is designed for
+        sc = replace(sc, realism=Realism(rotor_tau=ROTOR_TAU))
     clean = simulate(sc)
     value = (lambda v: np.nan) if what == "nan" else (lambda v: v + 1.0)
     with corrupted(0, set(range(25, 25 + burst)), 0, value):

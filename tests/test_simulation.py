@@ -18,15 +18,19 @@ from uavmpc.geometry import Workspace
 from uavmpc.model import QuadrotorParams, dynamics, hover_state
 from uavmpc.scenarios import AgentSpec, Scenario, builtin
 from uavmpc.sim.metrics import (
+    ALTITUDE_TOL,
     ANGLE_TOL,
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
+    GROUND_CLEARANCE,
     PSI_TOL,
     SPEED_TOL,
     VZ_TOL,
+    altitude_error,
     bound_excess,
     check_success,
     convergence_time,
+    lowest_height,
     summarize,
 )
 from uavmpc.sim.plant import Plant
@@ -353,3 +357,22 @@ def test_criteria_cover_every_bound_of_x_psi_and_vz_included(runs) -> None:
         peak[0, k] = traj.state_bounds[k - 3] + 1.01 * tol
         failures = check_success(replace(traj, peak=peak))
         assert failures == [f"|{name}| exceeds its bound by {1.01 * tol:.4g} (> {tol:g})"]
+
+
+def test_criteria_hold_the_altitude_and_never_let_an_agent_near_the_ground(runs) -> None:
+    """The paper's deploy holds z_bar (1 m) to 1e-4 m and never sinks below 0.85 m. A
+    formation 6 cm low at the end, or an agent 0.29 m above the ground at one sample, fails
+    the run, naming the agent."""
+    traj = runs["deploy"]
+    assert altitude_error(traj).max() < 1e-4 and lowest_height(traj)[0] > 0.85
+    assert check_success(traj) == []
+    low = traj.x.copy()
+    low[-1, 2, 2] -= ALTITUDE_TOL + 0.01
+    assert check_success(replace(traj, x=low)) == [
+        f"agent 3 ends {1 - low[-1, 2, 2]:.3f} m off the flight altitude (> {ALTITUDE_TOL} m)"
+    ]
+    crash = traj.x.copy()
+    crash[40, 4, 2] = GROUND_CLEARANCE - 0.01
+    assert check_success(replace(traj, x=crash)) == [
+        f"agent 5 was 0.290 m above the ground at t = {traj.t[40]:g} s (< 0.3 m: a crash)"
+    ]

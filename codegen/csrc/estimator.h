@@ -1,6 +1,6 @@
 /* uavmpc: the flight design's on-board estimate (uavmpc.agent.estimation): a stationary
  * Kalman filter on the prediction model, with the rotors' effective inputs and a constant
- * horizontal acceleration disturbance as states (offset-free MPC, Pannocchia and Rawlings
+ * acceleration disturbance (x, y, z) as states (offset-free MPC, Pannocchia and Rawlings
  * 2003), and the innovation's covariance for a gate on outliers. Its tables (F, G, L, Sinv)
  * are generated data (uavmpc_estimator.c); onboard only in a
  * design whose prediction state is longer than the quadrotor's. */

@@ -17,7 +17,38 @@ static void bisector(const uavmpc_real *xi, const uavmpc_real *xj, uavmpc_real h
     *t = h[0] * UAVMPC_R(0.5) * (xi[0] + xj[0]) + h[1] * UAVMPC_R(0.5) * (xi[1] + xj[1]);
 }
 
-/* Keep the edges longer than tol of cell i and write its rows; returns its face count. */
+/* Whether normal a comes before normal b by angle in (-pi, pi] */
+static int comes_first(const uavmpc_real *a, const uavmpc_real *b) {
+    int upper_a = a[1] > 0 || (a[1] == 0 && a[0] < 0),
+        upper_b = b[1] > 0 || (b[1] == 0 && b[0] < 0);
+    if (upper_a != upper_b) return upper_b;
+    return a[0] * b[1] - a[1] * b[0] > 0;
+}
+
+/* The f rows turned (CCW order kept) to start at the normal of least angle: the same
+ * polygon then has the same rows in the same order whatever order its sites were clipped
+ * in, and so the same Chebyshev center to the last bit. */
+static void canonical_start(uavmpc_real *H, uavmpc_real *theta, uavmpc_real *vertices, int *owner,
+                            int f) {
+    int s = 0;
+    for (int k = 1; k < f; ++k)
+        if (comes_first(H + 2 * k, H + 2 * s)) s = k;
+    if (s == 0) return;
+    uavmpc_real h[2 * MAXF], t[MAXF], v[2 * MAXF];
+    int o[MAXF];
+    for (int k = 0; k < f; ++k) {
+        int j = (k + s) % f;
+        h[2 * k] = H[2 * j], h[2 * k + 1] = H[2 * j + 1], t[k] = theta[j];
+        v[2 * k] = vertices[2 * j], v[2 * k + 1] = vertices[2 * j + 1], o[k] = owner[j];
+    }
+    memcpy(H, h, 2 * (size_t)f * sizeof(uavmpc_real));
+    memcpy(theta, t, (size_t)f * sizeof(uavmpc_real));
+    memcpy(vertices, v, 2 * (size_t)f * sizeof(uavmpc_real));
+    memcpy(owner, o, (size_t)f * sizeof(int));
+}
+
+/* Keep the edges longer than tol of cell i and write its rows, from the canonical start;
+ * returns its face count. */
 static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const int *pick,
                       const uavmpc_real *P, const int *own, int n, const uavmpc_real *W_H,
                       const uavmpc_real *W_theta, uavmpc_real tol, uavmpc_real *H,
@@ -39,6 +70,7 @@ static int write_cell(const uavmpc_real *self, const uavmpc_real *sites, const i
         }
         ++f;
     }
+    if (f <= MAXF) canonical_start(H, theta, vertices, owner, f);
     for (int k = f; k < MAXF; ++k) { /* padding rows: disabled */
         H[2 * k] = H[2 * k + 1] = vertices[2 * k] = vertices[2 * k + 1] = 0;
         theta[k] = UAVMPC_HUGE, owner[k] = 0;

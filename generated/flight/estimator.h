@@ -1,7 +1,7 @@
 /* Copied from codegen/csrc/estimator.h by uavmpc-codegen: edit it there. */
 /* uavmpc: the flight design's on-board estimate (uavmpc.agent.estimation): a stationary
  * Kalman filter on the prediction model, with the rotors' effective inputs and a constant
- * horizontal acceleration disturbance as states (offset-free MPC, Pannocchia and Rawlings
+ * acceleration disturbance (x, y, z) as states (offset-free MPC, Pannocchia and Rawlings
  * 2003), and the innovation's covariance for a gate on outliers. Its tables (F, G, L, Sinv)
  * are generated data (uavmpc_estimator.c); onboard only in a
  * design whose prediction state is longer than the quadrotor's. */

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe
 from uavmpc.model import (
     DISTURBANCE_STATES,
     NU,
@@ -41,6 +42,11 @@ STATE_SLACK = (0, 0, 0, 1, 1, 1)
 #: The largest ``MpcDesign.max_agents``: a table of 65536 senders is 4.7 MB per agent.
 MAX_AGENTS_LIMIT = 65536
 
+#: The Qball-X4's thrust per unit input against its weight, ``K / (m g)``: the scale of the
+#: flight weights (``uavmpc.tuning.tuned`` scales R by another airframe's against it).
+QBALL_ACCELERATION = 120.0 / (1.4 * 9.81)
+#: The reference governor's speed of ``MpcDesign.flight`` [m/s] (``uavmpc.tuning.tuned``).
+FLIGHT_OBJECTIVE_SPEED = 1.1
 #: Weights of ``MpcDesign.flight`` (its docstring says how they were chosen).
 FLIGHT_WEIGHTS = {
     "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
@@ -96,9 +102,17 @@ class MpcDesign:
         rotor inputs and the QP's decision variables are the commands. The paper neglects
         it (False); the flight design keeps it (:meth:`flight`).
     disturbance : bool
-        Predict with a constant horizontal acceleration disturbance as two more states
-        (offset-free MPC), estimated on board; the objective is then the steady state that
-        cancels it. False in the paper's design.
+        Predict with a constant acceleration disturbance on vx, vy and vz as three more
+        states (offset-free MPC in all three axes: the wind, and a mass or thrust unlike the
+        model's), estimated on board; the objective is then the steady state that cancels
+        it. False in the paper's design.
+    airframe : str
+        The name of the airframe whose model ``params``, ``input_bound`` and the tilt and
+        speed parts of ``state_bounds`` are (:meth:`for_airframe`); informative.
+    objective_speed : float
+        The flight design's reference governor: the objective moves towards the mode's
+        target at this speed at most [m/s] (``uavmpc.tuning.tuned`` chooses it); unused by
+        the paper's design, which has none.
     intersample : bool
         Also bound ``INTERSAMPLE_STATES`` (phi, theta, vx, vy; eqs. 16-17) at the middle of
         every sampling interval. The angle rates are not bounded in X and the torque
@@ -122,6 +136,32 @@ class MpcDesign:
     rotor_lag: bool = False
     disturbance: bool = False
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
+    airframe: str = DEFAULT_AIRFRAME
+    objective_speed: float = 2.0
+
+    @classmethod
+    def for_airframe(
+        cls, airframe: Airframe, design: str = "paper", **changes: object
+    ) -> MpcDesign:
+        """The paper's (``design="paper"``) or the flight design for ``airframe``: its model
+        (:meth:`Airframe.params`, at the design's Ts and altitude unless ``changes`` give
+        ``params``), its input bound and its bounds of X with the design's yaw bound. The
+        default airframe gives ``MpcDesign()`` and ``MpcDesign.flight()`` exactly."""
+        if design not in ("paper", "flight"):
+            raise ValueError(f"design must be 'paper' or 'flight', got {design!r}")
+        base = cls.flight() if design == "flight" else cls()
+        Ts, z_bar = base.params.Ts, base.params.z_bar
+        given = changes.pop("params", None)
+        if isinstance(given, QuadrotorParams):
+            Ts, z_bar = given.Ts, given.z_bar
+        return dataclasses.replace(
+            base,
+            airframe=airframe.name,
+            params=airframe.params(Ts, z_bar),
+            input_bound=airframe.qp_input_bound,
+            state_bounds=airframe.state_bounds(base.state_bounds[2]),
+            **changes,
+        )
 
     @classmethod
     def flight(cls, **changes: object) -> MpcDesign:
@@ -142,7 +182,8 @@ class MpcDesign:
         the rotors' whole differential range on yaw torque (inputs (+, +, -, -) at their
         bounds) and loses roll and pitch, which with a motor lag unlike the model's grew
         into a swinging of several metres."""
-        return cls(**{"rotor_lag": True, "disturbance": True, **FLIGHT_WEIGHTS, **changes})
+        flight = {"rotor_lag": True, "disturbance": True, **FLIGHT_WEIGHTS}
+        return cls(**{**flight, "objective_speed": FLIGHT_OBJECTIVE_SPEED, **changes})
 
     @property
     def name(self) -> str:
@@ -185,7 +226,7 @@ class MpcDesign:
 
     @property
     def nx(self) -> int:
-        """Size of the prediction state: eq. (2)'s 12, plus 4 rotors and 2 disturbances."""
+        """Size of the prediction state: eq. (2)'s 12, plus 4 rotors and 3 disturbances."""
         return NX + NU * self.rotor_lag + len(DISTURBANCE_STATES) * self.disturbance
 
     @property
@@ -218,19 +259,30 @@ class MpcDesign:
         if self.rotor_lag:
             parts.append(np.zeros(NU) if rotors is None else np.asarray(rotors, dtype=float))
         if self.disturbance:
-            parts.append(np.zeros(2) if disturbance is None else np.asarray(disturbance, float))
+            nd = len(DISTURBANCE_STATES)
+            parts.append(np.zeros(nd) if disturbance is None else np.asarray(disturbance, float))
         return np.concatenate(parts)
 
+    def objective_input(self, disturbance: np.ndarray | None = None) -> np.ndarray:
+        """The effective input deviations (4,) that hold the equilibrium under a constant
+        vertical acceleration ``az`` (``disturbance[2]``): the thrust ``-m az`` shared by the
+        four rotors, ``-m az / (4 K)`` each; 0 without a disturbance model."""
+        if not (self.disturbance and disturbance is not None):
+            return np.zeros(NU)
+        p = self.params
+        return np.full(NU, -p.m * float(disturbance[2]) / (NU * p.K))
+
     def objective(self, x_obj: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
-        """The equilibrium (23b) at hover state ``x_obj`` (12) under a constant horizontal
-        acceleration ``disturbance``: the tilt that cancels it, ``g theta = -ax`` and
-        ``g phi = ay`` (the steady-state target of offset-free MPC, Maeder, Borrelli and
-        Morari 2009), the rotors at their hover deviation 0."""
+        """The equilibrium (23b) at hover state ``x_obj`` (12) under a constant acceleration
+        ``disturbance`` ``[ax, ay, az]``: the tilt that cancels the horizontal part, ``g theta
+        = -ax`` and ``g phi = ay``, and the rotors at :meth:`objective_input`, which cancel
+        ``az`` (the steady-state target of offset-free MPC, Maeder, Borrelli and Morari
+        2009)."""
         x = np.array(x_obj, dtype=float)
         if self.disturbance and disturbance is not None:
-            ax, ay = disturbance
+            ax, ay, _ = disturbance
             x[3], x[4] = ay / self.params.g, -ax / self.params.g
-        return self.prediction_state(x, None, disturbance)
+        return self.prediction_state(x, self.objective_input(disturbance), disturbance)
 
     def to_dict(self) -> dict[str, object]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "params"}

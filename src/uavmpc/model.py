@@ -4,7 +4,8 @@ zero-order-hold discretisation (22) and the Riccati terminal weight (24).
 Table I, eq. (13) and eq. (15) were lost from the paper's text; the values and the rotor
 layout here are the project's reconstruction (``shared/paper/RECONSTRUCTION.md``): Quanser
 Qball-X4 parameters, plus configuration with rotors 1/2 on the body y axis (roll pair) and
-rotors 3/4 on the body x axis (pitch pair).
+rotors 3/4 on the body x axis (pitch pair). Other airframes (any layout of four rotors) are
+data, ``uavmpc.airframe``; eq. (13) follows from their rotors' positions and spins.
 
 State ``x = [x y z phi theta psi vx vy vz wx wy wz]``, input ``u = [u1 u2 u3 u4]`` (rotor
 "voltages", thrust ``T_i = eta_i K u_i`` with the rotor effectiveness ``eta_i`` in [0.01, 1]).
@@ -12,7 +13,6 @@ State ``x = [x y z phi theta psi vx vy vz wx wy wz]``, input ``u = [u1 u2 u3 u4]
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -27,6 +27,13 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "wx", "wy
 INPUT_NAMES = ("u1", "u2", "u3", "u4")
 
 
+#: The paper's plus configuration (RECONSTRUCTION.md, eq. 13): rotors 1/2 on the body y
+#: axis (the roll pair), 3/4 on the x axis (the pitch pair), 0.2 m from the centre; 1/2
+#: spin so that their reaction moments yaw the body positively, 3/4 negatively.
+PLUS_LAYOUT = ((0.0, 0.2), (0.0, -0.2), (0.2, 0.0), (-0.2, 0.0))
+PLUS_DIRECTIONS = (1.0, 1.0, -1.0, -1.0)
+
+
 @dataclass(frozen=True)
 class QuadrotorParams:
     """Table I (reconstructed), plus the sampling time and flight altitude.
@@ -37,8 +44,6 @@ class QuadrotorParams:
         Mass [kg].
     Ix, Iy, Iz : float
         Moments of inertia about the body axes [kg m^2].
-    l : float
-        Arm length [m].
     K : float
         Motor gain: thrust ``T_i = K u_i`` [N per unit input].
     K_psi : float
@@ -51,29 +56,48 @@ class QuadrotorParams:
         Sampling time [s] (not in the paper's text; see RECONSTRUCTION.md).
     z_bar : float
         Flight altitude [m].
+    rotor_positions : 4 pairs of floats
+        Each rotor's ``(x, y)`` in the body frame [m] (x forward, y left, z up); default the
+        paper's plus configuration, arms of ``l = 0.2`` m.
+    rotor_directions : 4 floats, each +1 or -1
+        The sign of each rotor's reaction moment about the body z axis (its yaw torque is
+        ``direction K_psi u``).
     """
 
     m: float = 1.4
     Ix: float = 0.03
     Iy: float = 0.03
     Iz: float = 0.04
-    l: float = 0.2
     K: float = 120.0
     K_psi: float = 4.0
     tau_m: float = 1.0 / 15.0
     g: float = 9.81
     Ts: float = 0.2
     z_bar: float = 1.0
+    rotor_positions: tuple[tuple[float, float], ...] = PLUS_LAYOUT
+    rotor_directions: tuple[float, ...] = PLUS_DIRECTIONS
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
+        for name in SCALAR_PARAMS:
+            value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value)):
-                raise ValueError(
-                    f"QuadrotorParams.{field.name} must be a finite number, got {value!r}"
-                )
-            if field.name != "z_bar" and value <= 0:
-                raise ValueError(f"QuadrotorParams.{field.name} must be positive, got {value!r}")
+                raise ValueError(f"QuadrotorParams.{name} must be a finite number, got {value!r}")
+            if name != "z_bar" and value <= 0:
+                raise ValueError(f"QuadrotorParams.{name} must be positive, got {value!r}")
+        pos = np.asarray(self.rotor_positions, dtype=float)
+        if pos.shape != (NU, 2) or not np.all(np.isfinite(pos)):
+            raise ValueError(
+                "QuadrotorParams.rotor_positions must be 4 finite (x, y) pairs [m], got "
+                f"{self.rotor_positions!r}"
+            )
+        if not all(d in (1, -1) for d in self.rotor_directions) or len(self.rotor_directions) != NU:
+            raise ValueError(
+                "QuadrotorParams.rotor_directions must be 4 values, each 1 or -1, got "
+                f"{self.rotor_directions!r}"
+            )
+        object.__setattr__(self, "rotor_positions", tuple(map(tuple, pos.tolist())))
+        object.__setattr__(self, "rotor_directions", tuple(map(float, self.rotor_directions)))
+        _check_layout(self)
 
     @property
     def c(self) -> float:
@@ -85,24 +109,49 @@ class QuadrotorParams:
         eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
         return self.m * self.g / (4.0 * self.K * eta)
 
-    def to_dict(self) -> dict[str, float]:
-        return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+    def to_dict(self) -> dict[str, object]:
+        d: dict[str, object] = {name: float(getattr(self, name)) for name in SCALAR_PARAMS}
+        d["rotor_positions"] = [list(p) for p in self.rotor_positions]
+        d["rotor_directions"] = list(self.rotor_directions)
+        return d
 
     def digest(self) -> str:
         """SHA-256 of the parameters, stored in the generated solvers' manifest."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
+#: The fields of :class:`QuadrotorParams` that are numbers (the rest: the rotor layout)
+SCALAR_PARAMS = ("m", "Ix", "Iy", "Iz", "K", "K_psi", "tau_m", "g", "Ts", "z_bar")
+
+
+def _check_layout(p: QuadrotorParams) -> None:
+    """Eq. (13) must be invertible (the four rotors give thrust, roll, pitch and yaw
+    independently), and hovering must load the rotors alike (``hover_input``'s ``m g /
+    4K``, which the generated agent and the objective assume): the centre of mass at the
+    rotors' centroid."""
+    M = mixer(p)
+    if abs(np.linalg.det(M / p.K)) < 1e-9 * max(1.0, np.abs(M / p.K).max()) ** 4:
+        raise ValueError(
+            "QuadrotorParams: the rotor layout gives no independent thrust, roll, pitch and "
+            f"yaw (eq. 13 is singular): positions {p.rotor_positions}, directions "
+            f"{p.rotor_directions}"
+        )
+    share = np.linalg.solve(M, [1.0, 0.0, 0.0, 0.0]) * p.K
+    if not np.allclose(share, 0.25, rtol=0, atol=1e-9):
+        raise ValueError(
+            "QuadrotorParams: hovering must load the four rotors alike (the centre of mass "
+            f"at the rotors' centroid); this layout shares the thrust {share.round(4).tolist()}"
+        )
+
+
 def mixer(p: QuadrotorParams) -> np.ndarray:
-    """Eq. (13) with (14): ``[Ft, tau_x, tau_y, tau_z] = mixer @ (eta * u)``."""
-    B1 = np.array(
-        [
-            [1.0, 1.0, 1.0, 1.0],
-            [p.l, -p.l, 0.0, 0.0],
-            [0.0, 0.0, -p.l, p.l],
-            [p.c, p.c, -p.c, -p.c],
-        ]
-    )
+    """Eq. (13) with (14): ``[Ft, tau_x, tau_y, tau_z] = mixer @ (eta * u)``; rotor i at
+    ``(x_i, y_i)`` rolls the body by ``y_i T_i``, pitches it by ``-x_i T_i`` and yaws it by
+    ``d_i K_psi u_i``. The paper's plus layout gives its B1 rows ``[l, -l, 0, 0]``,
+    ``[0, 0, -l, l]`` and ``[c, c, -c, -c]``."""
+    pos = np.asarray(p.rotor_positions)
+    pitch = 0.0 - pos[:, 0]  # 0.0 -: no negative zeros (the generated code's sparsity)
+    B1 = np.vstack([np.ones(NU), pos[:, 1], pitch, p.c * np.asarray(p.rotor_directions)])
     return p.K * B1
 
 
@@ -219,10 +268,10 @@ def rotor_effectiveness(effectiveness: np.ndarray) -> np.ndarray:
 
 
 #: Extra prediction states of the flight design: the four rotors' (effective) inputs, which
-#: follow the commands with the motor lag of eq. (14), then a constant horizontal
-#: acceleration disturbance (wind) on vx and vy.
+#: follow the commands with the motor lag of eq. (14), then a constant acceleration
+#: disturbance on vx, vy and vz: the wind, and a weight or thrust unlike the model's.
 ROTOR_STATES = tuple(range(NX, NX + NU))
-DISTURBANCE_STATES = (NX + NU, NX + NU + 1)
+DISTURBANCE_STATES = (NX + NU, NX + NU + 1, NX + NU + 2)
 
 
 def augmented_linearization(
@@ -231,20 +280,22 @@ def augmented_linearization(
     """Eq. (15) with the rotors of eq. (14) and a disturbance as states, for the flight design.
 
     With ``rotor_lag`` the state gains the rotor inputs ``r`` (``r' = (u - r) / tau_m``, the
-    input u is the command); with ``disturbance`` it gains ``d = [ax, ay]`` (``d' = 0``,
-    added to ``vx'`` and ``vy'``), the constant-disturbance model of offset-free MPC
-    (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009). Both False: eq. (15).
+    input u is the command); with ``disturbance`` it gains ``d = [ax, ay, az]`` (``d' = 0``,
+    added to ``vx'``, ``vy'`` and ``vz'``), the constant-disturbance model of offset-free
+    MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009): ``az`` is a mass or a
+    thrust coefficient unlike the model's (a plant heavier by ``dm`` sinks at ``-g dm / m``).
+    Both False: eq. (15).
     """
     A, B = linearize(p)
     if rotor_lag:
         A = np.block([[A, B], [np.zeros((NU, NX)), -np.eye(NU) / p.tau_m]])
         B = np.vstack([np.zeros((NX, NU)), np.eye(NU) / p.tau_m])
     if disturbance:
-        n = len(A)
-        E = np.zeros((n, 2))
-        E[6, 0] = E[7, 1] = 1.0
-        A = np.block([[A, E], [np.zeros((2, n + 2))]])
-        B = np.vstack([B, np.zeros((2, NU))])
+        n, nd = len(A), len(DISTURBANCE_STATES)
+        E = np.zeros((n, nd))
+        E[6:9] = np.eye(nd)
+        A = np.block([[A, E], [np.zeros((nd, n + nd))]])
+        B = np.vstack([B, np.zeros((nd, NU))])
     return A, B
 
 

@@ -5,9 +5,12 @@ cache, once per design, by ``uavmpc-codegen``'s generator (which needs CasADi:
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import json
 import os
 import shutil
+from functools import cache
 from pathlib import Path
 
 from uavmpc import _build
@@ -24,7 +27,7 @@ def tree_for(design: MpcDesign) -> Path:
     digest = design.digest()
     if manifest.exists() and json.loads(manifest.read_text())["design_digest"] == digest:
         return packaged
-    out = _build.cache_root() / "trees" / digest[:24]
+    out = cache_tree(design)
     if (out / "manifest.json").exists():
         return out
     try:
@@ -42,6 +45,30 @@ def tree_for(design: MpcDesign) -> Path:
     except OSError:
         shutil.rmtree(tmp, ignore_errors=True)
     return out
+
+
+def cache_tree(design: MpcDesign) -> Path:
+    """Where :func:`tree_for` keeps ``design``'s tree in the cache: keyed by the design and
+    by the generator's code (the generated tables also hold the estimator's and the
+    agent's settings, which the design does not name)."""
+    key = hashlib.sha256((design.digest() + generator_digest()).encode()).hexdigest()
+    return _build.cache_root() / "trees" / key[:24]
+
+
+@cache
+def generator_digest() -> str:
+    """SHA-256 of the sources that make a tree: ``uavmpc_codegen`` (its Python and the
+    static C it copies) and the ``uavmpc`` modules it reads settings from (all of them)."""
+    h = hashlib.sha256()
+    spec = importlib.util.find_spec("uavmpc_codegen")  # found, not imported (CasADi)
+    roots = [Path(next(iter(spec.submodule_search_locations)))] if spec else []
+    roots.append(Path(__file__).resolve().parent)
+    for root in roots:
+        for path in sorted(root.rglob("*")):
+            if path.suffix in (".py", ".c", ".h") and "__pycache__" not in path.parts:
+                h.update(path.relative_to(root).as_posix().encode())
+                h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def library_for(design: MpcDesign, precision: str = "double") -> SolverLibrary:

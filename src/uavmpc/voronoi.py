@@ -263,13 +263,37 @@ def _cells(
     H, theta = np.empty((len(face), 2)), np.empty(len(face))
     H[bis], theta[bis] = _bisectors(x[agent[bis]], x[face[bis]])
     H[~bis], theta[~bis] = workspace.H[-1 - face[~bis]], workspace.theta[-1 - face[~bis]]
+    end = np.cumsum(keep.sum(axis=1)).tolist()
+    starts = [0, *end[:-1]]
+    turns = (_canonical_order(H[a:b], a) for a, b in zip(starts, end, strict=True))
+    turn = np.concatenate([np.zeros(0, dtype=np.intp), *turns])
+    H, theta, vertices, face = H[turn], theta[turn], vertices[turn], face[turn]
     for a in (H, theta, vertices, face):
         a.setflags(write=False)  # the cells share slices of these instead of copying them
-    end = np.cumsum(keep.sum(axis=1)).tolist()
     return [
         VoronoiCell(H[a:b], theta[a:b], vertices[a:b], face[a:b])
-        for a, b in zip([0, *end[:-1]], end, strict=True)
+        for a, b in zip(starts, end, strict=True)
     ]
+
+
+def _comes_first(a: FloatArray, b: FloatArray) -> bool:
+    """Whether normal ``a`` comes before ``b`` by angle in (-pi, pi] (voronoi_cell.c's)."""
+    upper_a = a[1] > 0 or (a[1] == 0 and a[0] < 0)
+    upper_b = b[1] > 0 or (b[1] == 0 and b[0] < 0)
+    if upper_a != upper_b:
+        return bool(upper_b)
+    return bool(a[0] * b[1] - a[1] * b[0] > 0)
+
+
+def _canonical_order(H: FloatArray, first: int) -> NDArray[np.intp]:
+    """The rows ``first + j`` of one cell (CCW) turned to start at the normal of least
+    angle, as the generated code writes its cells (``voronoi_cell.c``: the same polygon,
+    the same rows in the same order, whatever order its sites were clipped in)."""
+    start = 0
+    for k in range(1, len(H)):
+        if _comes_first(H[k], H[start]):
+            start = k
+    return first + (np.arange(len(H)) + start) % len(H)
 
 
 @dataclass(frozen=True, eq=False)

@@ -51,14 +51,15 @@ Documented choices
   previous plan is dropped, since it was computed for the healthy model.
 * The flight design (``ControllerSettings.design = "flight"``) acts on its Kalman
   estimate (``uavmpc.agent.estimation``), tracks the steady state that cancels the estimated
-  wind, and moves its objective towards the mode's target at ``OBJECTIVE_SPEED`` at most
-  (except a faulty agent on its way out).
+  wind, and moves its objective towards the mode's target at ``design.objective_speed`` at
+  most (a reference governor, after Bemporad 1998; except a faulty agent on its way out).
 * A QP that does not return ``OPTIMAL`` is a failure: the agent applies its previous plan
   shifted by one step if one is left, else hovers (``u_tilde = 0``). The caller logs it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,14 +75,6 @@ from uavmpc.voronoi import Tessellation, VoronoiCell, barycenter_target
 
 #: How far inside W a joining agent aims with ``joining = "cells"`` [m].
 JOIN_MARGIN = 0.2
-#: Speed at which the flight design's objective may move towards its target [m/s] (a
-#: reference governor, after Bemporad 1998). When a Chebyshev center jumps (a cell changes
-#: its shape), the MPC's answer to the jump is saturated torque, and with a motor lag unlike
-#: its model's (2-10 ms, or 0.1 s, against the model's 1/15 s) that grew into an oscillation
-#: although the linearised loop is stable. At 1-2 m/s every lag from 0 to 0.1 s met the
-#: criteria (deploy, seeds 0-3); at 3 m/s 0, 5 ms and 0.1 s failed again. The paper's
-#: design tracks its target at once, as in Section IV.
-OBJECTIVE_SPEED = 2.0
 
 
 @dataclass(frozen=True)
@@ -369,8 +362,10 @@ class AgentController:
         x_obj[:2] = target
         if self.altitude is not None:  # a hover state at any altitude is an equilibrium (23b)
             x_obj[2] = self.altitude - self.params.z_bar
+        u_obj = None
         if self.estimator is not None:  # the steady state that cancels the disturbance
             x_obj = self.design.objective(x_obj, self.estimator.disturbance)
+            u_obj = self.design.objective_input(self.estimator.disturbance) / self.effectiveness
         bound = self.input_bounds
         polygons = {}
         holding = view is not None and view.alone and uses_cell(self.mode)
@@ -388,6 +383,7 @@ class AgentController:
             x_model,
             x_obj,
             u_prev=self._u_prev,
+            u_obj=u_obj,
             u_bounds=(-bound, bound),
             effectiveness=self.effectiveness,
             lam=self.settings.lam,
@@ -396,12 +392,14 @@ class AgentController:
 
     def _governed(self, target: np.ndarray, position: np.ndarray) -> np.ndarray:
         """The flight design's reference governor: the objective moves towards ``target`` at
-        ``OBJECTIVE_SPEED`` at most (a faulty agent, alone on its way out, goes straight)."""
+        ``design.objective_speed`` at most (a faulty agent, alone on its way out, goes
+        straight)."""
         start = position if self._objective is None else self._objective
         step = target - start
-        reach = OBJECTIVE_SPEED * self.params.Ts
-        if self.mode != Mode.OUTGOING and np.linalg.norm(step) > reach:
-            target = start + step * (reach / np.linalg.norm(step))
+        reach = self.design.objective_speed * self.params.Ts
+        n = math.sqrt(step[0] * step[0] + step[1] * step[1])  # as agent.c (norm() rounds apart)
+        if self.mode != Mode.OUTGOING and n > reach:
+            target = start + step * (reach / n)
         self._objective = target
         return target
 

@@ -2,9 +2,10 @@
 prediction model (rotors and disturbance as states).
 
 The flight design (``MpcDesign.flight``) predicts with the motor lag of eq. (14) and a
-constant horizontal acceleration disturbance. Neither is measured: the rotors' states
+constant acceleration disturbance in x, y and z. Neither is measured: the rotors' states
 follow from the commands through the model, and the disturbance shows as the part of the
-measured velocity change that the commands do not explain. The filter estimates both,
+measured velocity change that the commands do not explain (the wind; in z a weight or a
+thrust unlike the model's). The filter estimates both,
 with the 12 measured states, so that the MPC acts on an estimate, never on the raw noisy
 measurement, and its objective is the steady state that cancels the estimated disturbance
 (offset-free MPC: Pannocchia and Rawlings 2003; Maeder, Borrelli and Morari 2009, whose
@@ -58,9 +59,18 @@ class EstimatorSettings:
     rotor_noise : float
         Of the rotors' effective inputs per sample: a motor lag unlike ``tau_m``.
     disturbance_drift : float
-        Change of the disturbance per sample [m/s^2]: how fast the estimate follows a
-        changing wind (a random walk in the filter's model). 0.05 follows gusts of 2 s
-        correlation well enough for 0.1 m/s^2 of them (0.02: the estimate lags them).
+        Change of the horizontal disturbance per sample [m/s^2]: how fast the estimate
+        follows a changing wind (a random walk in the filter's model). 0.2: on RotorPy's
+        Hummingbird (0.5 kg, whose drag a 0.5 m/s Dryden gust changes by 0.2 m/s^2) 4 of 4
+        seeds meet the criteria, against 3 with 0.1 and 2 with 0.05; a 1 m/s outlier in vx
+        still scores 169 at the gate of 100 (0.05: 255). 0.02 lagged the builtin plant's
+        gusts of 2 s correlation.
+    vertical_drift : float
+        The same for the vertical disturbance [m/s^2], a weight or thrust unlike the
+        model's: 0.1, which learns it within a few samples (a plant 20 % heavier, which
+        sinks at 1.6 m/s^2 until then, sinks 0.46 m, against 0.77 m with 0.05) and keeps the
+        outlier gate's reach: a 1 m/s outlier in vz scores 146 (0.05: 176; 0.5: 55, under
+        the gate of 100, and such outliers then crashed agents).
     """
 
     position_noise: float = 0.01
@@ -71,7 +81,8 @@ class EstimatorSettings:
     acceleration_noise: float = 0.05
     angular_acceleration_noise: float = 2.0
     rotor_noise: float = 3e-3
-    disturbance_drift: float = 0.05
+    disturbance_drift: float = 0.2
+    vertical_drift: float = 0.1
 
 
 def _prior_covariance(design: MpcDesign, settings: EstimatorSettings) -> tuple[np.ndarray, ...]:
@@ -90,7 +101,7 @@ def _prior_covariance(design: MpcDesign, settings: EstimatorSettings) -> tuple[n
     if design.rotor_lag:
         W[list(ROTOR_STATES)] = s.rotor_noise**2
     if design.disturbance:
-        W[list(DISTURBANCE_STATES)] = s.disturbance_drift**2
+        W[list(DISTURBANCE_STATES)] = [s.disturbance_drift**2] * 2 + [s.vertical_drift**2]
     return scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V), C, V
 
 
@@ -139,9 +150,9 @@ class KalmanEstimator:
 
     @property
     def disturbance(self) -> np.ndarray:
-        """The estimated horizontal acceleration disturbance [m/s^2] (2,)."""
+        """The estimated acceleration disturbance ``[ax, ay, az]`` [m/s^2] (3,)."""
         if not self.design.disturbance or self.x is None:
-            return np.zeros(2)
+            return np.zeros(len(DISTURBANCE_STATES))
         return self.x[list(DISTURBANCE_STATES)].copy()
 
     def correct(self, y: np.ndarray) -> np.ndarray:

@@ -14,7 +14,13 @@ from pathlib import Path
 from tqdm import tqdm
 
 from uavmpc.agent.settings import DESIGNS
-from uavmpc.cli.common import Parser, UserError, fresh_directory
+from uavmpc.cli.common import (
+    Parser,
+    UserError,
+    add_airframe_options,
+    airframe_options,
+    fresh_directory,
+)
 from uavmpc.scenarios import BUILTINS, Scenario, ScenarioError, check_generated, load_scenario
 from uavmpc.sim.metrics import check_success, summarize
 from uavmpc.sim.simulator import SimulationError, n_samples, simulate
@@ -53,6 +59,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="TS",
         help="sampling time: only the one the solver was generated for (uavmpc-codegen --ts)",
     )
+    add_airframe_options(ap)
     return ap
 
 
@@ -63,7 +70,10 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     if args.ts is not None:
         check_generated("command line", "ts", args.ts, "--ts", args.design or "paper")
     scenario = load_scenario(args.scenario, seed=args.seed)
-    return scenario.with_overrides(duration=args.duration, lam=args.lam, design=args.design)
+    airframe, plant = airframe_options(args, scenario.airframe)
+    return scenario.with_overrides(
+        duration=args.duration, lam=args.lam, design=args.design, airframe=airframe, plant=plant
+    )
 
 
 def _run_dir(args: argparse.Namespace, scenario: Scenario) -> Path:

@@ -151,14 +151,15 @@ from uavmpc.scenarios.builtins import (
     builtin,
     load_scenario,
 )
-from uavmpc.scenarios.limits import check_generated, generated_settings
+from uavmpc.scenarios.limits import check_generated, design_for, generated_settings
 from uavmpc.scenarios.model import Scenario
-from uavmpc.scenarios.reader import load_realism
+from uavmpc.scenarios.reader import load_plant, load_realism
 from uavmpc.scenarios.specs import (
     DEFAULT_SAFETY_DISTANCE,
     DEFAULT_SEED,
     AgentSpec,
     FaultSpec,
+    PlantSpec,
     ScenarioError,
     random_positions,
 )
@@ -172,11 +173,14 @@ __all__ = [
     "QBALL",
     "AgentSpec",
     "FaultSpec",
+    "PlantSpec",
     "Scenario",
     "ScenarioError",
     "builtin",
     "check_generated",
+    "design_for",
     "generated_settings",
+    "load_plant",
     "load_realism",
     "load_scenario",
     "random_positions",

@@ -1,19 +1,31 @@
 """The limits and settings baked into the generated solvers, read from their manifest
 (``uavmpc.native.generated_design``) without loading or compiling the library: the largest
 workspace a QP takes, and Ts, the horizon and the weights, which a scenario may only
-restate."""
+restate; and the design a scenario's airframe flies (:func:`design_for`)."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from uavmpc.airframe import Airframe
+from uavmpc.design import MpcDesign
 from uavmpc.native import generated_design
 from uavmpc.scenarios.specs import ScenarioError
+from uavmpc.tuning import tuned
 
 
 def max_workspace_edges() -> int:
     """The most edges of a workspace polygon the generated QP takes (23d)."""
     return generated_design().max_workspace_edges
+
+
+def design_for(design: str, airframe: Airframe) -> MpcDesign:
+    """The design ``design`` (``"paper"``, ``"flight"``) for ``airframe``, with the packaged
+    tree's limits, Ts and horizon: the packaged design itself for its own airframe."""
+    base = generated_design(design)
+    limits = ("horizon", "max_faces", "max_workspace_edges", "max_agents", "params")
+    made = MpcDesign.for_airframe(airframe, design, **{k: getattr(base, k) for k in limits})
+    return tuned(made) if design == "flight" else made
 
 
 def generated_settings(design: str = "paper") -> dict[str, Any]:

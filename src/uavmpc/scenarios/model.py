@@ -4,7 +4,7 @@ TOML / dict form (:meth:`Scenario.to_dict`, :meth:`Scenario.from_dict`)."""
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -12,10 +12,12 @@ from typing import Any
 import numpy as np
 
 from uavmpc.agent.settings import SETTING_RULES, ControllerSettings
+from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe, builtin_airframe
+from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
 from uavmpc.model import MIN_EFFECTIVENESS
 from uavmpc.realism import Realism
-from uavmpc.scenarios.limits import generated_settings, max_workspace_edges
+from uavmpc.scenarios.limits import design_for, generated_settings, max_workspace_edges
 from uavmpc.scenarios.reader import _SETTING_KEYS, _STRING_SETTINGS, Reader, read_toml
 from uavmpc.scenarios.specs import (
     DEFAULT_SAFETY_DISTANCE,
@@ -23,6 +25,7 @@ from uavmpc.scenarios.specs import (
     FAULT_KINDS,
     AgentSpec,
     FaultSpec,
+    PlantSpec,
     ScenarioError,
     is_index,
 )
@@ -65,6 +68,11 @@ class Scenario:
     altitude : tuple of (time, z) pairs
         Flight altitude of every agent from each time on [s, m] (the objective's z in
         (23); the climb stays within the vz bound of X); empty: ``z_bar`` throughout.
+    airframe : Airframe
+        The quadrotors (``uavmpc.airframe``), whose generated solvers the agents run
+        (:attr:`mpc_design`); default the Qball-X4.
+    plant : PlantSpec
+        The simulated vehicle: its engine and where it differs from ``airframe``.
     """
 
     name: str
@@ -91,11 +99,14 @@ class Scenario:
     workspace_schedule: WorkspaceSchedule | None = None
     realism: Realism = Realism()
     altitude: tuple[tuple[float, float], ...] = ()
+    airframe: Airframe = field(default_factory=lambda: _DEFAULT)
+    plant: PlantSpec = PlantSpec()
 
     def __post_init__(self) -> None:
         src = f"scenario {self.name!r}"
         _check_values(self, src)
         _check_altitude(self, src)
+        _check_plant(self, src)
         if not isinstance(self.realism, Realism):
             raise ScenarioError(
                 src, "realism", f"got {type(self.realism).__name__}; allowed: a Realism"
@@ -172,6 +183,25 @@ class Scenario:
                 + ("" if W is self.workspace else ", at every time from the fault on"),
             )
 
+    @cached_property
+    def mpc_design(self) -> MpcDesign:
+        """The generated design the agents run: the packaged tree's design (its limits, Ts
+        and horizon) for the scenario's airframe."""
+        return design_for(self.design, self.airframe)
+
+    @cached_property
+    def plant_airframe(self) -> Airframe:
+        """The airframe of the simulated vehicle (the truth)."""
+        return self.plant.truth(self.airframe)
+
+    @cached_property
+    def plant_realism(self) -> Realism:
+        """The realism the plant flies: ``realism``, with the rotor lag of the ``[plant]``'s
+        ``motor_time_constant`` where it sets one."""
+        if "motor_time_constant" not in dict(self.plant.changes):
+            return self.realism
+        return dataclasses.replace(self.realism, rotor_tau=self.plant_airframe.motor_time_constant)
+
     @cached_property  # made once: its checks cost a run's set-up more than a sample
     def controller_settings(self) -> ControllerSettings:
         return ControllerSettings(
@@ -232,6 +262,8 @@ class Scenario:
             }
             | ({"realism": self.realism.to_dict()} if self.realism.enabled else {})
             | ({"altitude": [list(step) for step in self.altitude]} if self.altitude else {})
+            | ({} if self.airframe == _DEFAULT else {"airframe": self.airframe.to_dict()})
+            | ({} if self.plant.default else {"plant": self.plant.to_dict()})
         )
 
     @classmethod
@@ -250,11 +282,17 @@ class Scenario:
         duration: float | None = None,
         lam: float | None = None,
         design: str | None = None,
+        airframe: Airframe | None = None,
+        plant: PlantSpec | None = None,
     ) -> Scenario:
-        """A copy with a new duration, lambda and/or controller design (the run-time
-        overridable settings)."""
+        """A copy with a new duration, lambda, controller design, airframe and/or plant (the
+        run-time overridable settings)."""
         pairs = (("duration", duration), ("lam", lam), ("design", design))
+        pairs += (("airframe", airframe), ("plant", plant))
         return dataclasses.replace(self, **{k: v for k, v in pairs if v is not None})
+
+
+_DEFAULT = builtin_airframe(DEFAULT_AIRFRAME)
 
 
 def _workspace_dict(W: Workspace, schedule: WorkspaceSchedule | None) -> dict[str, Any]:
@@ -262,6 +300,24 @@ def _workspace_dict(W: Workspace, schedule: WorkspaceSchedule | None) -> dict[st
         return {"vertices": W.vertices.tolist()}
     frames = [{"time": t, "vertices": Wk.vertices.tolist()} for t, Wk in schedule.keyframes]
     return {"keyframes": frames}
+
+
+def _check_plant(sc: Scenario, src: str) -> None:
+    """RotorPy's vehicle has its own rotors and wind: the builtin plant's realism lag and
+    wind acceleration do not apply to it."""
+    if not isinstance(sc.plant, PlantSpec) or not isinstance(sc.airframe, Airframe):
+        raise ScenarioError(src, "plant", "allowed: a PlantSpec and an Airframe")
+    if sc.plant.engine != "rotorpy":
+        return
+    r = sc.realism
+    own = {"rotor_tau": r.rotor_tau, "wind_mean": any(r.wind_mean), "wind_gust": r.wind_gust}
+    for key, value in own.items():
+        if value:
+            raise ScenarioError(
+                src, f"realism.{key}", "RotorPy's vehicle has its own rotors (the airframe's "
+                "motor_time_constant) and wind ([plant] wind_mean, wind_sigma): with "
+                "engine = \"rotorpy\" set it to 0"
+            )  # fmt: skip
 
 
 def _check_altitude(sc: Scenario, src: str) -> None:

@@ -11,13 +11,23 @@ from typing import Any
 import numpy as np
 
 from uavmpc.agent.settings import DESIGNS
+from uavmpc.airframe import (
+    AIRFRAME_FIELDS,
+    DEFAULT_AIRFRAME,
+    Airframe,
+    AirframeError,
+    airframe_from_dict,
+    load_airframe,
+)
 from uavmpc.geometry import Workspace, WorkspaceSchedule
 from uavmpc.realism import REALISM_RULES, ROTOR_TAU, Realism
 from uavmpc.scenarios.limits import check_generated, max_workspace_edges
 from uavmpc.scenarios.specs import (
     DEFAULT_SEED,
+    PLANT_ENGINES,
     AgentSpec,
     FaultSpec,
+    PlantSpec,
     ScenarioError,
     random_positions,
 )
@@ -40,7 +50,7 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 # --- the TOML / dict schema ----------------------------------------------------------------
 _TOP_KEYS = ("name", "duration", "seed", "workspace", "random_agents", "agents", "faults")
-_TOP_KEYS += ("controller", "realism", "altitude")
+_TOP_KEYS += ("controller", "realism", "altitude", "airframe", "plant")
 _WORKSPACE_KEYS = ("vertices", "H", "theta", "keyframes")
 _KEYFRAME_KEYS = ("time", "vertices", "H", "theta")
 _RANDOM_KEYS = ("count", "min_separation", "margin")
@@ -57,6 +67,9 @@ _SETTING_KEYS += ("design", "side_margin", "safety_distance", "substeps")
 _SETTING_KEYS += ("neighbour_timeout", "prediction_limit", "hold_time", "gate")
 _STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
+#: ``aero`` switches RotorPy's aerodynamics on (the coefficients are the airframe's)
+_PLANT_KEYS = ("engine", "aero", "wind_mean", "wind_sigma")
+_PLANT_KEYS += tuple(k for k in AIRFRAME_FIELDS if k not in ("aero", "name", "source"))
 #: Settings baked into the generated solver: allowed only with the generated value.
 _GENERATED_KEYS = ("ts", "horizon", "q_diag", "r1", "r2")
 _REQUIRED = object()
@@ -139,7 +152,9 @@ class Reader:
         agents = randoms + [self.agent(t, key) for key, t in self.tables(d, "agents", _AGENT_KEYS)]
         faults = [self.fault(t, key) for key, t in self.tables(d, "faults", _FAULT_KEYS)]
         settings = self.controller(d)
-        realism = self.realism(d)
+        airframe = read_airframe(self, d.get("airframe", DEFAULT_AIRFRAME))
+        realism = self.realism(d, airframe)
+        plant = read_plant(self, d.get("plant", {}), airframe)
         altitude = self.get(d, "altitude", "", self.altitude, ())
         try:
             return make(
@@ -153,6 +168,8 @@ class Reader:
                 workspace_schedule=schedule,
                 realism=realism,
                 altitude=altitude,
+                airframe=airframe,
+                plant=plant,
             )
         except ScenarioError as err:
             key = self.agent_key(err.key, len(randoms))
@@ -331,8 +348,9 @@ class Reader:
             steps.append(tuple(self.number(v, f"{key}[{n + 1}]") for v in step))
         return tuple(steps)
 
-    def realism(self, d: dict) -> Realism:
-        """The ``[realism]`` table; ``rotor_tau = true`` is the Qball-X4's ``ROTOR_TAU``."""
+    def realism(self, d: dict, airframe: Airframe | None = None) -> Realism:
+        """The ``[realism]`` table; ``rotor_tau = true`` is the airframe's own motor time
+        constant (the Qball-X4's ``ROTOR_TAU``)."""
         r = self.table(d.get("realism", {}), "realism", _REALISM_KEYS)
         values = {}
         for k in _REALISM_KEYS:
@@ -340,7 +358,7 @@ class Reader:
                 continue
             v = r[k]
             if k == "rotor_tau" and v is True:
-                v = ROTOR_TAU
+                v = ROTOR_TAU if airframe is None else airframe.motor_time_constant
             ok, allowed = REALISM_RULES[k]
             if isinstance(v, bool) or not ok(v):
                 self.fail(f"realism.{k}", f"got {v!r}; allowed: {allowed}")
@@ -348,13 +366,23 @@ class Reader:
         return Realism(**values)
 
 
-def load_realism(path: Path) -> Realism:
+def load_realism(path: Path, airframe: Airframe | None = None) -> Realism:
     """The ``[realism]`` table of a TOML file (``uavmpc-sweep --realism``); the file's other
-    tables, if any, are ignored (a scenario file may serve)."""
+    tables, if any, are ignored (a scenario file may serve). ``rotor_tau = true`` is the
+    ``airframe``'s motor time constant (default: the Qball-X4's)."""
     data = read_toml(Path(path))
     if "realism" not in data:
         raise ScenarioError(str(path), "realism", "missing; allowed: a [realism] table")
-    return Reader(str(path)).realism(data)
+    return Reader(str(path)).realism(data, airframe)
+
+
+def load_plant(path: Path, airframe: Airframe) -> PlantSpec:
+    """The ``[plant]`` table of a TOML file (``--plant``), for agents of ``airframe``; the
+    file's other tables, if any, are ignored."""
+    data = read_toml(Path(path))
+    if "plant" not in data:
+        raise ScenarioError(str(path), "plant", "missing; allowed: a [plant] table")
+    return read_plant(Reader(str(path)), data["plant"], airframe)
 
 
 def _pos(v: float) -> bool:
@@ -367,3 +395,56 @@ def _nonneg(v: float) -> bool:
 
 def _unit(v: float) -> bool:
     return 0 < v < 1
+
+
+# --- the vehicle: [airframe] and [plant] ---------------------------------------------------
+def read_airframe(reader: Reader, value: Any) -> Airframe:
+    """``airframe = "NAME"`` (a built-in), ``"FILE.toml"`` (beside the scenario file) or
+    an ``[airframe]`` table."""
+    try:
+        if isinstance(value, dict):
+            return airframe_from_dict(value, f"{reader.source}: airframe")
+        if not isinstance(value, str):
+            reader.fail("airframe", f"got {value!r}; allowed: a built-in name, a TOML file "
+                      "or an [airframe] table")  # fmt: skip
+        path = Path(reader.source).parent / value
+        return load_airframe(path if value.endswith(".toml") else value)
+    except AirframeError as err:
+        key = f"airframe ({err.source}): {err.key}"
+        raise ScenarioError(reader.source, key, err.problem) from None
+
+
+def read_plant(reader: Reader, value: Any, airframe: Airframe) -> PlantSpec:
+    """The ``[plant]`` table: the engine, RotorPy's aero and wind, and the airframe
+    fields in which the simulated vehicle differs from the generated one."""
+    t = reader.table(value, "plant", _PLANT_KEYS)
+    engine = t.get("engine", "builtin")
+    if engine not in PLANT_ENGINES:
+        reader.fail("plant.engine", f"got {engine!r}; allowed: {', '.join(PLANT_ENGINES)}")
+    aero = t.get("aero", False)
+    if not isinstance(aero, bool):
+        reader.fail("plant.aero", f"got {aero!r}; allowed: true or false")
+    wind = {k: _triple(reader, t, k) for k in ("wind_mean", "wind_sigma") if k in t}
+    if "wind_sigma" in wind and min(wind["wind_sigma"]) < 0:
+        reader.fail("plant.wind_sigma", f"got {list(wind['wind_sigma'])}; allowed: >= 0")
+    if engine == "builtin" and (aero or any(map(any, wind.values()))):
+        key = "plant.aero" if aero else f"plant.{next(iter(wind))}"
+        reader.fail(key, "RotorPy's only (engine = \"rotorpy\"); the builtin plant's wind "
+                  "is [realism] wind_mean, an acceleration")  # fmt: skip
+    changes = tuple((k, t[k]) for k in _PLANT_KEYS[4:] if k in t)
+    spec = PlantSpec(engine, changes, aero, **wind)
+    try:
+        spec.truth(airframe)
+    except AirframeError as err:
+        reader.fail(f"plant.{err.key}", err.problem)
+    return spec
+
+
+def _triple(reader: Reader, t: dict, key: str) -> tuple[float, float, float]:
+    v = t[key]
+    ok = isinstance(v, list) and len(v) == 3
+    if not (ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)):
+        reader.fail(f"plant.{key}", f"got {v!r}; allowed: 3 numbers [m/s]")
+    if not all(np.isfinite(v)):
+        reader.fail(f"plant.{key}", f"got {v!r}; allowed: 3 finite numbers [m/s]")
+    return tuple(float(x) for x in v)

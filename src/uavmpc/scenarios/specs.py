@@ -1,6 +1,7 @@
 """The parts of a scenario: its agents (:class:`AgentSpec`), its faults (:class:`FaultSpec`:
-rotor faults, silent failures and lost links), the random starts (:func:`random_positions`),
-the defaults, and the error a wrong scenario raises (:class:`ScenarioError`)."""
+rotor faults, silent failures and lost links), its plant (:class:`PlantSpec`), the random
+starts (:func:`random_positions`), the defaults, and the error a wrong scenario raises
+(:class:`ScenarioError`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from uavmpc.airframe import Airframe
 from uavmpc.geometry import Workspace
 
 #: Minimum centre-to-centre distance between two agents [m]. A Qball-X4 spans about
@@ -159,3 +161,54 @@ def random_positions(
         f"cannot place {count} agents {min_separation} m apart and {margin} m inside W "
         f"({MAX_DRAWS} random draws); lower the count, min_separation or margin"
     )
+
+
+#: The plant engines (``[plant] engine``): the project's equations (3)-(14) in generated C,
+#: or RotorPy 3.0.0 (``uavmpc.sim.rotorpy_plant``, ``pip install 'uavmpc[rotorpy]'``).
+PLANT_ENGINES = ("builtin", "rotorpy")
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """The simulated vehicle (the truth), where it is not the generated airframe (the
+    controller's belief): ``[plant]`` of a scenario.
+
+    Attributes
+    ----------
+    engine : str
+        One of :data:`PLANT_ENGINES`.
+    changes : tuple of (field, value) pairs
+        Airframe fields (their TOML names, ``uavmpc.airframe``) in which the truth differs
+        from the belief, e.g. ``(("mass", 1.47),)``. A ``motor_time_constant`` here is the
+        plant's rotor lag (it replaces ``[realism] rotor_tau``).
+    aero : bool
+        RotorPy's drag and lift (the airframe's ``aero`` coefficients); RotorPy only.
+    wind_mean, wind_sigma : 3 floats
+        RotorPy's Dryden wind: mean world air velocity [m/s] and the gusts' standard deviation
+        per axis [m/s] (``uavmpc.sim.dryden``); RotorPy only (the builtin plant's wind is
+        ``[realism] wind_mean``, an acceleration).
+    """
+
+    engine: str = "builtin"
+    changes: tuple[tuple[str, Any], ...] = ()
+    aero: bool = False
+    wind_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_sigma: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def default(self) -> bool:
+        """Whether this is the builtin plant of the generated airframe."""
+        return self == PlantSpec()
+
+    def truth(self, belief: Airframe) -> Airframe:
+        """The simulated airframe: ``belief`` with :attr:`changes`."""
+        if not self.changes:
+            return belief
+        return belief.with_changes(dict(self.changes), f"[plant] of airframe {belief.name!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"engine": self.engine, **dict(self.changes)}
+        if self.engine == "rotorpy":
+            d |= {"aero": self.aero, "wind_mean": list(self.wind_mean)}
+            d["wind_sigma"] = list(self.wind_sigma)
+        return d

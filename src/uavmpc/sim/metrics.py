@@ -20,9 +20,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from uavmpc.agent.settings import MODE_NAMES, SLACK_NAMES, Fallback, Mode
+from uavmpc.model import QuadrotorParams
 
 if TYPE_CHECKING:
     from uavmpc.realism import Realism
+    from uavmpc.scenarios import Scenario
     from uavmpc.trajectory import Trajectory
 
 # --- the numbers of the summary ----------------------------------------------------------
@@ -42,14 +44,16 @@ def _trailing_mean(a: np.ndarray, samples: int) -> np.ndarray:
 
 
 def rest_window(traj: Trajectory) -> float:
-    """``REST_WINDOW`` when the run's realism options excite the agents at random (sensor
-    noise, wind gusts), else 0 (the criteria read the last sample)."""
-    return realism_rest_window(traj.scenario.realism)
+    """``REST_WINDOW`` when the run's realism options or its plant excite the agents at
+    random (sensor noise, wind gusts, RotorPy's Dryden gusts), else 0 (the criteria read
+    the last sample)."""
+    return scenario_rest_window(traj.scenario)
 
 
-def realism_rest_window(realism: Realism) -> float:
-    """:func:`rest_window` of a run with these realism options."""
-    return REST_WINDOW if (realism.sensor_noise or realism.wind_gust > 0) else 0.0
+def scenario_rest_window(scenario: Scenario) -> float:
+    """:func:`rest_window` of a run of ``scenario``."""
+    realism, gusts = scenario.realism, any(scenario.plant.wind_sigma)
+    return REST_WINDOW if (realism.sensor_noise or realism.wind_gust > 0 or gusts) else 0.0
 
 
 def window_samples(window: float, Ts: float) -> int:
@@ -91,6 +95,27 @@ def convergence_time(
         return float("nan")
     bad = np.flatnonzero(~ok)
     return float(traj.t[bad[-1] + 1] if bad.size else traj.t[0])
+
+
+def altitude_error(traj: Trajectory, window: float = 0.0) -> np.ndarray:
+    """(N,) distance of each agent from the altitude in effect at the end (the scenario's
+    ``altitude``, else ``z_bar``) at the last sample; with ``window`` [s], of its mean
+    height over the last ``window``."""
+    target = traj.scenario.altitude_at(float(traj.t[-1]))
+    z = traj.x[-_samples(traj, window) :, :, 2].mean(axis=0)
+    return np.abs(z - (traj.params.z_bar if target is None else target))
+
+
+def lowest_height(traj: Trajectory) -> tuple[float, float, int]:
+    """``(z, t, agent)``: the lowest height of a present agent at a sample [m, s, 0-based]."""
+    z = np.where(traj.active, traj.x[..., 2], np.inf)
+    k, i = np.unravel_index(int(np.argmin(z)), z.shape)
+    return float(z[k, i]), float(traj.t[k]), int(i)
+
+
+def _lowest(traj: Trajectory) -> tuple[float, float, int]:
+    z, t, i = lowest_height(traj)
+    return z, t, i + 1
 
 
 def bound_excess(traj: Trajectory) -> dict[str, float]:
@@ -193,6 +218,8 @@ def summarize(traj: Trajectory, failures: list[str] | None = None) -> dict:
             "max_speed": float(np.nanmax(np.linalg.norm(x[..., 6:9], axis=-1))),
             "bound_excess": bound_excess(traj),
             "max_outside_w": outside_w(traj),
+            "final_max_altitude_error": _nanmax(altitude_error(traj, rest_window(traj))),
+            "lowest_height": dict(zip(("z", "time", "agent"), _lowest(traj), strict=True)),
             "qp_failures": int(traj.qp_failures.sum()),
             "fallbacks": dict(
                 zip(
@@ -268,16 +295,23 @@ FIXED_POINT_SPEED = 0.05
 #: (a mean wind, which this MPC without integral action does not reject) is not averaged
 #: away and still counts in full. The paper's scenarios (no realism) read the last sample.
 REST_WINDOW = 5.0
+#: An agent at rest holds the flight altitude (the scenario's, else ``z_bar``) within this
+#: [m] (a mean over REST_WINDOW under random excitation), as CONVERGENCE_TOL in the plane.
+ALTITUDE_TOL = 0.05
+#: No present agent is ever lower than this [m]: at the default 1 m altitude, 0.7 m of sag
+#: is a crash into the floor of a lab (a rotor's downwash and the landing gear need the rest).
+GROUND_CLEARANCE = 0.3
 #: Speed-bound tolerance per unit of velocity noise: the QP bounds the *measured* velocity,
 #: so the true one exceeds 5 m/s by the measurement error, up to ~4 standard deviations over
 #: the ~10^4 samples of a run. |vx|, |vy| <= 5 + SPEED_TOL + NOISE_SIGMAS * velocity_noise.
 NOISE_SIGMAS = 4.0
 
 
-def bound_tolerances(realism: Realism) -> dict[str, float]:
+def bound_tolerances(realism: Realism, surprise: float = 0.0) -> dict[str, float]:
     """How far each bound of :func:`bound_excess` may be exceeded in ``check_success``, for
     a run with these realism options: the tolerances above, the speeds' grown by
-    ``NOISE_SIGMAS`` times the velocity noise."""
+    ``NOISE_SIGMAS`` times the velocity noise, and vz's by ``surprise``
+    (:func:`vertical_surprise`)."""
     noise = NOISE_SIGMAS * realism.velocity_noise
     speed_tol = SPEED_TOL + noise
     return {
@@ -287,8 +321,25 @@ def bound_tolerances(realism: Realism) -> dict[str, float]:
         "psi": PSI_TOL,
         "vx": speed_tol,
         "vy": speed_tol,
-        "vz": VZ_TOL + noise,
+        "vz": VZ_TOL + noise + surprise,
     }
+
+
+def run_tolerances(traj: Trajectory) -> dict[str, float]:
+    """:func:`bound_tolerances` of a run: its realism, and its plant's weight or thrust."""
+    Ts = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 0.0
+    return bound_tolerances(traj.scenario.realism, vertical_surprise(traj.scenario, Ts))
+
+
+def vertical_surprise(scenario: Scenario, Ts: float) -> float:
+    """The vertical speed [m/s] the simulated vehicle gains over one sample at the hover
+    input of the generated airframe, ``|a| Ts`` with ``a = g (K' m / (K m') - 1)`` (primes:
+    the truth of ``[plant]``): no controller can see a weight or a thrust unlike its
+    model's before it has measured its effect, so vz's bound carries it. 0 without a
+    mismatch; 0.33 m/s with a plant 20 % heavier."""
+    belief, truth = scenario.airframe, scenario.plant_airframe
+    ratio = (truth.thrust_coefficient * belief.mass) / (belief.thrust_coefficient * truth.mass)
+    return abs(QuadrotorParams.g * (ratio - 1.0)) * Ts
 
 
 def check_success(traj: Trajectory) -> list[str]:
@@ -300,6 +351,9 @@ def check_success(traj: Trajectory) -> list[str]:
       agent whose link was lost for a while must so have rejoined;
     * every agent with a rotor fault left W and reached its exit target area (``LEFT``); a
       silent agent, which dropped out, is in no criterion;
+    * every agent at rest (in the formation or ``LEFT``) holds the flight altitude within
+      ``ALTITUDE_TOL``, and no present agent is ever lower than ``GROUND_CLEARANCE``
+      (whatever the realism);
     * no two agents ever come closer than the safety distance;
     * the nonlinear trajectories keep ``|u_tilde|`` within its bound (``input_bound / eta``
       for a faulty rotor), ``|phi|, |theta|`` within ``pi/12 + ANGLE_TOL``, ``|psi|`` within
@@ -309,8 +363,10 @@ def check_success(traj: Trajectory) -> list[str]:
     With the scenario's realism options (``uavmpc.realism``) the criteria are the same but
     for two documented adaptations to noise: under random excitation (sensor noise, wind
     gusts) the rest criteria read means over the last ``REST_WINDOW`` seconds, and the
-    speed bound's tolerance grows by ``NOISE_SIGMAS`` times the velocity noise. The safety
-    distance, the input bounds and the tilt tolerance never change.
+    speed bound's tolerance grows by ``NOISE_SIGMAS`` times the velocity noise. A plant
+    whose weight or thrust is not the model's (``[plant]``) adds one to vz's:
+    :func:`vertical_surprise`. The safety distance, the input bounds, the tilt tolerance
+    and the altitude criteria never change.
     """
     sc = traj.scenario
     failures = []
@@ -341,6 +397,7 @@ def check_success(traj: Trajectory) -> list[str]:
             failures.append(
                 f"agent {n} still moves at {speed[i]:.3f} m/s (> {FIXED_POINT_SPEED}){over}"
             )
+    failures += _altitude_failures(traj, gone, window, over)
     d, t, (a, b) = traj.closest
     if d <= sc.safety_distance:
         failures.append(
@@ -348,7 +405,27 @@ def check_success(traj: Trajectory) -> list[str]:
             f"(safety distance {sc.safety_distance} m)"
         )
     excess = bound_excess(traj)
-    for name, tol in bound_tolerances(sc.realism).items():
+    for name, tol in run_tolerances(traj).items():
         if excess[name] > tol:
             failures.append(f"|{name}| exceeds its bound by {excess[name]:.4g} (> {tol:g})")
+    return failures
+
+
+def _altitude_failures(traj: Trajectory, gone: set[int], window: float, over: str) -> list[str]:
+    """The altitude criteria of :func:`check_success`."""
+    failures = []
+    off = altitude_error(traj, window)
+    at_rest = (traj.mode[-1] == Mode.DEPLOY) | (traj.mode[-1] == Mode.LEFT)
+    for i in np.flatnonzero(at_rest):
+        if i not in gone and not off[i] <= ALTITUDE_TOL:
+            failures.append(
+                f"agent {i + 1} ends {off[i]:.3f} m off the flight altitude (> {ALTITUDE_TOL} m)"
+                f"{over}"
+            )
+    z, t, i = lowest_height(traj)
+    if not z >= GROUND_CLEARANCE:
+        failures.append(
+            f"agent {i + 1} was {z:.3f} m above the ground at t = {t:g} s "
+            f"(< {GROUND_CLEARANCE} m: a crash)"
+        )
     return failures

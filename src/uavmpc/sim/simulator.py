@@ -45,18 +45,20 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from uavmpc.agent.settings import Mode
+from uavmpc.design import MpcDesign
 from uavmpc.model import NU, NX, hover_state
-from uavmpc.native import SolverLibrary, load_library
+from uavmpc.native import SolverLibrary
 from uavmpc.scenarios import FaultSpec, Scenario
 from uavmpc.sim.disturbances import Disturbances
 from uavmpc.sim.metrics import (
     CONVERGENCE_TOL,
     FIXED_POINT_SPEED,
-    realism_rest_window,
+    scenario_rest_window,
     window_samples,
 )
 from uavmpc.sim.network import Deliveries
@@ -65,6 +67,10 @@ from uavmpc.sim.plant import Plant, PlantStep
 from uavmpc.sim.python_agents import PythonAgents
 from uavmpc.sim.recording import Recorder
 from uavmpc.trajectory import RealismRecord, Trajectory
+
+if TYPE_CHECKING:
+    from uavmpc.sim.rotorpy_plant import RotorPyStep
+from uavmpc.trees import library_for
 
 
 class SimulationError(RuntimeError):
@@ -93,7 +99,9 @@ class _Run:
                 f"{limit} at most (the onboard agent's neighbour table); run "
                 f"`uavmpc-codegen --max-agents {N}`"
             )
-        self.plant = Plant(library)
+        rotorpy = sc.plant.engine == "rotorpy"  # else the generated one of the truth
+        self.plant = None if rotorpy else Plant(plant_library(sc, library))
+        self._rotorpy: RotorPyStep | None = None  # one per run: it keeps rotors and gusts
         self.W = sc.workspace
         self.altitude: float | None = None  # in effect at the last sample (None: z_bar)
         self.settings = sc.controller_settings
@@ -117,15 +125,15 @@ class _Run:
             if f.kind == "lost_link":
                 self._schedule(f.time + f.duration, "link_back", f)
         self.last_event = max(self.events, default=0)
-        self.rest_samples = window_samples(realism_rest_window(sc.realism), p.Ts)
-        self.realism = Disturbances(sc.realism, sc.seed, N, len(t), p.Ts)
+        self.rest_samples = window_samples(scenario_rest_window(sc), p.Ts)
+        self.realism = Disturbances(sc.plant_realism, sc.seed, N, len(t), p.Ts)
         self.deliveries = Deliveries(self.realism, N, self.settings.joining == "cells")
-        self.substeps = sc.realism.plant_substeps(p.Ts, sc.substeps)
+        self.substeps = sc.plant_realism.plant_substeps(p.Ts, sc.substeps)
         seen = self.realism.rec.get("seen")
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
         swarm = onboard_swarm(sc, library, onboard)
         self.swarm = PythonAgents(self) if swarm is None else OnboardAgents(self, swarm)
-        self._plant_step: PlantStep | None = None
+        self._plant_step: PlantStep | RotorPyStep | None = None
 
     def _schedule(self, when: float, kind: str, what: object) -> None:
         step = int(np.ceil(when / self.params.Ts - 1e-9))
@@ -241,11 +249,7 @@ class _Run:
         present, rec = self.present, self.rec
         step = self._plant_step
         if step is None:
-            h, tau = self.params.Ts / self.substeps, self.scenario.realism.rotor_tau
-            disturbed = self.realism.rotor is not None
-            step = self._plant_step = PlantStep(
-                self.plant, self.rows, self.x, rec.peak, self.eta, h, self.substeps, disturbed, tau
-            )
+            step = self._plant_step = self._engine_step()
         if step.disturbed:
             disturbance = self.realism.plant_inputs(k, present, self.params.hover_input())
             step.rotor[:], step.accel[:] = disturbance["rotor"], disturbance["accel"]
@@ -262,6 +266,26 @@ class _Run:
             t = float(self.t[k] + s * self.params.Ts / self.substeps)
             rec.closest = (float(d), t, (present[int(a)], present[int(b)]))
         rec.phase["integrate"] += time.perf_counter() - t0
+
+    def _engine_step(self) -> PlantStep | RotorPyStep:
+        """The plant's step for the present agents: the builtin plant's, made anew, or the
+        run's RotorPy engine, moved onto them."""
+        h, peak = self.params.Ts / self.substeps, self.rec.peak
+        if self.plant is not None:
+            tau = self.scenario.plant_realism.rotor_tau
+            disturbed = self.realism.rotor is not None
+            return PlantStep(self.plant, self.rows, self.x, peak, self.eta, h, self.substeps,
+                             disturbed, tau)  # fmt: skip
+        if self._rotorpy is None:
+            from uavmpc.sim import rotorpy_plant  # RotorPy: imported only when it flies
+
+            self._rotorpy = rotorpy_plant.scenario_step(
+                self.scenario, self.rows, self.x, peak, self.eta, h, self.substeps,
+                self.params.z_bar,
+            )  # fmt: skip
+        else:
+            self._rotorpy.set_rows(self.rows)
+        return self._rotorpy
 
     def settled(self, k: int) -> bool:
         """Every scheduled event is past and every present agent is LEFT or in DEPLOY at
@@ -335,17 +359,32 @@ def simulate(
 
 
 def _library(scenario: Scenario, library: SolverLibrary | None) -> SolverLibrary:
-    """The generated solvers of the scenario's controller design (or ``library``, which
-    must be of that design)."""
+    """The generated solvers of the scenario's controller design for its airframe (or
+    ``library``, which must be of that design and airframe)."""
     design = scenario.controller_settings.design
     if library is None:
-        return load_library(design=design)
+        return library_for(scenario.mpc_design)
     if library.design.name != design:
         raise ValueError(
             f"the scenario's controller design is {design!r} but the library in "
             f"{library.src} was generated for the {library.design.name!r} design"
         )
+    if library.design.params != scenario.mpc_design.params:
+        raise ValueError(
+            f"the scenario's airframe is {scenario.airframe.name!r} but the library in "
+            f"{library.src} was generated for the {library.design.airframe!r} one"
+        )
     return library
+
+
+def plant_library(scenario: Scenario, library: SolverLibrary) -> SolverLibrary:
+    """The generated plant of the scenario's simulated vehicle: the agents' ``library``
+    when the ``[plant]`` changes nothing of the airframe's model, else the paper design's
+    tree for the truth (generated into the cache on first use: ``uavmpc.trees``)."""
+    truth = scenario.plant_airframe.params(library.design.params.Ts, library.design.params.z_bar)
+    if truth == library.design.params:
+        return library
+    return library_for(MpcDesign.for_airframe(scenario.plant_airframe, params=truth))
 
 
 def n_samples(scenario: Scenario, library: SolverLibrary | None = None) -> int:

@@ -15,11 +15,19 @@ from tqdm import tqdm
 
 from uavmpc.agent.settings import AVOIDANCE, DESIGNS
 from uavmpc.agent.settings import JOINING as JOINING_RULES
-from uavmpc.cli.common import Parser, UserError, fresh_directory
+from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe, builtin_airframe
+from uavmpc.cli.common import (
+    Parser,
+    UserError,
+    add_airframe_options,
+    airframe_options,
+    fresh_directory,
+)
 from uavmpc.native import generated_manifest, generated_sources_digest
 from uavmpc.realism import Realism
 from uavmpc.scenarios import (
     ScenarioError,
+    design_for,
     load_realism,
 )
 from uavmpc.sweep.summary import campaign_summary, format_summary, save_figures
@@ -33,6 +41,7 @@ from uavmpc.sweep.trials import (
     TrialSpec,
     connect,
     n_agents_of,
+    prepare_trees,
     run_dask,
     run_local,
 )
@@ -84,6 +93,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE.toml",
         help="run every trial with the [realism] table of FILE (uavmpc.realism)",
     )
+    add_airframe_options(ap)
     return ap
 
 
@@ -127,23 +137,25 @@ def _options(args: argparse.Namespace) -> tuple[int, int]:
     return lo, hi
 
 
-def _realism(path: Path) -> Realism:
+def _realism(path: Path, airframe: Airframe) -> Realism:
     try:
-        return load_realism(path)
+        return load_realism(path, airframe)
     except ScenarioError as err:
         raise UserError(f"--realism: {err}") from None
 
 
-def _code(design: str) -> dict[str, Any]:
+def _code(design: str, airframe: Airframe) -> dict[str, Any]:
     """The code the trials run: the package's version and the design's generated C (the
-    tree :func:`uavmpc.native.load_library` compiles)."""
-    return {
-        "uavmpc_version": importlib.metadata.version("uavmpc"),
-        "generated_code": {
+    packaged tree's digests; for another airframe, its design's, whose tree
+    ``uavmpc.trees`` generates from the package's code)."""
+    if airframe == builtin_airframe(DEFAULT_AIRFRAME):
+        code = {
             "design_digest": generated_manifest(design)["design_digest"],
             "sources_digest": generated_sources_digest(design),
-        },
-    }
+        }
+    else:
+        code = {"design_digest": design_for(design, airframe).digest()}
+    return {"uavmpc_version": importlib.metadata.version("uavmpc"), "generated_code": code}
 
 
 def _difference(key: str, before: Any, now: Any, design: str) -> str:
@@ -229,11 +241,16 @@ def main(argv: list[str] | None = None) -> int:
             settings = (("avoidance", args.avoidance), ("joining", args.joining))
             settings += (("design", args.design),)
             campaign |= dict(settings)
+            airframe, plant = airframe_options(args, builtin_airframe(DEFAULT_AIRFRAME))
             # without --realism a trial runs with the Scenario's default, Realism()
-            realism = Realism() if args.realism is None else _realism(args.realism)
+            realism = Realism() if args.realism is None else _realism(args.realism, airframe)
             if args.realism is not None:
                 settings += (("realism", realism),)
-            campaign |= {"realism": realism.to_dict(), **_code(args.design)}
+            for name, value in (("airframe", airframe), ("plant", plant)):
+                if args.__dict__[name] is not None:  # recorded only when given: old folders
+                    settings += ((name, value),)
+                    campaign[name] = value.to_dict()
+            campaign |= {"realism": realism.to_dict(), **_code(args.design, airframe)}
             _check_campaign(args.out, campaign)
             table = TrialTable(args.out / f"{TABLE}.{args.format}")
             done = set(table.read()["seed"].dropna().astype(int))
@@ -278,9 +295,7 @@ def _run(specs: list[TrialSpec], args: argparse.Namespace, client: Any, table: T
         if client is not None:
             run_dask(specs, client, progress)
         else:
-            from uavmpc.native import load_library
-
-            load_library(design=args.design)  # compile the C once, before the workers need it
+            prepare_trees(specs[0])  # generate and compile once, before the workers need it
             run_local(specs, args.workers or os.cpu_count() or 1, progress)
     finally:
         progress.close()

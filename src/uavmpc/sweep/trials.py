@@ -25,10 +25,11 @@ from uavmpc.scenarios import (
     Scenario,
     random_positions,
 )
-from uavmpc.sim.metrics import bound_tolerances, check_success, summarize
-from uavmpc.sim.simulator import simulate
+from uavmpc.sim.metrics import check_success, run_tolerances, summarize
+from uavmpc.sim.simulator import plant_library, simulate
 from uavmpc.sweep.table import COLUMNS
 from uavmpc.trajectory import Trajectory
+from uavmpc.trees import library_for
 
 KINDS = ("deploy", "outgoing", "incoming", "silent", "lost-link")
 #: Side of the square workspace W [m] (Section V-A).
@@ -299,9 +300,7 @@ def measure(traj: Trajectory) -> dict[str, Any]:
         "min_separation": d_min["distance"],
         "min_separation_time": d_min["time"],
         "collision": d_min["distance"] < traj.scenario.safety_distance,
-        "bound_violations": sum(
-            excess[n] > tol for n, tol in bound_tolerances(traj.scenario.realism).items()
-        ),
+        "bound_violations": sum(excess[n] > tol for n, tol in run_tolerances(traj).items()),
         "tilt_excess": max(excess["phi"], excess["theta"]),
         "speed_excess": max(excess["vx"], excess["vy"]),
         "input_excess": excess["u_tilde"],
@@ -329,6 +328,21 @@ def error_row(spec: TrialSpec, message: str, wall_time: float | None = None) -> 
     return row
 
 
+def spec_scenario(spec: TrialSpec) -> Scenario:
+    """The scenario of one trial."""
+    scenario = trial_scenario(spec.kind, spec.n_agents, spec.seed)
+    return dataclasses.replace(
+        scenario.with_overrides(duration=spec.duration), **dict(spec.settings)
+    )
+
+
+def prepare_trees(spec: TrialSpec) -> None:
+    """Generate (if need be) and compile the trees a trial like ``spec`` runs: the agents'
+    and the plant's, once, before the workers need them."""
+    scenario = spec_scenario(spec)
+    plant_library(scenario, library_for(scenario.mpc_design))
+
+
 def run_trial(spec: TrialSpec) -> dict[str, Any]:
     """Build, simulate and measure one trial; never raises (errors go into the row, which
     then keeps the description of the trial and has no measurements).
@@ -341,10 +355,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     start = time.perf_counter()
     described: dict[str, Any] = {}
     try:
-        scenario = trial_scenario(spec.kind, spec.n_agents, spec.seed)
-        scenario = dataclasses.replace(
-            scenario.with_overrides(duration=spec.duration), **dict(spec.settings)
-        )
+        scenario = spec_scenario(spec)
         described = describe(scenario)
         measured = measure(simulate(scenario, settle=SETTLE))
     except Exception as err:  # a trial's failure is data: record it, go on
