@@ -211,6 +211,12 @@ def test_each_agent_owns_its_cell(case) -> None:
         assert np.all(d[:, i] <= d.min(axis=1) + GEO_TOL * L), f"V_{i} reaches past a bisector"
 
 
+def _corner_sine(cell, k: int) -> float:
+    """|sin| of the angle between the two rows of ``cell`` meeting at its vertex k."""
+    a, b = cell.H[k - 1], cell.H[k]
+    return abs(float(a[0] * b[1] - a[1] * b[0]))
+
+
 @_settings(300)
 @given(tessellations())
 def test_neighbour_relation_is_symmetric(case) -> None:
@@ -227,10 +233,17 @@ def test_neighbour_relation_is_symmetric(case) -> None:
                 continue
             back = np.flatnonzero(cells[j].face_owner == i)
             assert back.size == 1, f"{j} is a neighbour of {i} but not the other way round"
-            k, b = len(cell.theta), back[0]
+            k, b, kj = len(cell.theta), back[0], len(cells[j].theta)
             mine = cell.vertices[[row, (row + 1) % k]]
-            theirs = cells[j].vertices[[(b + 1) % len(cells[j].theta), b]]
-            np.testing.assert_allclose(mine, theirs, rtol=0, atol=GEO_TOL * L)
+            theirs = cells[j].vertices[[(b + 1) % kj, b]]
+            # a vertex snapped onto a line (within EDGE_TOL * L) slides along the other row
+            # by up to that over the sine of their angle: two nearly parallel bisectors
+            sines = np.minimum(
+                [_corner_sine(cell, row), _corner_sine(cell, (row + 1) % k)],
+                [_corner_sine(cells[j], (b + 1) % kj), _corner_sine(cells[j], b)],
+            )
+            gap = np.linalg.norm(mine - theirs, axis=1)
+            assert np.all(gap <= GEO_TOL * L / np.minimum(sines, 1.0)), (gap, sines)
 
 
 @_settings(300)

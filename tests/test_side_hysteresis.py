@@ -143,14 +143,15 @@ QBALL_REALISM = load_realism(REPO / "examples" / "qball-realism.toml")
 CAMPAIGN = (("avoidance", "regions"), ("design", "flight"), ("realism", QBALL_REALISM))
 
 
-@pytest.mark.parametrize("seed", [167])
+@pytest.mark.parametrize("seed", [242])
 def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
     """Of seeds 0-499 of ``uavmpc-sweep --scenario outgoing --agents 5:30 --design flight
     --realism examples/qball-realism.toml --avoidance regions`` with the sides taken afresh
-    at every sample (side_margin = 0), seed 167 collides (0.95 m); with the hysteresis it
-    meets every criterion (1.53 m closest approach). Seeds 120 and 444, which collided so
-    before each agent kept a neighbour table and the alarm carried the faulty agent's
-    position, no longer do either way."""
+    at every sample (side_margin = 0), seeds 73, 242 and 289 collide (0.39, 0.77 and
+    0.99 m); with the hysteresis all three meet every criterion (1.07, 1.39 and 1.52 m).
+    Seed 242 is the one clear of the safety distance on both sides. Seeds 120, 444 and 167
+    collided so under earlier dynamics (before the neighbour table, the offset-free
+    altitude), and no longer do either way."""
     spec = TrialSpec("outgoing", seed, n_agents_of(seed, 5, 30), None, CAMPAIGN)
     row = run_trial(spec)
     assert row["error"] == "" and not row["collision"] and row["success"], row["failures"]
@@ -158,10 +159,10 @@ def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
     assert before["collision"]
 
 
-@pytest.mark.parametrize("seed", [167])
+@pytest.mark.parametrize("seed", [242])
 def test_the_python_agents_fly_those_trials_as_the_c_agents_do(seed: int) -> None:
     """The same trial on the Python agents: the same collision without the hysteresis
-    (measured 0.95 m), none with it (1.53 m)."""
+    (measured 0.77 m), none with it (1.39 m)."""
     sc = trial_scenario("outgoing", n_agents_of(seed, 5, 30), seed)
     sc = replace(sc, **dict(CAMPAIGN))
     closest = {
