@@ -572,6 +572,26 @@ def test_a_rerun_with_another_design_or_realism_is_refused(
     assert "generated C" not in line  # another design's code differs, and that is no news
 
 
+def test_a_rerun_with_another_airframe_or_plant_is_refused(one_trial_campaign, tmp_path, capsys):
+    """--airframe and --plant are recorded in campaign.json (only when given, so that the
+    folders of earlier campaigns stay valid): a rerun with them into a folder without them
+    is refused, and so is one with another airframe or plant."""
+    plant = tmp_path / "plant.toml"
+    plant.write_text("[plant]\nmass = 1.5\n")
+    for option in (["--airframe", "hummingbird"], ["--plant", str(plant)]):
+        out = tmp_path / option[0].strip("-")
+        line = refusal(copy_campaign(one_trial_campaign, out) + option, out, capsys)
+        assert f"its campaign.json lacks {option[0].strip('-')}" in line, line
+    out = tmp_path / "mine"
+    args = campaign(out, "deploy", 1, "--workers", "1", "--plant", str(plant))
+    assert sweep.main(args) == 0
+    recorded = json.loads((out / "campaign.json").read_text())
+    assert recorded["plant"] == {"engine": "builtin", "mass": 1.5}
+    plant.write_text("[plant]\nmass = 1.6\n")
+    line = refusal(args, out, capsys)
+    assert "(plant: mass recorded 1.5, now 1.6)" in line, line
+
+
 def test_a_campaign_of_other_code_is_refused(one_trial_campaign, tmp_path, capsys):
     recorded = json.loads((one_trial_campaign / "campaign.json").read_text())
     code = recorded["generated_code"] | {"sources_digest": "0" * 64}

@@ -208,7 +208,8 @@ def _check_campaign(out: Path, campaign: dict[str, Any]) -> None:
                 "realism or code; use another --out folder"
             )
         differing = [k for k in {**campaign, **before} if before.get(k) != campaign.get(k)]
-        if before["design"] != campaign["design"] and "generated_code" in differing:
+        other = before["design"] != campaign["design"] or "airframe" in differing
+        if other and "generated_code" in differing:
             differing.remove("generated_code")  # another design has other code: no news
         if differing:
             detail = "; ".join(
