@@ -119,17 +119,18 @@ def main() -> None:
         for option in ("none", *LEVELS):
             mine = [r for r in rows if r["design"] == d and r["option"] == option]
             for level in sorted({r["level"] for r in mine}):
-                print(f"{d:>7} {_line(option, level, [r for r in mine if r['level'] == level])}")
+                print(f"{d:>7} {line(option, level, [r for r in mine if r['level'] == level])}")
 
 
-def _line(option: str, level: float, here: list[dict]) -> str:
+def line(option: str, level: float, here: list[dict], width: int = 15) -> str:
+    """A row of the printed table: the runs ``here`` of one option at one level."""
     t = np.array([r["convergence_time"] for r in here])
     ok = np.isfinite(t)
     conv = f"{np.median(t[ok]):9.1f}" if ok.any() else f"{'-':>9}"
     offs = [r.get("final_offset", np.nan) for r in here]
     tilt = [r.get("tilt_excess", np.nan) for r in here]
     return (
-        f"{option:>15} {level:>7.3g} {conv} {(~ok).sum():>4} "
+        f"{option:>{width}} {level:>7.3g} {conv} {(~ok).sum():>4} "
         f"{min(r['min_separation'] for r in here):>11.2f} {np.nanmax(offs):>10.3f} "
         f"{np.nanmax(tilt):>11.3f} {sum(r['success'] for r in here):>2}/{len(here)}"
     )
