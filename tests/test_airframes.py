@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -22,11 +23,19 @@ from uavmpc.airframe import (
 )
 from uavmpc.design import MpcDesign
 from uavmpc.model import mixer
+from uavmpc.realism import Realism
 from uavmpc.scenarios import Scenario, ScenarioError, builtin, design_for
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
 from uavmpc.trees import cache_tree, library_for
-from uavmpc.tuning import LAG_RANGE, MAX_RADIUS, LinearLoop, tuned, tuning_report
+from uavmpc.tuning import (
+    LAG_RANGE,
+    MARGIN_CAPS,
+    MAX_RADIUS,
+    LinearLoop,
+    tuned,
+    tuning_report,
+)
 
 QBALL = builtin_airframe("qball-x4")
 
@@ -171,6 +180,61 @@ def test_the_rule_makes_every_airframes_loop_stable_over_its_lag_range(name: str
     tau = d.params.tau_m
     assert all(loop.spectral_radius(f * tau) <= MAX_RADIUS for f in LAG_RANGE)
     assert 0 < d.objective_speed <= d.state_bounds[3]
+
+
+@pytest.mark.parametrize("name", ["qball-x4", "hummingbird", "crazyflie"])
+def test_the_margins_are_the_edges_of_stability_and_hold_the_swept_mismatches(name: str) -> None:
+    """Each margin of the manifest is where the loop's spectral radius crosses 1: within
+    it 1 % is stable and 1 % past it is not (unless the search reached its cap). On the
+    Qball-X4 they cover every level of docs/mismatch_sweep.py: twice its motor lag, and
+    thrusts of 1/1.2 to 1.15 times the model's (mass +-20 %, K +-15 %)."""
+    d = design_for("flight", builtin_airframe(name))
+    loop, tau = LinearLoop(d), d.params.tau_m
+    margins = tuning_report(d).margins
+    edges = {
+        "lag_low": (lambda f: loop.spectral_radius(f * tau), 0.0),
+        "lag": (lambda f: loop.spectral_radius(f * tau), MARGIN_CAPS["lag"]),
+        "delay": (lambda t: loop.spectral_radius(tau, delay=t), MARGIN_CAPS["delay"]),
+        "gain_low": (lambda g: loop.spectral_radius(tau, gain=g), 1 / MARGIN_CAPS["gain"]),
+        "gain_high": (lambda g: loop.spectral_radius(tau, gain=g), MARGIN_CAPS["gain"]),
+    }
+    for key, (radius, cap) in edges.items():
+        edge = margins[key]
+        inward = 1.01 if key.endswith("_low") else 0.99
+        assert radius(edge * inward) < 1.0, key
+        if edge != cap:
+            assert radius(edge / inward) > 1.0, key
+    if name == "qball-x4":
+        assert margins["lag"] > 2.0 and margins["gain_low"] < 1 / 1.2 < 1.15 < margins["gain_high"]
+    assert (margins["lag_low"] == 0.0) == (name != "crazyflie")  # its loop needs some lag
+
+
+def test_a_flight_design_on_rotors_it_cannot_fly_is_warned_of_and_flies_its_own() -> None:
+    """The Crazyflie's flight design (R 9x the scaled Qball-X4's for its 72 ms motors) is
+    unstable on rotors without lag, the builtin plant's default: the run says so, naming
+    its margins and the fix. On its own motor lag it meets the deploy criteria; the
+    Qball-X4's flight design is stable without lag, and is not warned of."""
+    af = builtin_airframe("crazyflie")
+    sc = builtin("deploy").with_overrides(design="flight", airframe=af, duration=60.0)
+    with pytest.warns(RuntimeWarning, match=r"unstable on this plant's motor lag, 0 s .*from 0.4"):
+        simulate(dataclasses.replace(sc, duration=1.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        own = simulate(dataclasses.replace(sc, realism=Realism(rotor_tau=af.motor_time_constant)))
+        simulate(builtin("deploy").with_overrides(design="flight", duration=1.0))
+    assert check_success(own) == []
+
+
+def test_a_delayed_input_is_the_same_loop_either_side_of_a_whole_sample() -> None:
+    """The latency's two branches (whole samples in the input queue, the rest in the hold)
+    meet: a delay of Ts less 1 ns and of Ts give the same loop; no delay gives the loop
+    without the queue, whose spectral radius the rule recorded."""
+    loop, tau = LinearLoop(MpcDesign.flight()), 1.0 / 15.0
+    Ts = loop.design.params.Ts
+    assert loop.spectral_radius(tau, delay=Ts - 1e-9) == pytest.approx(
+        loop.spectral_radius(tau, delay=Ts), rel=1e-6
+    )
+    assert loop.spectral_radius(tau, delay=0.0) == tuning_report(MpcDesign.flight()).radius[2]
 
 
 def test_another_airframe_flies_on_a_tree_generated_on_demand() -> None:

@@ -7,6 +7,7 @@ linearised plant with a motor lag of its own."""
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 from functools import cache
 
@@ -51,27 +52,40 @@ class LinearLoop:
         self.F, self.G = d.prediction_model()
         self.L = kalman_gain(d, estimator or EstimatorSettings()) if d.nx > NX else np.eye(d.nx, NX)
 
-    def matrix(self, plant_tau: float) -> np.ndarray:
+    def matrix(self, plant_tau: float, delay: float = 0.0, gain: float = 1.0) -> np.ndarray:
         """The loop's transition matrix over one sample, on the state [plant (12, and its 4
-        rotors with a lag), predicted estimate, previous input]; the estimate is corrected
-        first."""
-        d, F, G, L, Kx, Ku = self.design, self.F, self.G, self.L, self.Kx, self.Ku
-        p = dataclasses.replace(d.params, tau_m=plant_tau) if plant_tau > 0 else d.params
-        Fp, Gp = zoh(*augmented_linearization(p, plant_tau > 0, False), d.params.Ts)
-        n = d.nx
-        Cp, C = np.eye(NX, len(Fp)), np.eye(NX, n)
-        corr_p, corr_m = L @ Cp, np.eye(n) - L @ C
-        vp, vm = Kx @ corr_p, Kx @ corr_m
-        return np.block(
-            [
-                [Fp + Gp @ vp, Gp @ vm, Gp @ Ku],
-                [F @ corr_p + G @ vp, F @ corr_m + G @ vm, G @ Ku],
-                [vp, vm, Ku],
-            ]
-        )
+        rotors with a lag), predicted estimate, the last ``1 + delay // Ts`` inputs]; the
+        estimate is corrected first. The plant receives each input ``delay`` [s] late
+        (computation and actuation latency, which the model does not know of) and makes
+        ``gain`` times its thrust (a thrust coefficient, or a weight, off by that)."""
+        d, F, G, L = self.design, self.F, self.G, self.L
+        Fp, late, early, whole = self._plant(plant_tau, delay, gain)
+        m, n = len(Fp), d.nx
+        size = m + n + (whole + 1) * NU
+        corr = np.hstack([L, np.zeros((n, m - NX))]), np.eye(n) - L @ np.eye(NX, n)
+        past = [np.eye(NU, size, m + n + j * NU) for j in range(whole + 1)]  # v_{k-1-j}
+        v = np.hstack([self.Kx @ corr[0], self.Kx @ corr[1], np.zeros((NU, size - m - n))])
+        v += self.Ku @ past[0]  # this sample's input, from the state
+        plant = np.zeros((m, size))
+        plant[:, :m] = Fp
+        plant += late @ (past[whole - 1] if whole else v) + early @ past[whole]
+        estimate = F @ np.hstack([*corr, np.zeros((n, size - m - n))]) + G @ v
+        return np.vstack([plant, estimate, v, *past[:-1]])
 
-    def spectral_radius(self, plant_tau: float) -> float:
-        return float(max(abs(np.linalg.eigvals(self.matrix(plant_tau)))))
+    def _plant(self, plant_tau: float, delay: float, gain: float) -> tuple:
+        """``(Fp, late, early, whole)``: the plant's step ``Fp x + late v_{k-whole} + early
+        v_{k-whole-1}`` when its input comes ``delay = whole Ts + rest`` late (the older
+        input over the first ``rest`` of the sample)."""
+        d = self.design
+        p = dataclasses.replace(d.params, tau_m=plant_tau) if plant_tau > 0 else d.params
+        A, B = augmented_linearization(p, plant_tau > 0, False)
+        whole, rest = divmod(delay, d.params.Ts)
+        Fl, late = zoh(A, B * gain, d.params.Ts - rest)
+        Fe, early = zoh(A, B * gain, rest)
+        return Fl @ Fe, late, Fl @ early, int(whole)
+
+    def spectral_radius(self, plant_tau: float, delay: float = 0.0, gain: float = 1.0) -> float:
+        return float(max(abs(np.linalg.eigvals(self.matrix(plant_tau, delay, gain)))))
 
     def settling_time(self, plant_tau: float, tol: float = 0.05, horizon: float = 20.0) -> float:
         """Time for a 1 m position error along x (in the plant and the estimate alike) to
@@ -86,6 +100,29 @@ class LinearLoop:
             x = M @ x
         late = np.flatnonzero(np.asarray(errors) > tol)
         return (late[-1] + 1) * Ts if late.size else 0.0
+
+
+@cache
+def _loop(d: MpcDesign) -> LinearLoop:
+    return LinearLoop(d)
+
+
+def warn_if_unstable(d: MpcDesign, plant_tau: float) -> None:
+    """A ``RuntimeWarning`` when a design with motor lag in its model (the flight design)
+    has an unstable linearised loop on rotors of time constant ``plant_tau`` [s]: the
+    swarm is then bound to diverge (the Crazyflie's on rotors without lag)."""
+    if not d.rotor_lag or (radius := _loop(d).spectral_radius(plant_tau)) < 1.0:
+        return
+    m = stability_margins(_loop(d))
+    warnings.warn(
+        f"the {d.name} design of airframe {d.airframe!r} is unstable on this plant's motor "
+        f"lag, {plant_tau:.3g} s (its model's {d.params.tau_m:.3g} s; linearised loop's "
+        f"spectral radius {radius:.2f}): it is stable from {m['lag_low']:.2f} to "
+        f"{m['lag']:.2f} times its model's lag; set the plant's ([realism] rotor_tau, "
+        '[plant] motor_time_constant) or fly design = "paper"',
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 def spectral_radius(d: MpcDesign, plant_tau: float, est: EstimatorSettings | None = None) -> float:
@@ -131,6 +168,56 @@ def ramp_tilt(loop: LinearLoop, plant_tau: float, duration: float = 10.0) -> flo
     return peak
 
 
+#: Where the margins' searches stop: a motor lag this many times the model's (or its
+#: inverse: then none, 0), a latency of this many seconds, a thrust this many times the
+#: model's (or its inverse).
+MARGIN_CAPS = {"lag": 10.0, "delay": 2.0, "gain": 10.0}
+
+
+def _stability_edge(stable, start: float, cap: float, step: float) -> float:
+    """The first value past ``start`` towards ``cap``, to 0.1 %, where ``stable`` fails
+    (``cap`` if it never does): a geometric scan by ``step``, then bisection."""
+    inside, x = start, start
+    while (x := min(x * step, cap) if cap > start else max(x / step, cap)) != inside:
+        if not stable(x):
+            outside = x
+            while abs(outside - inside) > 1e-3 * abs(inside):
+                mid = 0.5 * (inside + outside)
+                inside, outside = (mid, outside) if stable(mid) else (inside, mid)
+            return inside
+        inside = x
+    return cap
+
+
+def stability_margins(loop: LinearLoop) -> dict[str, float]:
+    """How far the plant may be from the model before the linearised loop is unstable
+    (spectral radius 1), one way at a time at the model's motor lag: its motor time
+    constant (``lag_low``, ``lag``: times the model's; ``lag_low`` 0 when rotors without
+    lag are stable too), a latency of its inputs (``delay`` [s]) and its
+    thrust per command (``gain_low``, ``gain_high``: times the model's; a mass error acts
+    on the vertical loop as its inverse). ``MARGIN_CAPS`` bound the searches."""
+    tau = loop.design.params.tau_m
+    if loop.spectral_radius(tau) >= 1.0:
+        raise ValueError(
+            f"stability_margins: the {loop.design.name} design's loop is unstable on its own "
+            f"model (motor lag {tau} s): there is no margin to measure"
+        )
+
+    def rho(**kw: float) -> bool:
+        return loop.spectral_radius(kw.pop("lag", 1.0) * tau, **kw) < 1.0
+
+    caps = MARGIN_CAPS
+    lag_low = _stability_edge(lambda f: rho(lag=f), 1.0, 1.0 / caps["lag"], 1.1)
+    return {
+        "lag_low": 0.0 if lag_low == 1.0 / caps["lag"] and rho(lag=0.0) else lag_low,
+        "lag": _stability_edge(lambda f: rho(lag=f), 1.0, caps["lag"], 1.1),
+        "delay": _stability_edge(lambda t: rho(delay=t - 0.01), 0.01, caps["delay"] + 0.01, 1.2)
+        - 0.01,
+        "gain_low": _stability_edge(lambda g: rho(gain=g), 1.0, 1.0 / caps["gain"], 1.1),
+        "gain_high": _stability_edge(lambda g: rho(gain=g), 1.0, caps["gain"], 1.1),
+    }
+
+
 @dataclass(frozen=True)
 class FlightTuning:
     """What :func:`tuned` found for a flight design (the manifest's ``tuning``).
@@ -147,6 +234,9 @@ class FlightTuning:
         The largest tilt per m/s of objective speed over the lags [rad s/m].
     slowdowns : int
         How many times R1 and R2 were made 3x larger than the scaled Qball-X4 weights.
+    margins : dict
+        :func:`stability_margins`: the largest motor lag (times the model's), input latency
+        [s] and thrust scale range the linearised loop tolerates, one at a time.
     """
 
     lags: tuple[float, ...]
@@ -154,6 +244,7 @@ class FlightTuning:
     settling_time: float
     ramp_tilt: float
     slowdowns: int
+    margins: dict[str, float]
 
     def to_dict(self) -> dict[str, object]:
         d = dataclasses.asdict(self)
@@ -209,5 +300,6 @@ def _tuned(design: MpcDesign) -> tuple[MpcDesign, FlightTuning]:
     tilt = max(ramp_tilt(loop, t) for t in lags)
     speed = min(design.state_bounds[3], 0.5 * design.state_bounds[0] / tilt)
     speed = np.floor(speed * 10 + 1e-9) / 10
-    report = FlightTuning(lags, radius, float(loop.settling_time(p.tau_m)), tilt, slowdowns)
+    settling = float(loop.settling_time(p.tau_m))
+    report = FlightTuning(lags, radius, settling, tilt, slowdowns, stability_margins(loop))
     return dataclasses.replace(d, objective_speed=float(speed)), report

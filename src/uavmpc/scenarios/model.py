@@ -202,6 +202,13 @@ class Scenario:
             return self.realism
         return dataclasses.replace(self.realism, rotor_tau=self.plant_airframe.motor_time_constant)
 
+    @property
+    def plant_motor_lag(self) -> float:
+        """The simulated rotors' time constant [s] (0: they follow their command at once)."""
+        if self.plant.simulates_rotors:
+            return self.plant_airframe.motor_time_constant
+        return self.plant_realism.rotor_tau if self.plant_realism.rotor_lag else 0.0
+
     @cached_property  # made once: its checks cost a run's set-up more than a sample
     def controller_settings(self) -> ControllerSettings:
         return ControllerSettings(

@@ -200,6 +200,12 @@ class PlantSpec:
         """Whether this is the builtin plant of the generated airframe."""
         return self == PlantSpec()
 
+    @property
+    def simulates_rotors(self) -> bool:
+        """Whether the engine flies the truth's motor lag itself (RotorPy's rotor speeds),
+        rather than ``[realism] rotor_tau``."""
+        return self.engine == "rotorpy"
+
     def truth(self, belief: Airframe) -> Airframe:
         """The simulated airframe: ``belief`` with :attr:`changes`."""
         if not self.changes:
@@ -208,7 +214,7 @@ class PlantSpec:
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"engine": self.engine, **dict(self.changes)}
-        if self.engine == "rotorpy":
+        if self.simulates_rotors:
             d |= {"aero": self.aero, "wind_mean": list(self.wind_mean)}
             d["wind_sigma"] = list(self.wind_sigma)
         return d

@@ -71,6 +71,7 @@ from uavmpc.trajectory import RealismRecord, Trajectory
 if TYPE_CHECKING:
     from uavmpc.sim.rotorpy_plant import RotorPyStep
 from uavmpc.trees import library_for
+from uavmpc.tuning import warn_if_unstable
 
 
 class SimulationError(RuntimeError):
@@ -99,7 +100,8 @@ class _Run:
                 f"{limit} at most (the onboard agent's neighbour table); run "
                 f"`uavmpc-codegen --max-agents {N}`"
             )
-        rotorpy = sc.plant.engine == "rotorpy"  # else the generated one of the truth
+        warn_if_unstable(library.design, sc.plant_motor_lag)
+        rotorpy = sc.plant.simulates_rotors  # else the generated plant of the truth
         self.plant = None if rotorpy else Plant(plant_library(sc, library))
         self._rotorpy: RotorPyStep | None = None  # one per run: it keeps rotors and gusts
         self.W = sc.workspace
