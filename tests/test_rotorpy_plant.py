@@ -447,3 +447,25 @@ def test_the_simulator_flies_a_scenario_on_rotorpy_as_on_the_builtin_plant() -> 
     assert check_success(builtin_run) == [] and check_success(rotorpy_run) == []
     np.testing.assert_allclose(rotorpy_run.x[-1, :, :3], builtin_run.x[-1, :, :3], atol=0.02)
     assert 0 < np.abs(rotorpy_run.x[-1] - builtin_run.x[-1]).max()  # not the same plant
+
+
+def test_the_plants_own_substeps_fly_within_a_micrometre_of_finer_ones() -> None:
+    """``[plant] substeps = 4`` (h = 0.05 s, examples/rotorpy-qball.toml's): RotorPy solves
+    its rotor lag exactly, so the rigid body alone sets the step, and 10 s of the flight
+    design's deploy end within 1e-5 m of 20 sub-steps (h = 0.01 s; measured 1.2e-6 m over
+    30 s). The table reads and writes it, and refuses a non-integer."""
+    from uavmpc.scenarios import PlantSpec, Scenario, ScenarioError, builtin
+    from uavmpc.sim.simulator import simulate
+
+    base = builtin("deploy").with_overrides(design="flight", duration=10.0)
+    runs = {
+        n: simulate(base.with_overrides(plant=PlantSpec(engine="rotorpy", substeps=n)))
+        for n in (4, 20)
+    }
+    assert runs[4].scenario.plant_substeps == 4 and base.plant_substeps == 10
+    np.testing.assert_allclose(runs[4].x[..., :3], runs[20].x[..., :3], rtol=0, atol=1e-5)
+    data = runs[4].scenario.to_dict()
+    assert data["plant"]["substeps"] == 4
+    assert Scenario.from_dict(data).plant == runs[4].scenario.plant
+    with pytest.raises(ScenarioError, match=r"plant.substeps: got 0.5; allowed: an integer >= 1"):
+        Scenario.from_dict({**data, "plant": {"engine": "rotorpy", "substeps": 0.5}})

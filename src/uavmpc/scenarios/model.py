@@ -203,6 +203,13 @@ class Scenario:
         return dataclasses.replace(self.realism, rotor_tau=self.plant_airframe.motor_time_constant)
 
     @property
+    def plant_substeps(self) -> int:
+        """RK4 sub-steps per sampling period: the ``[plant]``'s, else ``substeps``, and more
+        where the builtin plant's rotor lag needs them (``Realism.plant_substeps``)."""
+        base = self.substeps if self.plant.substeps is None else self.plant.substeps
+        return self.plant_realism.plant_substeps(self.mpc_design.params.Ts, base)
+
+    @property
     def plant_motor_lag(self) -> float:
         """The simulated rotors' time constant [s] (0: they follow their command at once)."""
         if self.plant.simulates_rotors:

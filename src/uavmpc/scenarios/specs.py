@@ -187,6 +187,11 @@ class PlantSpec:
         RotorPy's Dryden wind: mean world air velocity [m/s] and the gusts' standard deviation
         per axis [m/s] (``uavmpc.sim.dryden``); RotorPy only (the builtin plant's wind is
         ``[realism] wind_mean``, an acceleration).
+    substeps : int or None
+        RK4 sub-steps per sampling period for this plant (None: the scenario's
+        ``substeps``). RotorPy's rotor lag is solved exactly, so its rigid body alone sets
+        the step: 4 (h = 0.05 s) flies the Qball-X4 within 1.2e-6 m of 20 (h = 0.01 s)
+        over a 30 s ``deploy``, 1.6 times faster than 10.
     """
 
     engine: str = "builtin"
@@ -194,6 +199,7 @@ class PlantSpec:
     aero: bool = False
     wind_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
     wind_sigma: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    substeps: int | None = None
 
     @property
     def default(self) -> bool:
@@ -217,4 +223,4 @@ class PlantSpec:
         if self.simulates_rotors:
             d |= {"aero": self.aero, "wind_mean": list(self.wind_mean)}
             d["wind_sigma"] = list(self.wind_sigma)
-        return d
+        return d | ({} if self.substeps is None else {"substeps": self.substeps})

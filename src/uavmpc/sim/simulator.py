@@ -130,7 +130,7 @@ class _Run:
         self.rest_samples = window_samples(scenario_rest_window(sc), p.Ts)
         self.realism = Disturbances(sc.plant_realism, sc.seed, N, len(t), p.Ts)
         self.deliveries = Deliveries(self.realism, N, self.settings.joining == "cells")
-        self.substeps = sc.plant_realism.plant_substeps(p.Ts, sc.substeps)
+        self.substeps = sc.plant_substeps
         seen = self.realism.rec.get("seen")
         self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
         swarm = onboard_swarm(sc, library, onboard)
