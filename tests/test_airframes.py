@@ -297,3 +297,14 @@ def test_changing_a_generated_setting_changes_the_cache_key() -> None:
     settings are in the generated tables but not in the design)."""
     d = design_for("flight", builtin_airframe("hummingbird"))
     assert cache_tree(d) != cache_tree(dataclasses.replace(d, r2=2 * d.r2))
+
+
+def test_the_named_errors_cross_process_boundaries() -> None:
+    """A campaign's worker raises them to the parent: they pickle with their fields (a
+    ProcessPoolExecutor's pool broke on unpickling a ScenarioError before)."""
+    import pickle
+
+    for err in (AirframeError("f.toml", "mass", "got -1"), ScenarioError("s", "plant.x", "bad")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
+        assert (back.source, back.key, back.problem) == (err.source, err.key, err.problem)

@@ -69,6 +69,9 @@ class AirframeError(ValueError):
         super().__init__(f"{source}: {key}: {problem}")
         self.source, self.key, self.problem = source, key, problem
 
+    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
+        return type(self), (self.source, self.key, self.problem)  # across processes
+
 
 @dataclass(frozen=True)
 class Airframe:
