@@ -171,17 +171,24 @@ def test_working_regions_on_the_qball_x4_until_a_measurement_crosses_w() -> None
     """outgoing with the working regions on the Qball-X4 as it is (flight design, delayed
     lossy network, noise, wind, rotor lag): the C agents fly the Python agents' trajectory
     to 1e-9 m (measured 1e-12 m over the fault and 3.4 s of avoidance) up to the sample where
-    the faulty agent's measurement is still inside W and the truth is out. There the C agent
-    tells it from its measurement (it still leaves, the others still avoid it), the Python
-    harness from the truth; the runs part by design (and without the noise never do: the
-    test above). Where no such sample comes, the runs are equal to the end."""
+    the faulty agent's measurement is still inside W and the truth is out, or within
+    ``exit_radius`` of its exit target and the truth not (or the other way round). There the
+    C agent tells it from its measurement, the Python harness from the truth; the runs part
+    by design (and without the noise never do: the test above). Where no such sample comes,
+    the runs are equal to the end."""
     sc = replace(builtin("outgoing"), avoidance="regions", design="flight", realism=QBALL)
     py, c = simulate(sc, onboard=False), simulate(sc, onboard=True)
     W, i = sc.workspace, sc.faults[0].agent
     fault = int(np.ceil(sc.faults[0].time / (py.t[1] - py.t[0]) - 1e-9))
-    truth = W.contains(py.x[:, i, :2], tol=0.0)
-    measured = W.contains(py.realism.measured[:, i, :2], tol=0.0)
-    parting = np.flatnonzero((truth != measured) & (np.arange(len(py.t)) >= fault))
+    target = np.array([sc.faults[0].exit_target[0], py.x[fault, i, 1]])
+
+    def where(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        arrived = np.linalg.norm(x - target, axis=1) <= sc.controller_settings.exit_radius
+        return W.contains(x, tol=0.0), arrived
+
+    truth, measured = where(py.x[:, i, :2]), where(py.realism.measured[:, i, :2])
+    apart = (truth[0] != measured[0]) | (truth[1] != measured[1])
+    parting = np.flatnonzero(apart & (np.arange(len(py.t)) >= fault))
     k = int(parting[0]) if parting.size else len(py.t)
     assert k > fault + 10  # more than 2 s of the regions compared
     assert compare(py, c, samples=k) <= 1e-9  # up to x[k], the state both agents read

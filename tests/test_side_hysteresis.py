@@ -143,30 +143,27 @@ QBALL_REALISM = load_realism(REPO / "examples" / "qball-realism.toml")
 CAMPAIGN = (("avoidance", "regions"), ("design", "flight"), ("realism", QBALL_REALISM))
 
 
-@pytest.mark.parametrize("seed", [242])
-def test_the_campaign_trials_that_collided_no_longer_do(seed: int) -> None:
-    """Of seeds 0-499 of ``uavmpc-sweep --scenario outgoing --agents 5:30 --design flight
-    --realism examples/qball-realism.toml --avoidance regions`` with the sides taken afresh
-    at every sample (side_margin = 0), seeds 73, 242 and 289 collide (0.39, 0.77 and
-    0.99 m); with the hysteresis all three meet every criterion (1.07, 1.39 and 1.52 m).
-    Seed 242 is the one clear of the safety distance on both sides. Seeds 120, 444 and 167
-    collided so under earlier dynamics (before the neighbour table, the offset-free
-    altitude), and no longer do either way."""
+@pytest.mark.parametrize("seed", [73, 242])
+def test_the_campaign_trials_that_collided_keep_apart_either_way(seed: int) -> None:
+    """Seeds 73 and 242 of ``uavmpc-sweep --scenario outgoing --agents 5:30 --design flight
+    --realism examples/qball-realism.toml --avoidance regions`` collided with the sides taken
+    afresh at every sample (side_margin = 0: 0.39 and 0.77 m) while the faulty agent went
+    straight out at up to 5 m/s; with the hysteresis they met every criterion (1.07 and
+    1.39 m). Now the reference governor moves the faulty agent's objective too, at the
+    design's 1.1 m/s: both meet every criterion either way (measured 1.58 and 1.62 m with
+    the hysteresis, 1.57 and 1.60 m without; the closest of seeds 0-499 without it, 1.50 m)."""
     spec = TrialSpec("outgoing", seed, n_agents_of(seed, 5, 30), None, CAMPAIGN)
-    row = run_trial(spec)
-    assert row["error"] == "" and not row["collision"] and row["success"], row["failures"]
-    before = run_trial(replace(spec, settings=(*CAMPAIGN, ("side_margin", 0.0))))
-    assert before["collision"]
+    for settings in (CAMPAIGN, (*CAMPAIGN, ("side_margin", 0.0))):
+        row = run_trial(replace(spec, settings=settings))
+        assert row["error"] == "" and row["success"], row["failures"]
+        assert row["min_separation"] > 1.4
 
 
-@pytest.mark.parametrize("seed", [242])
-def test_the_python_agents_fly_those_trials_as_the_c_agents_do(seed: int) -> None:
-    """The same trial on the Python agents: the same collision without the hysteresis
-    (measured 0.77 m), none with it (1.39 m)."""
-    sc = trial_scenario("outgoing", n_agents_of(seed, 5, 30), seed)
+def test_the_python_agents_fly_that_trial_as_the_c_agents_do() -> None:
+    """Seed 242 on the Python agents, with the hysteresis and without: apart as on the C
+    agents (1.62 m and 1.60 m there)."""
+    sc = trial_scenario("outgoing", n_agents_of(242, 5, 30), 242)
     sc = replace(sc, **dict(CAMPAIGN))
-    closest = {
-        m: simulate(replace(sc, side_margin=m), onboard=False, settle=SETTLE).closest[0]
-        for m in (0.0, 0.25)
-    }
-    assert closest[0.0] < sc.safety_distance < closest[0.25]
+    for margin in (0.0, 0.25):
+        run = simulate(replace(sc, side_margin=margin), onboard=False, settle=SETTLE)
+        assert run.closest[0] > 1.4
