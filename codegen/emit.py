@@ -419,6 +419,7 @@ class Generated:
         lines += [f"#define UAVMPC_ROTOR_LAG {int(d.rotor_lag)}"]
         lines += [f"#define UAVMPC_DISTURBANCE {int(d.disturbance)}"]
         lines += [f"#define UAVMPC_OBJECTIVE_SPEED {_c_number(d.objective_speed)}"]
+        lines += [f"#define UAVMPC_EXIT_SPEED {_c_number(d.exit_speed)}"]
         lines += [f"#define UAVMPC_TS {_c_number(d.params.Ts)}"]
         if self.estimator:
             lines += ["", "/* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1 */"]

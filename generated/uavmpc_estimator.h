@@ -9,6 +9,7 @@
 #define UAVMPC_ROTOR_LAG 0
 #define UAVMPC_DISTURBANCE 0
 #define UAVMPC_OBJECTIVE_SPEED 2.0
+#define UAVMPC_EXIT_SPEED 5.0
 #define UAVMPC_TS 0.2
 
 #endif

@@ -162,9 +162,10 @@ def test_a_missing_field_is_named_and_files_and_names_load(tmp_path) -> None:
 def test_the_qball_flight_design_is_the_rules_fixed_point() -> None:
     """``tuning.tuned`` on the Qball-X4's flight design gives it back: its weights (R not
     scaled, no slow-down) and its governor speed, 1.1 m/s (the ramp's tilt 0.119 rad per
-    m/s at twice the motor lag, half the pi/12 bound at 1.10 m/s)."""
+    m/s at twice the motor lag, half the pi/12 bound at 1.10 m/s; the faulty agent's the
+    whole bound, 2.2 m/s)."""
     d = MpcDesign.flight()
-    assert tuned(d) == d and d.objective_speed == 1.1
+    assert tuned(d) == d and d.objective_speed == 1.1 and d.exit_speed == 2.2
     report = tuning_report(d)
     assert report.slowdowns == 0 and max(report.radius) <= MAX_RADIUS
     assert report.lags == pytest.approx(tuple(f / 15 for f in LAG_RANGE))

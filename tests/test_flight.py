@@ -152,3 +152,16 @@ def test_incoming_on_the_qball_x4_is_at_rest_again_within_twice_its_duration() -
     criterion met, by 100 s."""
     sc = load_scenario("incoming", seed=14).with_overrides(duration=100.0, design="flight")
     assert check_success(simulate(replace(sc, realism=QBALL))) == []
+
+
+@pytest.mark.parametrize("avoidance", ["regions", "barycenter"])
+def test_the_faulty_agent_leaves_on_motors_slower_than_the_model(avoidance: str) -> None:
+    """outgoing on the Qball-X4 realism with its motors 1.5 times slower than the model's
+    (rotor_tau 0.1 s), over twice its duration: going straight for its exit target, the
+    faulty agent saturated its weakened rotors and fell 10 m (seeds 0-5: 0/6 from 1.25
+    times); its objective governed at ``exit_speed``, every criterion holds (6/6 to 1.5
+    times, 4/6 at 1.75, 0/6 at twice: docs/results.md)."""
+    sc = builtin("outgoing", 1).with_overrides(design="flight", duration=120.0)
+    sc = replace(sc, realism=replace(QBALL, rotor_tau=1.5 * QBALL.rotor_tau), avoidance=avoidance)
+    assert sc.mpc_design.exit_speed == 2.2
+    assert check_success(simulate(sc)) == []

@@ -150,18 +150,19 @@ def test_the_campaign_trials_that_collided_keep_apart_either_way(seed: int) -> N
     afresh at every sample (side_margin = 0: 0.39 and 0.77 m) while the faulty agent went
     straight out at up to 5 m/s; with the hysteresis they met every criterion (1.07 and
     1.39 m). Now the reference governor moves the faulty agent's objective too, at the
-    design's 1.1 m/s: both meet every criterion either way (measured 1.58 and 1.62 m with
-    the hysteresis, 1.57 and 1.60 m without; the closest of seeds 0-499 without it, 1.50 m)."""
+    design's ``exit_speed`` (2.2 m/s): both meet every criterion either way (measured 1.48
+    and 1.55 m with the hysteresis, 1.22 and 1.62 m without; seed 73 is the closest of
+    seeds 0-499 without it)."""
     spec = TrialSpec("outgoing", seed, n_agents_of(seed, 5, 30), None, CAMPAIGN)
     for settings in (CAMPAIGN, (*CAMPAIGN, ("side_margin", 0.0))):
         row = run_trial(replace(spec, settings=settings))
         assert row["error"] == "" and row["success"], row["failures"]
-        assert row["min_separation"] > 1.4
+        assert row["min_separation"] > 1.1
 
 
 def test_the_python_agents_fly_that_trial_as_the_c_agents_do() -> None:
     """Seed 242 on the Python agents, with the hysteresis and without: apart as on the C
-    agents (1.62 m and 1.60 m there)."""
+    agents (1.55 m and 1.62 m there)."""
     sc = trial_scenario("outgoing", n_agents_of(242, 5, 30), 242)
     sc = replace(sc, **dict(CAMPAIGN))
     for margin in (0.0, 0.25):

@@ -267,11 +267,14 @@ static void objective(const uavmpc_agent_work *work, const uavmpc_real target[2]
 
 #if UAVMPC_ESTIMATOR
 /* The flight design's reference governor (after Bemporad 1998): the objective moves towards
- * the target at UAVMPC_OBJECTIVE_SPEED at most, a faulty agent's on its way out too. */
+ * the target at UAVMPC_OBJECTIVE_SPEED at most, a faulty agent's on its way out at
+ * UAVMPC_EXIT_SPEED. */
 static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_real target[2]) {
     const uavmpc_real *start = work->has_objective ? work->objective : pos;
     uavmpc_real sx = target[0] - start[0], sy = target[1] - start[1];
-    uavmpc_real n = sqrt(sx * sx + sy * sy), reach = UAVMPC_OBJECTIVE_SPEED * UAVMPC_TS;
+    uavmpc_real speed =
+        work->mode == UAVMPC_MODE_OUTGOING ? UAVMPC_EXIT_SPEED : UAVMPC_OBJECTIVE_SPEED;
+    uavmpc_real n = sqrt(sx * sx + sy * sy), reach = speed * UAVMPC_TS;
     if (n > reach) {
         target[0] = start[0] + sx * (reach / n);
         target[1] = start[1] + sy * (reach / n);

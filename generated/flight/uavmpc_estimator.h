@@ -9,6 +9,7 @@
 #define UAVMPC_ROTOR_LAG 1
 #define UAVMPC_DISTURBANCE 1
 #define UAVMPC_OBJECTIVE_SPEED 1.1
+#define UAVMPC_EXIT_SPEED 2.2
 #define UAVMPC_TS 0.2
 
 /* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1 */

@@ -47,6 +47,8 @@ MAX_AGENTS_LIMIT = 65536
 QBALL_ACCELERATION = 120.0 / (1.4 * 9.81)
 #: The reference governor's speed of ``MpcDesign.flight`` [m/s] (``uavmpc.tuning.tuned``).
 FLIGHT_OBJECTIVE_SPEED = 1.1
+#: Its speed for the faulty agent on its way out [m/s] (``uavmpc.tuning.tuned``).
+FLIGHT_EXIT_SPEED = 2.2
 #: Weights of ``MpcDesign.flight`` (its docstring says how they were chosen).
 FLIGHT_WEIGHTS = {
     "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
@@ -113,6 +115,9 @@ class MpcDesign:
         The flight design's reference governor: the objective moves towards the mode's
         target at this speed at most [m/s] (``uavmpc.tuning.tuned`` chooses it); unused by
         the paper's design, which has none.
+    exit_speed : float
+        The same for the faulty agent on its way out (``OUTGOING``), alone with the whole
+        tilt bound [m/s].
     intersample : bool
         Also bound ``INTERSAMPLE_STATES`` (phi, theta, vx, vy; eqs. 16-17) at the middle of
         every sampling interval. The angle rates are not bounded in X and the torque
@@ -138,6 +143,7 @@ class MpcDesign:
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
     airframe: str = DEFAULT_AIRFRAME
     objective_speed: float = 2.0
+    exit_speed: float = 5.0
 
     @classmethod
     def for_airframe(
@@ -183,7 +189,8 @@ class MpcDesign:
         bounds) and loses roll and pitch, which with a motor lag unlike the model's grew
         into a swinging of several metres."""
         flight = {"rotor_lag": True, "disturbance": True, **FLIGHT_WEIGHTS}
-        return cls(**{**flight, "objective_speed": FLIGHT_OBJECTIVE_SPEED, **changes})
+        speeds = {"objective_speed": FLIGHT_OBJECTIVE_SPEED, "exit_speed": FLIGHT_EXIT_SPEED}
+        return cls(**{**flight, **speeds, **changes})
 
     @property
     def name(self) -> str:

@@ -263,7 +263,10 @@ def tuned(design: MpcDesign) -> MpcDesign:
     * the reference governor's speed the largest, in steps of 0.1 m/s and at most the
       speed bound, whose ramp keeps the tilt within half its bound at every such lag
       (:func:`ramp_tilt`; the other half is left to the disturbances). The Qball-X4 at 2
-      m/s (its first flight design's) failed 2 of 4 seeds at twice its motor lag.
+      m/s (its first flight design's) failed 2 of 4 seeds at twice its motor lag. The
+      faulty agent's (``exit_speed``) keeps it within the whole bound: alone on its way
+      out it has nobody to avoid, and the slower it leaves the longer it stays among the
+      others (at 1.1 m/s the barycenter rule's campaign had 245 collisions in 500).
 
     The Qball-X4's flight design is this rule's fixed point (``tests/test_airframes.py``).
     Ts and the horizon stay the paper's (0.2 s, 10: a 2 s preview), which every airframe
@@ -298,8 +301,13 @@ def _tuned(design: MpcDesign) -> tuple[MpcDesign, FlightTuning]:
             f"{MAX_RADIUS} after R made {3**MAX_SLOWDOWNS}x larger)"
         )
     tilt = max(ramp_tilt(loop, t) for t in lags)
-    speed = min(design.state_bounds[3], 0.5 * design.state_bounds[0] / tilt)
-    speed = np.floor(speed * 10 + 1e-9) / 10
+    speed, exit_speed = (_ramp_speed(design, share / tilt) for share in (0.5, 1.0))
     settling = float(loop.settling_time(p.tau_m))
     report = FlightTuning(lags, radius, settling, tilt, slowdowns, stability_margins(loop))
-    return dataclasses.replace(d, objective_speed=float(speed)), report
+    return dataclasses.replace(d, objective_speed=speed, exit_speed=exit_speed), report
+
+
+def _ramp_speed(design: MpcDesign, per_tilt: float) -> float:
+    """``per_tilt`` times the tilt bound [m/s], within the speed bound, down to 0.1 m/s."""
+    speed = min(design.state_bounds[3], per_tilt * design.state_bounds[0])
+    return float(np.floor(speed * 10 + 1e-9) / 10)

@@ -52,7 +52,7 @@ Documented choices
 * The flight design (``ControllerSettings.design = "flight"``) acts on its Kalman
   estimate (``uavmpc.agent.estimation``), tracks the steady state that cancels the estimated
   wind, and moves its objective towards the mode's target at ``design.objective_speed`` at
-  most (a reference governor, after Bemporad 1998; the faulty agent's too).
+  most (a reference governor, after Bemporad 1998; the faulty agent's at ``exit_speed``).
 * A QP that does not return ``OPTIMAL`` is a failure: the agent applies its previous plan
   shifted by one step if one is left, else hovers (``u_tilde = 0``). The caller logs it.
 """
@@ -392,12 +392,14 @@ class AgentController:
 
     def _governed(self, target: np.ndarray, position: np.ndarray) -> np.ndarray:
         """The flight design's reference governor: the objective moves towards ``target`` at
-        ``design.objective_speed`` at most, the faulty agent's on its way out too (going
-        straight, it saturated its weakened rotors and fell on motors 1.25x slower than
-        the model's)."""
+        ``design.objective_speed`` at most, the faulty agent's on its way out at
+        ``design.exit_speed`` (going straight, it saturated its weakened rotors and fell on
+        motors 1.25x slower than the model's)."""
         start = position if self._objective is None else self._objective
         step = target - start
-        reach = self.design.objective_speed * self.params.Ts
+        outgoing = self.mode == Mode.OUTGOING
+        speed = self.design.exit_speed if outgoing else self.design.objective_speed
+        reach = speed * self.params.Ts
         n = math.sqrt(step[0] * step[0] + step[1] * step[1])  # as agent.c (norm() rounds apart)
         if n > reach:
             target = start + step * (reach / n)
