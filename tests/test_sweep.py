@@ -322,9 +322,11 @@ def test_a_small_flight_swarm_settles_within_its_duration():
 
 def test_bound_violations_count_beyond_the_tolerances_of_check_success():
     """The ``bound_violations`` column uses the tolerances of ``check_success``, the noise's
-    share included: outgoing seed 339 (N = 5) under the Qball-X4 realism takes the faulty
-    agent 0.034 m/s over its 5 m/s, within 0.03 + 4 x 0.02 m/s (it counted as a violation
-    of a trial that met every criterion)."""
+    share included: outgoing seed 340 of the paper's design with the Qball-X4's sensor
+    noise (no rotor lag: that design diverges on it) takes the faulty agent 0.061 m/s over
+    its 5 m/s, within 0.03 + 4 x 0.02 m/s (such an excess counted as a violation of a trial
+    that met every criterion). The flight design's faulty agent, governed at 2.2 m/s, no
+    longer comes near the bound."""
     tol = bound_tolerances(QBALL)
     assert tol == pytest.approx(
         {
@@ -338,7 +340,10 @@ def test_bound_violations_count_beyond_the_tolerances_of_check_success():
         }
     )
     assert bound_tolerances(Realism())["vx"] == 0.03 and bound_tolerances(Realism())["vz"] == 0.16
-    row = trials.measure(simulate(_qball_trial("outgoing", 339), settle=trials.SETTLE))
+    noisy = Realism(position_noise=QBALL.position_noise, velocity_noise=QBALL.velocity_noise)
+    assert bound_tolerances(noisy)["vx"] == pytest.approx(0.11)
+    sc = trials.trial_scenario("outgoing", trials.n_agents_of(340, 5, 30), 340)
+    row = trials.measure(simulate(replace(sc, realism=noisy), settle=trials.SETTLE))
     assert row["success"] and 0.03 < row["speed_excess"] < 0.11
     assert row["bound_violations"] == 0
 
