@@ -23,21 +23,17 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from realism_sweep import line, side_by_side
+from realism_sweep import fly, line, side_by_side
 
 from uavmpc.plots import realism_figure
 from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, PlantSpec, builtin
 from uavmpc.sim.metrics import (
     altitude_error,
-    bound_excess,
-    check_success,
-    convergence_time,
-    distance_to_centers,
     lowest_height,
     rest_window,
 )
-from uavmpc.sim.simulator import SimulationError, simulate
+from uavmpc.trajectory import Trajectory
 
 SCENARIO, DURATION, SEEDS = "deploy", 60.0, (0, 1, 2, 3)
 DESIGNS = ("paper", "flight")
@@ -69,23 +65,12 @@ def run(job: tuple[str, str, float, int]) -> dict:
     sc = builtin(SCENARIO, seed).with_overrides(duration=DURATION, design=design)
     sc = dataclasses.replace(sc, realism=realism, plant=plant(option, level))
     row = {"design": design, "option": option, "level": level, "seed": seed}
-    try:
-        traj = simulate(sc)
-    except SimulationError as err:
-        return row | {
-            "convergence_time": float("nan"),
-            "min_separation": 0.0,
-            "success": False,
-            "error": str(err),
-        }
-    dist = distance_to_centers(traj, rest_window(traj))[-1]
-    excess = bound_excess(traj)
-    return row | {
-        "convergence_time": convergence_time(traj),
-        "min_separation": float(traj.closest[0]),
-        "success": not check_success(traj),
-        "final_offset": float(np.nanmax(dist)),
-        "tilt_excess": float(max(excess["phi"], excess["theta"])),
+    return fly(sc, row, heights)
+
+
+def heights(traj: Trajectory) -> dict:
+    """The largest altitude error at rest and the lowest any agent flew [m]."""
+    return {
         "altitude_error": float(np.nanmax(altitude_error(traj, rest_window(traj)))),
         "lowest": lowest_height(traj)[0],
     }

@@ -18,6 +18,7 @@ import argparse
 import dataclasses
 import json
 import tempfile
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -25,7 +26,7 @@ import numpy as np
 
 from uavmpc.plots import realism_figure
 from uavmpc.realism import ROTOR_TAU, Realism
-from uavmpc.scenarios import builtin
+from uavmpc.scenarios import Scenario, builtin
 from uavmpc.sim.metrics import (
     bound_excess,
     check_success,
@@ -34,6 +35,7 @@ from uavmpc.sim.metrics import (
     rest_window,
 )
 from uavmpc.sim.simulator import SimulationError, simulate
+from uavmpc.trajectory import Trajectory
 
 SCENARIO, DURATION, SEEDS = "deploy", 60.0, (0, 1, 2, 3)
 DESIGNS = ("paper", "flight")
@@ -58,7 +60,11 @@ def run(job: tuple[str, str, float, int]) -> dict:
     realism = Realism(**options)
     sc = builtin(SCENARIO, seed).with_overrides(duration=DURATION, design=design)
     sc = dataclasses.replace(sc, realism=realism)
-    row = {"design": design, "option": option, "level": level, "seed": seed}
+    return fly(sc, {"design": design, "option": option, "level": level, "seed": seed})
+
+
+def fly(sc: Scenario, row: dict, more: Callable[[Trajectory], dict] | None = None) -> dict:
+    """``row`` with the measurements of a run of ``sc`` (and ``more(trajectory)``)."""
     try:
         traj = simulate(sc)
     except SimulationError as err:
@@ -70,13 +76,17 @@ def run(job: tuple[str, str, float, int]) -> dict:
         }
     dist = distance_to_centers(traj, rest_window(traj))[-1]
     excess = bound_excess(traj)
-    return row | {
-        "convergence_time": convergence_time(traj),
-        "min_separation": float(traj.closest[0]),
-        "success": not check_success(traj),
-        "final_offset": float(np.nanmax(dist)),
-        "tilt_excess": float(max(excess["phi"], excess["theta"])),
-    }
+    return (
+        row
+        | {
+            "convergence_time": convergence_time(traj),
+            "min_separation": float(traj.closest[0]),
+            "success": not check_success(traj),
+            "final_offset": float(np.nanmax(dist)),
+            "tilt_excess": float(max(excess["phi"], excess["theta"])),
+        }
+        | (more(traj) if more else {})
+    )
 
 
 def side_by_side(pngs: list[Path], out: Path) -> None:
