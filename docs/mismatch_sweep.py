@@ -15,17 +15,11 @@ change (``-0.5``: half the motor time constant). Per run, besides the columns of
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
-import tempfile
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
-from realism_sweep import fly, line, side_by_side
+from realism_sweep import DESIGNS, DURATION, SCENARIO, fly, line, sweep
 
-from uavmpc.plots import realism_figure
 from uavmpc.realism import Realism
 from uavmpc.scenarios import QBALL, PlantSpec, builtin
 from uavmpc.sim.metrics import (
@@ -35,15 +29,12 @@ from uavmpc.sim.metrics import (
 )
 from uavmpc.trajectory import Trajectory
 
-SCENARIO, DURATION, SEEDS = "deploy", 60.0, (0, 1, 2, 3)
-DESIGNS = ("paper", "flight")
 LEVELS = {
     "mass": (-0.2, -0.1, -0.05, 0.05, 0.1, 0.2),
     "inertia": (-0.3, 0.3),
     "thrust_coefficient": (-0.15, 0.15),
     "motor_time_constant": (-0.5, -0.25, 0.5, 1.0),  # x0.5, x0.75, x1.5, x2
 }
-HERE = Path(__file__).resolve().parent
 
 
 def plant(option: str, level: float) -> PlantSpec:
@@ -77,24 +68,7 @@ def heights(traj: Trajectory) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    jobs = []
-    for d in DESIGNS:
-        jobs += [(d, "none", 0.0, s) for s in SEEDS]
-        jobs += [(d, o, lv, s) for o, levels in LEVELS.items() for lv in levels for s in SEEDS]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, jobs))
-    (HERE / "mismatch.json").write_text(json.dumps(rows, indent=1) + "\n")
-    sc = builtin(SCENARIO)
-    with tempfile.TemporaryDirectory() as tmp:
-        pngs = [Path(tmp) / f"{d}.png" for d in DESIGNS]
-        for d, png in zip(DESIGNS, pngs, strict=True):
-            mine = [r for r in rows if r["design"] == d]
-            title = f"the {d} design, plant != model"
-            realism_figure(mine, png, DURATION, sc.safety_distance, title)
-        side_by_side(pngs, HERE / "mismatch.png")
+    rows = sweep(run, LEVELS, "mismatch", "the {} design, plant != model")
     print(
         f"{'design':>7} {'option':>19} {'level':>7} {'conv [s]':>9} {'n.c.':>4} "
         f"{'min sep [m]':>11} {'offset [m]':>10} {'tilt+ [rad]':>11} {'pass':>4} "

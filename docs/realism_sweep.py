@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import tempfile
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -104,23 +105,7 @@ def side_by_side(pngs: list[Path], out: Path) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    jobs = []
-    for d in DESIGNS:
-        jobs += [(d, "none", 0.0, s) for s in SEEDS]
-        jobs += [(d, o, lv, s) for o, levels in LEVELS.items() for lv in levels for s in SEEDS]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, jobs))
-    (HERE / "realism.json").write_text(json.dumps(rows, indent=1) + "\n")
-    sc = builtin(SCENARIO)
-    with tempfile.TemporaryDirectory() as tmp:
-        pngs = [Path(tmp) / f"{d}.png" for d in DESIGNS]
-        for d, png in zip(DESIGNS, pngs, strict=True):
-            mine = [r for r in rows if r["design"] == d]
-            realism_figure(mine, png, DURATION, sc.safety_distance, f"the {d} design")
-        side_by_side(pngs, HERE / "realism.png")
+    rows = sweep(run, LEVELS, "realism", "the {} design")
     print(
         f"{'design':>7} {'option':>15} {'level':>7} {'conv [s]':>9} {'n.c.':>4} "
         f"{'min sep [m]':>11} {'offset [m]':>10} {'tilt+ [rad]':>11} {'pass':>4}"
@@ -130,6 +115,29 @@ def main() -> None:
             mine = [r for r in rows if r["design"] == d and r["option"] == option]
             for level in sorted({r["level"] for r in mine}):
                 print(f"{d:>7} {line(option, level, [r for r in mine if r['level'] == level])}")
+
+
+def sweep(run: Callable, levels: dict, name: str, title: str) -> list[dict]:
+    """Both designs, every option at every level and seed (``--workers N`` processes), with
+    the runs in ``docs/NAME.json`` and their figure in ``docs/NAME.png``."""
+    ap = argparse.ArgumentParser(description=(sys.modules["__main__"].__doc__ or "").split("\n")[0])
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    jobs = []
+    for d in DESIGNS:
+        jobs += [(d, "none", 0.0, s) for s in SEEDS]
+        jobs += [(d, o, lv, s) for o, values in levels.items() for lv in values for s in SEEDS]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, jobs))
+    (HERE / f"{name}.json").write_text(json.dumps(rows, indent=1) + "\n")
+    sc = builtin(SCENARIO)
+    with tempfile.TemporaryDirectory() as tmp:
+        pngs = [Path(tmp) / f"{d}.png" for d in DESIGNS]
+        for d, png in zip(DESIGNS, pngs, strict=True):
+            mine = [r for r in rows if r["design"] == d]
+            realism_figure(mine, png, DURATION, sc.safety_distance, title.format(d))
+        side_by_side(pngs, HERE / f"{name}.png")
+    return rows
 
 
 def line(option: str, level: float, here: list[dict], width: int = 15) -> str:
