@@ -52,15 +52,16 @@ DEFAULT_AIRFRAME = "qball-x4"
 NOMINAL_ROTOR_SPEED = 1000.0
 
 
-class AirframeError(ValueError):
-    """An airframe (file or table) has a missing, unknown or invalid field.
+class FieldError(ValueError):
+    """A file or table has a wrong field: the base of :class:`AirframeError` and
+    ``scenarios.ScenarioError``.
 
     Attributes
     ----------
     source : str
         The file (or table) it came from.
     key : str
-        The field.
+        The field (a dotted key in a scenario).
     problem : str
         What is wrong and what is allowed.
     """
@@ -71,6 +72,11 @@ class AirframeError(ValueError):
 
     def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
         return type(self), (self.source, self.key, self.problem)  # across processes
+
+
+class AirframeError(FieldError):
+    """An airframe (file or table) has a missing, unknown or invalid field
+    (:class:`FieldError`'s attributes)."""
 
 
 @dataclass(frozen=True)

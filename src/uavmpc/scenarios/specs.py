@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.airframe import Airframe
+from uavmpc.airframe import Airframe, FieldError
 from uavmpc.geometry import Workspace
 
 #: Minimum centre-to-centre distance between two agents [m]. A Qball-X4 spans about
@@ -30,25 +30,10 @@ DEFAULT_SEED = 5
 MAX_DRAWS = 100_000
 
 
-class ScenarioError(ValueError):
-    """A scenario (file or dict) has a wrong key or value.
-
-    Attributes
-    ----------
-    source : str
-        The file (or "scenario NAME") it came from.
-    key : str
-        The dotted key, e.g. ``faults[1].rotor``.
-    problem : str
-        What is wrong and what is allowed.
-    """
-
-    def __init__(self, source: str, key: str, problem: str) -> None:
-        super().__init__(f"{source}: {key}: {problem}")
-        self.source, self.key, self.problem = source, key, problem
-
-    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
-        return type(self), (self.source, self.key, self.problem)  # across processes
+class ScenarioError(FieldError):
+    """A scenario (file or dict) has a wrong key or value (:class:`~uavmpc.airframe.FieldError`'s
+    attributes: ``source`` the file or "scenario NAME", ``key`` the dotted key, e.g.
+    ``faults[1].rotor``, ``problem`` what is wrong and what is allowed)."""
 
 
 @dataclass(frozen=True)
