@@ -68,8 +68,9 @@ _SETTING_KEYS += ("neighbour_timeout", "prediction_limit", "hold_time", "gate")
 _STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
 #: ``aero`` switches RotorPy's aerodynamics on (the coefficients are the airframe's)
-_PLANT_KEYS = ("engine", "aero", "wind_mean", "wind_sigma", "substeps")
-_PLANT_KEYS += tuple(k for k in AIRFRAME_FIELDS if k not in ("aero", "name", "source"))
+_PLANT_SETTINGS = ("engine", "aero", "wind_mean", "wind_sigma", "substeps")
+_PLANT_CHANGES = tuple(k for k in AIRFRAME_FIELDS if k not in ("aero", "name", "source"))
+_PLANT_KEYS = _PLANT_SETTINGS + _PLANT_CHANGES
 #: Settings baked into the generated solver: allowed only with the generated value.
 _GENERATED_KEYS = ("ts", "horizon", "q_diag", "r1", "r2")
 _REQUIRED = object()
@@ -431,7 +432,7 @@ def read_plant(reader: Reader, value: Any, airframe: Airframe) -> PlantSpec:
         key = "plant.aero" if aero else f"plant.{next(iter(wind))}"
         reader.fail(key, "RotorPy's only (engine = \"rotorpy\"); the builtin plant's wind "
                   "is [realism] wind_mean, an acceleration")  # fmt: skip
-    changes = tuple((k, t[k]) for k in _PLANT_KEYS[5:] if k in t)
+    changes = tuple((k, t[k]) for k in _PLANT_CHANGES if k in t)
     substeps = reader.integer(t["substeps"], "plant.substeps", 1) if "substeps" in t else None
     spec = PlantSpec(engine, changes, aero, **wind, substeps=substeps)
     try:
