@@ -25,6 +25,18 @@ The rotors are described one of two ways:
 ``input_bound`` is the band ``|u - u_bar|`` the QP allows; without it, the widest band
 about the hover input that the rotor limits leave. ``aero`` holds RotorPy's drag and lift
 coefficients, which only the RotorPy plant reads (the model has none).
+
+Three tables describe the vehicle's own attitude loop, for the setpoint design:
+
+* ``attitude_gains = [kp, kd]``: the vehicle's attitude controller, RotorPy's ``cmd_ctatt``
+  law ``M = I (-kp e_R - kd w) + w x I w`` (``kp_att``, ``kd_att``): the truth that the
+  simulated vehicles fly (default RotorPy's, 3000 and 360);
+* ``[attitude_loop]``: the closed loop as the setpoint design predicts it, identified from
+  step responses (``docs/identify_attitude_loop.py``): per axis (roll, pitch, yaw) the
+  ``time_constant`` [s], ``damping`` and ``gain`` of ``a'' + 2 zeta a' / T + a / T^2 = k
+  a_sp / T^2``, and the collective thrust's first-order ``thrust_time_constant`` [s];
+* ``[thrust_curve]``: the 16-bit thrust command of a Crazyflie-like autopilot, each rotor's
+  thrust ``c0 + c1 cmd + c2 cmd^2`` [N] for ``cmd`` in ``[0, command_max]``.
 """
 
 from __future__ import annotations
@@ -79,6 +91,51 @@ class AirframeError(FieldError):
     (:class:`FieldError`'s attributes)."""
 
 
+#: RotorPy's default attitude gains ``kp_att``, ``kd_att`` (``rotorpy/vehicles/multirotor.py``)
+ROTORPY_ATTITUDE_GAINS = (3000.0, 360.0)
+#: The axes of :class:`AttitudeLoop`.
+ATTITUDE_AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class AttitudeLoop:
+    """The vehicle's closed attitude loop as a second-order response per axis, ``a'' + 2
+    zeta a' / T + a / T^2 = k a_sp / T^2``, and its thrust as a first-order lag.
+
+    Attributes
+    ----------
+    time_constant, damping, gain : 3 floats each
+        ``T`` [s], ``zeta`` and ``k`` of roll, pitch and yaw (:data:`ATTITUDE_AXES`).
+    thrust_time_constant : float
+        The collective thrust's lag behind its command [s].
+    source : str
+        How they were obtained.
+    """
+
+    time_constant: tuple[float, float, float]
+    damping: tuple[float, float, float]
+    gain: tuple[float, float, float]
+    thrust_time_constant: float
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class ThrustCurve:
+    """An autopilot's integer thrust command: each rotor's thrust ``c0 + c1 cmd + c2 cmd^2``
+    [N] at command ``cmd`` in ``[0, command_max]`` (the Crazyflie's 16-bit PWM).
+
+    Attributes
+    ----------
+    coefficients : (c0, c1, c2)
+    command_max : int
+    source : str
+    """
+
+    coefficients: tuple[float, float, float]
+    command_max: int = 65535
+    source: str = ""
+
+
 @dataclass(frozen=True)
 class Airframe:
     """One quadrotor airframe (the module docstring says how a file describes it).
@@ -112,6 +169,12 @@ class Airframe:
         ``|vx|, |vy|`` and ``|vz|`` [m/s] (17).
     aero : 7 floats
         RotorPy's coefficients, :data:`AERO_KEYS` (the RotorPy plant only).
+    attitude_gains : (kp, kd)
+        The vehicle's attitude controller [1/s^2, 1/s] (the module docstring).
+    attitude_loop : AttitudeLoop or None
+        Its closed loop as identified; None: not identified (no setpoint design).
+    thrust_curve : ThrustCurve or None
+        The autopilot's thrust command; None: it takes newtons.
     """
 
     name: str
@@ -128,6 +191,9 @@ class Airframe:
     rotor_speed_max: float = NOMINAL_ROTOR_SPEED
     input_bound: float | None = None
     aero: tuple[float, ...] = (0.0,) * len(AERO_KEYS)
+    attitude_gains: tuple[float, float] = ROTORPY_ATTITUDE_GAINS
+    attitude_loop: AttitudeLoop | None = None
+    thrust_curve: ThrustCurve | None = None
     source: str = ""
     origin: str = field(default="", compare=False)
 
@@ -143,6 +209,7 @@ class Airframe:
             _fail(where, "rotor_limits", f"got {[lo, hi]}; allowed: 0 <= u_min < u_max")
         if not self.tilt_bound < np.pi / 2:
             _fail(where, "tilt_bound", f"got {self.tilt_bound!r}; allowed: (0, pi/2) rad")
+        _positives(where, "attitude_gains", self.attitude_gains, 2)
         aero = _numbers(where, "aero", self.aero, len(AERO_KEYS))
         if min(aero) < 0:
             _fail(where, "aero", f"got {aero}; allowed: coefficients >= 0")
@@ -203,6 +270,9 @@ class Airframe:
         """The airframe as a TOML table (the model's form of the rotors)."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "origin"}
         d["aero"] = dict(zip(AERO_KEYS, self.aero, strict=True))
+        for k in ("attitude_loop", "thrust_curve"):
+            if d[k] is not None:
+                d[k] = {f: v for f, v in dataclasses.asdict(d[k]).items() if v != ""}
         d = {k: _plain(v) for k, v in d.items() if v is not None}
         return d
 
@@ -212,7 +282,7 @@ _REQUIRED = ("name", "mass", "inertia", "rotor_positions", "rotor_directions",
              "motor_time_constant", "tilt_bound", "speed_bounds")  # fmt: skip
 _MODEL_FORM = ("thrust_coefficient", "moment_coefficient", "rotor_limits", "rotor_speed_max")
 _SPEED_FORM = ("thrust_per_speed2", "moment_per_speed2", "rotor_speed_limits")
-_OPTIONAL = ("input_bound", "aero", "source")
+_OPTIONAL = ("input_bound", "aero", "attitude_gains", "attitude_loop", "thrust_curve", "source")
 _KEYS = _REQUIRED + _MODEL_FORM + _SPEED_FORM + _OPTIONAL
 #: The fields of an airframe's TOML table (a ``[plant]`` may change any of them)
 AIRFRAME_FIELDS = _KEYS
@@ -234,6 +304,12 @@ def airframe_from_dict(data: dict[str, Any], origin: str = "") -> Airframe:
     d.update(_rotors(where, data))
     if "aero" in data:
         d["aero"] = _aero(where, data["aero"])
+    if "attitude_gains" in data:
+        d["attitude_gains"] = tuple(_numbers(where, "attitude_gains", data["attitude_gains"], 2))
+    if "attitude_loop" in data:
+        d["attitude_loop"] = _attitude_loop(where, data["attitude_loop"])
+    if "thrust_curve" in data:
+        d["thrust_curve"] = _thrust_curve(where, data["thrust_curve"])
     if not isinstance(d["name"], str) or not d["name"]:
         _fail(where, "name", f"got {d['name']!r}; allowed: a non-empty string")
     for key, n in (("inertia", 3), ("speed_bounds", 2)):
@@ -279,6 +355,44 @@ def _aero(where: str, table: Any) -> tuple[float, ...]:
         if key not in AERO_KEYS:
             _fail(where, f"aero.{key}", f"unknown; allowed: {', '.join(AERO_KEYS)}")
     return tuple(_number(where, f"aero.{k}", table.get(k, 0.0)) for k in AERO_KEYS)
+
+
+def _table(where: str, key: str, table: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        _fail(where, key, f"must be a table with keys {', '.join(keys)}")
+    for k in table:
+        if k not in keys:
+            _fail(where, f"{key}.{k}", f"unknown; allowed: {', '.join(keys)}")
+    for k in keys:
+        if k not in table and k != "source":
+            _fail(where, f"{key}.{k}", "missing")
+    return table
+
+
+_LOOP_KEYS = ("time_constant", "damping", "gain", "thrust_time_constant", "source")
+
+
+def _attitude_loop(where: str, table: Any) -> AttitudeLoop:
+    t = _table(where, "attitude_loop", table, _LOOP_KEYS)
+    per_axis = {}
+    for k in _LOOP_KEYS[:3]:
+        _positives(where, f"attitude_loop.{k}", t[k], len(ATTITUDE_AXES))
+        per_axis[k] = tuple(float(v) for v in t[k])
+    lag = _positive(where, "attitude_loop.thrust_time_constant", t["thrust_time_constant"])
+    return AttitudeLoop(**per_axis, thrust_time_constant=lag, source=str(t.get("source", "")))
+
+
+def _thrust_curve(where: str, table: Any) -> ThrustCurve:
+    t = _table(where, "thrust_curve", table, ("coefficients", "command_max", "source"))
+    c = tuple(_numbers(where, "thrust_curve.coefficients", t["coefficients"], 3))
+    top = t["command_max"]
+    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
+        _fail(where, "thrust_curve.command_max", f"got {top!r}; allowed: an integer >= 1")
+    slope_ends = (c[1], c[1] + 2 * c[2] * top)  # d thrust / d cmd at 0 and command_max
+    if min(slope_ends) <= 0:
+        _fail(where, "thrust_curve.coefficients", f"got {list(c)}; allowed: thrust rising "
+              f"with the command over [0, {top}]")  # fmt: skip
+    return ThrustCurve(c, top, str(t.get("source", "")))
 
 
 def _layout(where: str, value: Any) -> tuple[tuple[float, float], ...]:

@@ -69,7 +69,9 @@ _STRING_SETTINGS = ("avoidance", "joining", "design")
 _REALISM_KEYS = tuple(REALISM_RULES)
 #: ``aero`` switches RotorPy's aerodynamics on (the coefficients are the airframe's)
 _PLANT_SETTINGS = ("engine", "aero", "wind_mean", "wind_sigma", "substeps")
-_PLANT_CHANGES = tuple(k for k in AIRFRAME_FIELDS if k not in ("aero", "name", "source"))
+#: the truth's fields: not the belief's identified loop or an autopilot's command curve
+_BELIEF_ONLY = ("aero", "name", "source", "attitude_loop", "thrust_curve")
+_PLANT_CHANGES = tuple(k for k in AIRFRAME_FIELDS if k not in _BELIEF_ONLY)
 _PLANT_KEYS = _PLANT_SETTINGS + _PLANT_CHANGES
 #: Settings baked into the generated solver: allowed only with the generated value.
 _GENERATED_KEYS = ("ts", "horizon", "q_diag", "r1", "r2")
