@@ -13,13 +13,13 @@ from uavmpc_codegen.emit import generate
 
 from uavmpc import _build
 from uavmpc.airframe import BUILTIN_AIRFRAMES, DEFAULT_AIRFRAME, load_airframe
+from uavmpc.design import DESIGNS
 from uavmpc.design import MpcDesign
 from uavmpc.model import QuadrotorParams
 from uavmpc.trees import cache_tree
 from uavmpc.tuning import tuned
 
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
-DESIGNS = ("paper", "flight")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -63,18 +63,23 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--horizon",
         type=int,
-        default=d.horizon,
-        help="prediction horizon Np (default: %(default)s)",
+        help=f"prediction horizon Np (default: the design's, {d.horizon} but the setpoint "
+        "design's 1 s: uavmpc.design.setpoint_rate)",
     )
     ap.add_argument(
-        "--ts", type=float, default=p.Ts, help="sampling time [s] (default: %(default)s)"
+        "--ts",
+        type=float,
+        help=f"sampling time [s] (default: the design's, {p.Ts} but the setpoint design's "
+        "by its airframe's attitude loop: uavmpc.design.setpoint_rate)",
     )
     ap.add_argument(
         "--design",
         choices=("all", *DESIGNS),
         default="all",
         help="which controller design: the paper's into OUT, the flight design (motor lag "
-        "and disturbance in the model) into OUT/flight; all: both (default)",
+        "and disturbance in the model) into OUT/flight, the setpoint design (attitude "
+        "setpoints to the vehicle's own attitude loop) into OUT/setpoint; all: the three "
+        "(default)",
     )
     ap.add_argument("--no-compile", action="store_true", help="only write the sources")
     return ap
@@ -120,13 +125,15 @@ def _designs(args: argparse.Namespace) -> dict[str, MpcDesign]:
     """The designs to generate, from the command line's airframe, horizon, Ts and limits."""
     airframe = load_airframe(args.airframe)
     limits = {
-        "horizon": args.horizon,
         "max_faces": args.max_faces,
         "max_workspace_edges": args.max_workspace_edges,
         "max_agents": args.max_agents,
-        "params": QuadrotorParams(Ts=args.ts),
     }
+    if args.horizon is not None:
+        limits["horizon"] = args.horizon
     names = DESIGNS if args.design == "all" else (args.design,)
+    if args.ts is not None:
+        limits["params"] = QuadrotorParams(Ts=args.ts)
     designs = {name: MpcDesign.for_airframe(airframe, name, **limits) for name in names}
     if "flight" in designs:  # its weights and governor from the airframe (uavmpc.tuning)
         designs["flight"] = tuned(designs["flight"])

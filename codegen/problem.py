@@ -25,7 +25,6 @@ from uavmpc.design import (
     STATE_SLACK,
     MpcDesign,
 )
-from uavmpc.model import NU
 
 TERMS = 3  # basis values per row
 
@@ -47,10 +46,10 @@ def param_layout(design: MpcDesign) -> list[tuple[str, tuple[int, ...]]]:
     return [
         ("x0", (design.nx,)),
         ("x_obj", (design.nx,)),
-        ("u_obj", (NU,)),
-        ("u_prev", (NU,)),
-        ("u_min", (NU,)),
-        ("u_max", (NU,)),
+        ("u_obj", (design.nu,)),
+        ("u_prev", (design.nu,)),
+        ("u_min", (design.nu,)),
+        ("u_max", (design.nu,)),
         ("x_min", (nb,)),
         ("x_max", (nb,)),
         ("workspace_H", (E, 2)),
@@ -116,15 +115,15 @@ class QpProblem:
     def __init__(self, design: MpcDesign) -> None:
         self.design = design
         self.N = N = design.horizon
-        self.nx = design.nx
+        self.nx, self.nu = design.nx, design.nu
         self.F, self.G = design.prediction_model()
         # to the middle of a sampling interval
         self.F_half, self.G_half = design.prediction_model(design.params.Ts / 2)
         self.n_mid = len(INTERSAMPLE_STATES) if design.intersample else 0
         self.P = design.terminal_weight()
         self.p, self.par = _split_params(design)
-        self.nz = NU * N + len(SLACK_GROUPS)
-        self.nbasis = (self.nx + NU) * N + len(SLACK_GROUPS) + self.n_mid * N
+        self.nz = self.nu * N + len(SLACK_GROUPS)
+        self.nbasis = (self.nx + self.nu) * N + len(SLACK_GROUPS) + self.n_mid * N
         self._build_rows()
 
     # --- basis values: x_1..x_N, v_0..v_{N-1}, slacks -------------------------------------
@@ -133,18 +132,18 @@ class QpProblem:
         return self.nx * l + j
 
     def basis_index_input(self, l: int, j: int) -> int:
-        return self.nx * self.N + NU * l + j
+        return self.nx * self.N + self.nu * l + j
 
     def basis_index_slack(self, g: int) -> int:
-        return (self.nx + NU) * self.N + g
+        return (self.nx + self.nu) * self.N + g
 
     def basis_index_mid(self, l: int, k: int) -> int:
         """Basis index of ``INTERSAMPLE_STATES[k]`` in the middle of the interval from x_l to
         x_{l+1}."""
-        return (self.nx + NU) * self.N + len(SLACK_GROUPS) + self.n_mid * l + k
+        return (self.nx + self.nu) * self.N + len(SLACK_GROUPS) + self.n_mid * l + k
 
     def predicted_states(self, v: ca.SX, x0: ca.SX) -> ca.SX:
-        """Eq. (23c) rolled out: columns x_1..x_N for inputs v (NU x N)."""
+        """Eq. (23c) rolled out: columns x_1..x_N for inputs v (nu x N)."""
         F, G = ca.DM(self.F), ca.DM(self.G)
         x, cols = x0, []
         for l in range(self.N):
@@ -192,7 +191,7 @@ class QpProblem:
             [
                 ([self.basis_index_input(l, j)], [one], par["u_min"][j], par["u_max"][j])
                 for l in range(N)
-                for j in range(NU)
+                for j in range(self.nu)
             ],
         )
         # slack bounds 0 <= s_g <= slack_max_g (0 makes the group hard)
@@ -286,7 +285,7 @@ class QpProblem:
     def sparse_form(self) -> StandardForm:
         """``w = [v_0, x_1, ..., v_{N-1}, x_N, s]``; the dynamics (23c) as equality rows."""
         N = self.N
-        V = ca.SX.sym("v", NU, N)
+        V = ca.SX.sym("v", self.nu, N)
         X = ca.SX.sym("x", self.nx, N)
         s = ca.SX.sym("s", len(SLACK_GROUPS))
         w = ca.vertcat(*[ca.vertcat(V[:, l], X[:, l]) for l in range(N)], s)
@@ -304,8 +303,8 @@ class QpProblem:
 
     def condensed_variables(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         z = ca.SX.sym("z", self.nz)
-        V = ca.reshape(z[: NU * self.N], NU, self.N)
-        s = z[NU * self.N :]
+        V = ca.reshape(z[: self.nu * self.N], self.nu, self.N)
+        s = z[self.nu * self.N :]
         return z, V, s, self.predicted_states(V, self.par["x0"])
 
     def form_tables(self, form: StandardForm) -> dict[str, object]:
@@ -347,14 +346,14 @@ class QpProblem:
     def step_function(self) -> ca.Function:
         """``x+ = F x + G v``, eq. (22), as straight-line code over the nonzeros of F and G."""
         x = ca.SX.sym("x", self.nx)
-        v = ca.SX.sym("v", NU)
+        v = ca.SX.sym("v", self.nu)
         x_next = ca.mtimes(ca.sparsify(ca.DM(self.F)), x) + ca.mtimes(ca.sparsify(ca.DM(self.G)), v)
         return ca.Function("uavmpc_qp_step", [x, v], [x_next], ["x", "v"], ["x_next"])
 
     def midpoint_function(self) -> ca.Function:
         """The tilt angles half an interval after (x, v), for the intersample rows."""
         x = ca.SX.sym("x", self.nx)
-        v = ca.SX.sym("v", NU)
+        v = ca.SX.sym("v", self.nu)
         return ca.Function(
             "uavmpc_qp_midpoint", [x, v], [self.midpoints(x, v)], ["x", "v"], ["mid"]
         )

@@ -6,7 +6,6 @@
 #include "uavmpc_platform.h"
 
 #define UAVMPC_ESTIMATOR 0
-#define UAVMPC_ROTOR_LAG 0
 #define UAVMPC_DISTURBANCE 0
 #define UAVMPC_OBJECTIVE_SPEED 2.0
 #define UAVMPC_EXIT_SPEED 5.0

@@ -359,7 +359,10 @@ def test_a_sample_returns_its_own_arrays_and_checks_the_states() -> None:
     x[0, :2] = [7.0, 8.0]
     _, second = swarm.sample(0.2, x, [agent], SQUARE)
     for name in first.dtype.names:
-        np.testing.assert_array_equal(first[name], kept[name], err_msg=name)
+        a, b = first[name], kept[name]
+        for field in a.dtype.names or (None,):  # nested records (setpoint) field by field
+            pick = (lambda r: r) if field is None else (lambda r, f=field: r[f])
+            np.testing.assert_array_equal(pick(a), pick(b), err_msg=f"{name} {field or ''}")
     assert msgs["stamp"][0] == 0.0
     assert not np.array_equal(second["u"], first["u"])
     with pytest.raises(ValueError, match=r"x must be \(1, 12\).*got \(2, 12\)"):
@@ -395,7 +398,7 @@ def test_a_sample_without_copies_gives_read_only_views_of_the_next_samples_too()
     msgs_copy, outs_copy = twin_swarm.sample(0.0, x, [twin], SQUARE)
     assert msgs.tobytes() == msgs_copy.tobytes()
     for name in set(outs.dtype.names) - {"lp_time_s", "qp_info"}:  # all but the timings
-        np.testing.assert_array_equal(outs[name], outs_copy[name], err_msg=name)
+        assert outs[name].tobytes() == outs_copy[name].tobytes(), name
     assert outs["qp_info"]["iterations"] == outs_copy["qp_info"]["iterations"]
     with pytest.raises(ValueError, match="read-only"):
         outs["u"][0] = 0.0

@@ -160,13 +160,26 @@ typedef struct {
     int n;
 } uavmpc_agent_input;
 
+/* What the setpoint design sends the vehicle's own attitude loop (uavmpc.autopilot maps it to
+ * RotorPy's cmd_ctatt and cflib's send_setpoint). Frames: world z up, body x forward, y left,
+ * z up; ZYX Euler angles (body to world Rz(yaw) Ry(pitch) Rx(roll)): a positive pitch tilts
+ * the nose down and accelerates +x, a positive roll accelerates -y; the yaw rate is positive
+ * counter-clockwise seen from above. */
 typedef struct {
-    int mode;               /* UAVMPC_MODE_* after this sample's switches */
-    int flags;              /* UAVMPC_AGENT_* and UAVMPC_CHECK_BIT(kind) */
-    uavmpc_real u[4];       /* absolute rotor commands: hover + u_tilde */
-    uavmpc_real u_tilde[4]; /* rotor input deviations applied */
-    uavmpc_real target[2];  /* position of the objective x_obj */
-    int has_cell;           /* cell, center and radius below are set */
+    uavmpc_real roll, pitch; /* [rad] */
+    uavmpc_real yaw;         /* the heading held [rad]: 0 */
+    uavmpc_real yaw_rate;    /* [rad/s]: -yaw error / the yaw loop's time constant */
+    uavmpc_real thrust;      /* collective, along body z [N] */
+} uavmpc_setpoint;
+
+typedef struct {
+    int mode;                       /* UAVMPC_MODE_* after this sample's switches */
+    int flags;                      /* UAVMPC_AGENT_* and UAVMPC_CHECK_BIT(kind) */
+    uavmpc_real u[UAVMPC_NU];       /* absolute commands: hover + u_tilde (rotor inputs, or
+                                     * the setpoint design's roll, pitch [rad], thrust [N]) */
+    uavmpc_real u_tilde[UAVMPC_NU]; /* input deviations applied */
+    uavmpc_real target[2];          /* position of the objective x_obj */
+    int has_cell;                   /* cell, center and radius below are set */
     int nfaces;
     uavmpc_real cell_H[2 * UAVMPC_MAX_FACES];
     uavmpc_real cell_theta[UAVMPC_MAX_FACES];
@@ -181,18 +194,20 @@ typedef struct {
     uavmpc_qp_info qp_info;
     int neighbours;                     /* senders in the neighbour table */
     unsigned rejections[UAVMPC_CHECKS]; /* inputs rejected since init, by kind (checks.h) */
+    uavmpc_setpoint setpoint;           /* the setpoint design's commands; NaN in the others */
 } uavmpc_agent_output;
 
 typedef struct {
     uavmpc_agent_config config; /* with the defaults in place of its zero fields */
     int mode;
     uavmpc_real effectiveness[4];
+    uavmpc_real input_effectiveness[UAVMPC_NU]; /* of the inputs (MpcDesign.input_effectiveness) */
     uavmpc_real exit_target[2];
     double fault_time;
-    int inside;                          /* own position in W at the last broadcast */
-    uavmpc_real u_prev[4];               /* u_tilde applied at the last sample */
-    uavmpc_real plan[UAVMPC_HORIZON][4]; /* the last optimal plan, u_tilde */
-    int plan_next;                       /* its next unused input; -1: no plan */
+    int inside;                                  /* own position in W at the last broadcast */
+    uavmpc_real u_prev[UAVMPC_NU];               /* u_tilde applied at the last sample */
+    uavmpc_real plan[UAVMPC_HORIZON][UAVMPC_NU]; /* the last optimal plan, u_tilde */
+    int plan_next;                               /* its next unused input; -1: no plan */
     /* the sample's own inputs after their checks (checked: by this sample's broadcast) */
     int checked, sample_flags, started;
     double t;                              /* the sample's time */

@@ -16,8 +16,8 @@ int uavmpc_plant_rk4_batch(const double *x, const double *u, const double *eta, 
     int bad = 0;
     for (int i = 0; i < n; ++i) {
         arg[0] = x + i * UAVMPC_PLANT_NX;
-        arg[1] = u + i * UAVMPC_NU;
-        arg[2] = eta + i * UAVMPC_NU;
+        arg[1] = u + i * UAVMPC_NROTORS;
+        arg[2] = eta + i * UAVMPC_NROTORS;
         arg[3] = &h;
         res[0] = next;
         uavmpc_plant_rk4(arg, res, iw, w, 0);
@@ -34,13 +34,13 @@ int uavmpc_plant_rk4_disturbed_batch(const double *x, const double *r, const dou
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
     double w[UAVMPC_PLANT_SZ_W];
-    double next[UAVMPC_PLANT_NX], r_next[UAVMPC_NU];
+    double next[UAVMPC_PLANT_NX], r_next[UAVMPC_NROTORS];
     int bad = 0;
     for (int i = 0; i < n; ++i) {
         arg[0] = x + i * UAVMPC_PLANT_NX;
-        arg[1] = r + i * UAVMPC_NU;
-        arg[2] = u + i * UAVMPC_NU;
-        arg[3] = eta + i * UAVMPC_NU;
+        arg[1] = r + i * UAVMPC_NROTORS;
+        arg[2] = u + i * UAVMPC_NROTORS;
+        arg[3] = eta + i * UAVMPC_NROTORS;
         arg[4] = accel + 2 * i;
         arg[5] = &h;
         arg[6] = &tau;
@@ -48,9 +48,9 @@ int uavmpc_plant_rk4_disturbed_batch(const double *x, const double *r, const dou
         res[1] = r_next;
         uavmpc_plant_rk4_disturbed(arg, res, iw, w, 0);
         for (int k = 0; k < UAVMPC_PLANT_NX; ++k) bad |= !isfinite(next[k]);
-        for (int k = 0; k < UAVMPC_NU; ++k) bad |= !isfinite(r_next[k]);
+        for (int k = 0; k < UAVMPC_NROTORS; ++k) bad |= !isfinite(r_next[k]);
         memcpy(x_out + i * UAVMPC_PLANT_NX, next, sizeof(next));
-        memcpy(r_out + i * UAVMPC_NU, r_next, sizeof(r_next));
+        memcpy(r_out + i * UAVMPC_NROTORS, r_next, sizeof(r_next));
     }
     return bad;
 }
@@ -84,22 +84,24 @@ static int advance(int n, double *x, double *rotor, const double *u, const doubl
     const double *arg[UAVMPC_PLANT_SZ_ARG];
     double *res[UAVMPC_PLANT_SZ_RES];
     UAVMPC_CASADI_INT iw[UAVMPC_PLANT_SZ_IW];
-    double w[UAVMPC_PLANT_SZ_W], next[UAVMPC_PLANT_NX], r_next[UAVMPC_NU];
+    double w[UAVMPC_PLANT_SZ_W], next[UAVMPC_PLANT_NX], r_next[UAVMPC_NROTORS];
     for (int s = 1; s <= substeps; ++s) {
         for (int i = 0; i < n; ++i) {
             double *xi = x + i * UAVMPC_PLANT_NX, *pk = peak + i * UAVMPC_PLANT_NX;
             res[0] = next;
             if (rotor) {
-                arg[0] = xi, arg[1] = rotor + i * UAVMPC_NU, arg[2] = u + i * UAVMPC_NU;
-                arg[3] = eta + i * UAVMPC_NU, arg[4] = accel + 2 * i, arg[5] = &h, arg[6] = &tau;
+                arg[0] = xi, arg[1] = rotor + i * UAVMPC_NROTORS, arg[2] = u + i * UAVMPC_NROTORS;
+                arg[3] = eta + i * UAVMPC_NROTORS, arg[4] = accel + 2 * i, arg[5] = &h,
+                arg[6] = &tau;
                 res[1] = r_next;
                 uavmpc_plant_rk4_disturbed(arg, res, iw, w, 0);
-                for (int k = 0; k < UAVMPC_NU; ++k) {
+                for (int k = 0; k < UAVMPC_NROTORS; ++k) {
                     if (!isfinite(r_next[k])) return i + 1;
                 }
-                memcpy(rotor + i * UAVMPC_NU, r_next, sizeof(r_next));
+                memcpy(rotor + i * UAVMPC_NROTORS, r_next, sizeof(r_next));
             } else {
-                arg[0] = xi, arg[1] = u + i * UAVMPC_NU, arg[2] = eta + i * UAVMPC_NU, arg[3] = &h;
+                arg[0] = xi, arg[1] = u + i * UAVMPC_NROTORS, arg[2] = eta + i * UAVMPC_NROTORS,
+                arg[3] = &h;
                 uavmpc_plant_rk4(arg, res, iw, w, 0);
             }
             for (int k = 0; k < UAVMPC_PLANT_NX; ++k) {

@@ -20,6 +20,7 @@
 #define NSLACK (UAVMPC_NZ - NU * UAVMPC_HORIZON)
 
 static const uavmpc_real state_bounds[6] = UAVMPC_STATE_BOUNDS;
+static const uavmpc_real input_bounds[NU] = UAVMPC_INPUT_BOUNDS;
 /* times within this are equal [s]: sample times are sums of Ts in any float (5.4 - 4.8 >
  * 0.6 in double) */
 #define TIME_TOL 1e-6
@@ -65,7 +66,8 @@ int uavmpc_agent_init(uavmpc_agent_work *work, const uavmpc_agent_config *config
     memset(work, 0, sizeof(*work));
     work->config = c;
     work->mode = c.initial_mode;
-    for (int j = 0; j < NU; ++j) work->effectiveness[j] = 1;
+    for (int j = 0; j < 4; ++j) work->effectiveness[j] = 1;
+    for (int j = 0; j < NU; ++j) work->input_effectiveness[j] = 1;
     work->plan_next = -1;
     work->x_time = work->x_stamp = -HUGE_VAL;
     work->altitude = (uavmpc_real)NAN;
@@ -83,12 +85,26 @@ static int reject(uavmpc_agent_work *work, int kind) {
     return UAVMPC_CHECK_BIT(kind);
 }
 
+/* How much of each input the vehicle delivers with rotor effectiveness eta
+ * (MpcDesign.input_effectiveness): eta itself, or for setpoints 1 on the angles (the
+ * vehicle's attitude loop holds them) and the rotors' mean on the thrust. */
+static void input_effectiveness(const uavmpc_real eta[4], uavmpc_real e[NU]) {
+#if UAVMPC_SETPOINTS
+    e[0] = e[1] = 1;
+    e[2] = (eta[0] + eta[1] + eta[2] + eta[3]) / 4;
+#else
+    for (int j = 0; j < NU; ++j) e[j] = eta[j];
+#endif
+}
+
 /* The perfect diagnosis of a rotor fault: the agent becomes OUTGOING (IV-B). */
 static void fail(uavmpc_agent_work *work, const uavmpc_agent_input *in) {
+    uavmpc_real e[NU];
+    input_effectiveness(in->effectiveness, e);
 #if UAVMPC_ESTIMATOR
-    if (work->est_started)
-        uavmpc_estimator_rotor_fault(work->est, work->effectiveness, in->effectiveness);
+    if (work->est_started) uavmpc_estimator_input_fault(work->est, work->input_effectiveness, e);
 #endif
+    memcpy(work->input_effectiveness, e, sizeof(e));
     memcpy(work->effectiveness, in->effectiveness, sizeof(work->effectiveness));
     memcpy(work->exit_target, in->exit_target, sizeof(work->exit_target));
     work->mode = UAVMPC_MODE_OUTGOING;
@@ -236,33 +252,33 @@ static void fill_polygon(uavmpc_real *H, uavmpc_real *theta, int rows, const uav
     }
 }
 
-/* The effective input deviation of every rotor that cancels the estimated vertical
- * disturbance az, -m az / (4 K) (MpcDesign.objective_input); 0 without one. */
-static uavmpc_real objective_input(const uavmpc_agent_work *work) {
+/* The effective input deviations that hold the equilibrium under the estimated disturbance
+ * d (MpcDesign.objective_input): u_obj = Ud d; 0 without one. */
+static void objective_input(const uavmpc_agent_work *work, uavmpc_real u_obj[NU]) {
+    memset(u_obj, 0, NU * sizeof(uavmpc_real));
 #if UAVMPC_DISTURBANCE
-    const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
-    if (work->est_started) return -UAVMPC_MASS * d[2] / (NU * UAVMPC_THRUST_K);
+    const uavmpc_real *d = work->est + UAVMPC_DISTURBANCE_START;
+    if (work->est_started)
+        for (int j = 0; j < NU; ++j)
+            for (int k = 0; k < 3; ++k) u_obj[j] += uavmpc_est_Ud[3 * j + k] * d[k];
 #endif
     (void)work;
-    return 0;
 }
 
-/* The objective x_obj (23b) at the target: a hover state at the altitude, with the flight
- * design the tilt that cancels the estimated horizontal disturbance (g theta = -ax, g phi =
- * ay) and the rotors at objective_input (MpcDesign.objective). */
+/* The objective x_obj (23b) at the target: a hover state at the altitude, with a disturbance
+ * model the steady state that cancels the estimated disturbance d, x_obj += Xd d: the tilt
+ * (g theta = -ax, g phi = ay), the lagging inputs at objective_input, d itself
+ * (MpcDesign.objective). */
 static void objective(const uavmpc_agent_work *work, const uavmpc_real target[2],
                       uavmpc_real *x_obj) {
     memset(x_obj, 0, NX * sizeof(uavmpc_real));
     x_obj[0] = target[0], x_obj[1] = target[1];
     if (work->altitude == work->altitude) x_obj[2] = work->altitude - UAVMPC_Z_BAR;
 #if UAVMPC_DISTURBANCE
-    const uavmpc_real *d = work->est + UAVMPC_PLANT_NX + NU * UAVMPC_ROTOR_LAG;
-    if (work->est_started) {
-        x_obj[3] = d[1] / UAVMPC_GRAVITY, x_obj[4] = -d[0] / UAVMPC_GRAVITY;
-        for (int j = 0; j < NU * UAVMPC_ROTOR_LAG; ++j)
-            x_obj[UAVMPC_PLANT_NX + j] = objective_input(work);
-        x_obj[NX - 3] = d[0], x_obj[NX - 2] = d[1], x_obj[NX - 1] = d[2];
-    }
+    const uavmpc_real *d = work->est + UAVMPC_DISTURBANCE_START;
+    if (work->est_started)
+        for (int j = 3; j < NX; ++j)
+            for (int k = 0; k < 3; ++k) x_obj[j] += uavmpc_est_Xd[3 * j + k] * d[k];
 #endif
 }
 
@@ -288,13 +304,14 @@ static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_rea
 static void fill_qp(uavmpc_agent_work *work, const uavmpc_polygon_ref *ws,
                     const uavmpc_agent_output *out, const uavmpc_real *x0, const uavmpc_real *x_obj,
                     int terminal) {
-    uavmpc_real *p = work->p;
-    const uavmpc_real *eta = work->effectiveness;
+    uavmpc_real *p = work->p, u_obj[NU];
+    const uavmpc_real *eta = work->input_effectiveness;
     for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = x0[j], p[UAVMPC_P_X_OBJ + j] = x_obj[j];
+    objective_input(work, u_obj);
     for (int j = 0; j < NU; ++j) {
-        uavmpc_real bound = UAVMPC_INPUT_BOUND / eta[j];
+        uavmpc_real bound = input_bounds[j] / eta[j];
         p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
-        p[UAVMPC_P_U_OBJ + j] = objective_input(work);
+        p[UAVMPC_P_U_OBJ + j] = u_obj[j];
         p[UAVMPC_P_U_MIN + j] = eta[j] * -bound;
         p[UAVMPC_P_U_MAX + j] = eta[j] * bound;
     }
@@ -310,6 +327,29 @@ static void fill_qp(uavmpc_agent_work *work, const uavmpc_polygon_ref *ws,
     for (int j = 0; j < NSLACK; ++j) p[UAVMPC_P_SLACK_MAX + j] = UAVMPC_HUGE;
 }
 
+/* Input j's value at hover with input effectiveness e (MpcDesign.hover_input): m g / (4 K
+ * e_j) per rotor (Section V-B); level setpoints and the thrust m g / e_thrust. */
+static uavmpc_real hover_input(const uavmpc_real *e, int j) {
+#if UAVMPC_SETPOINTS
+    return j == 2 ? UAVMPC_MASS * UAVMPC_GRAVITY / e[j] : 0;
+#else
+    return UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K * e[j]);
+#endif
+}
+
+/* The setpoint record (agent.h): the inputs, the heading held (0) and the yaw rate that turns
+ * the yaw back to it with the yaw loop's time constant; NaN in the rotor-level designs. */
+static void command(const uavmpc_agent_work *work, uavmpc_agent_output *out) {
+    uavmpc_setpoint *sp = &out->setpoint;
+#if UAVMPC_SETPOINTS
+    sp->roll = out->u[0], sp->pitch = out->u[1], sp->thrust = out->u[2], sp->yaw = 0;
+    sp->yaw_rate = -(work->x[5] - sp->yaw) / UAVMPC_YAW_TIME_CONSTANT;
+#else
+    (void)work;
+    sp->roll = sp->pitch = sp->yaw = sp->yaw_rate = sp->thrust = (uavmpc_real)NAN;
+#endif
+}
+
 /* Whether the sample's QP is not solved: no measurement for hold_time (hover), or, in a
  * design without an estimate, one held (the agent goes on with the plan it made from the
  * last accepted one rather than plan anew from a stale state). */
@@ -321,7 +361,7 @@ static int skips(int flags) {
 /* The QP's answer applied (status OPTIMAL), else the rest of the last plan, else hover
  * (without a measurement: hover at once, the plan dropped). */
 static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out) {
-    const uavmpc_real *eta = work->effectiveness;
+    const uavmpc_real *eta = work->input_effectiveness;
     out->fallback = UAVMPC_FALLBACK_NONE;
     if (status == UAVMPC_QP_OPTIMAL) {
         for (int l = 0; l < UAVMPC_HORIZON; ++l)
@@ -342,11 +382,8 @@ static void apply(uavmpc_agent_work *work, int status, uavmpc_agent_output *out)
         for (int g = 0; g < NSLACK; ++g) out->slacks[g] = (uavmpc_real)NAN;
     }
     memcpy(work->u_prev, out->u_tilde, sizeof(work->u_prev));
-    for (int j = 0; j < NU; ++j) { /* hover m g / (4 K eta), Section V-B */
-        uavmpc_real hover =
-            UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K * eta[j]);
-        out->u[j] = hover + out->u_tilde[j];
-    }
+    for (int j = 0; j < NU; ++j) out->u[j] = hover_input(eta, j) + out->u_tilde[j];
+    command(work, out);
 }
 
 /* The messages that arrived merged into the table, the silent senders dropped. */
@@ -459,7 +496,7 @@ int uavmpc_agent_step_in(uavmpc_agent_work *work, uavmpc_qp_scratch *scratch,
     apply(work, status, out);
 #if UAVMPC_ESTIMATOR
     uavmpc_real v[NU];
-    for (int j = 0; j < NU; ++j) v[j] = work->effectiveness[j] * out->u_tilde[j];
+    for (int j = 0; j < NU; ++j) v[j] = work->input_effectiveness[j] * out->u_tilde[j];
     if (work->est_started) uavmpc_estimator_predict(work->est, v);
 #endif
     for (int j = 0; j < out->nfaces && j < MAXF && out->has_cell; ++j)

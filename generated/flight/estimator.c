@@ -46,15 +46,17 @@ void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v) {
     memcpy(x, next, sizeof(next));
 }
 
-void uavmpc_estimator_rotor_fault(uavmpc_real *x, const uavmpc_real *eta_old,
-                                  const uavmpc_real *eta_new) {
-#if UAVMPC_ROTOR_LAG
-    const uavmpc_real hover = UAVMPC_MASS * UAVMPC_GRAVITY / (UAVMPC_R(4.0) * UAVMPC_THRUST_K);
-    for (int j = 0; j < UAVMPC_NU; ++j) {
-        uavmpc_real r = x[NY + j];
-        x[NY + j] = eta_new[j] / eta_old[j] * (r + hover) - hover;
+void uavmpc_estimator_input_fault(uavmpc_real *x, const uavmpc_real *e_old,
+                                  const uavmpc_real *e_new) {
+#if UAVMPC_NLAG
+    static const int lag_inputs[UAVMPC_NLAG] = UAVMPC_LAG_INPUTS;
+    static const uavmpc_real hover[UAVMPC_NU] = UAVMPC_HOVER_INPUT;
+    for (int i = 0; i < UAVMPC_NLAG; ++i) {
+        int j = lag_inputs[i];
+        uavmpc_real r = x[NY + i];
+        x[NY + i] = e_new[j] / e_old[j] * (r + hover[j]) - hover[j];
     }
 #else
-    (void)x, (void)eta_old, (void)eta_new;
+    (void)x, (void)e_old, (void)e_new;
 #endif
 }

@@ -26,10 +26,11 @@ void uavmpc_estimator_restart(uavmpc_real *x, const uavmpc_real *y);
 uavmpc_real uavmpc_estimator_innovation(const uavmpc_real *x, const uavmpc_real *y);
 /* The estimate at the next sample for the effective input v = eta u_tilde (UAVMPC_NU). */
 void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v);
-/* A change of rotor effectiveness: the physical rotor inputs stay continuous, so their
- * effective deviations eta u - hover jump. */
-void uavmpc_estimator_rotor_fault(uavmpc_real *x, const uavmpc_real *eta_old,
-                                  const uavmpc_real *eta_new);
+/* A change of the inputs' effectiveness (a rotor fault): the physical inputs of the lagging
+ * states (the rotors, or the thrust) stay continuous, so their effective deviations e u -
+ * hover jump. */
+void uavmpc_estimator_input_fault(uavmpc_real *x, const uavmpc_real *e_old,
+                                  const uavmpc_real *e_new);
 
 #ifdef __cplusplus
 }

@@ -6,16 +6,18 @@
 #include "uavmpc_platform.h"
 
 #define UAVMPC_ESTIMATOR 1
-#define UAVMPC_ROTOR_LAG 1
 #define UAVMPC_DISTURBANCE 1
 #define UAVMPC_OBJECTIVE_SPEED 1.1
 #define UAVMPC_EXIT_SPEED 2.2
 #define UAVMPC_TS 0.2
 
-/* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1 */
+/* x+ = F x + G v (23c), x += L (y - x[:12]); the innovation's S^-1;
+ * the steady state x_obj += Xd d, u_obj = Ud d for a disturbance d */
 extern const uavmpc_real uavmpc_est_F[];
 extern const uavmpc_real uavmpc_est_G[];
 extern const uavmpc_real uavmpc_est_L[];
 extern const uavmpc_real uavmpc_est_Sinv[];
+extern const uavmpc_real uavmpc_est_Xd[];
+extern const uavmpc_real uavmpc_est_Ud[];
 
 #endif

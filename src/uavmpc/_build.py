@@ -25,7 +25,7 @@ class BuildError(RuntimeError):
 
 
 #: where each controller design's generated tree lives, inside the generated directory
-DESIGN_DIRS = {"paper": ".", "flight": "flight"}
+DESIGN_DIRS = {"paper": ".", "flight": "flight", "setpoint": "setpoint"}
 
 
 def generated_dir(design: str = "paper") -> Path:

@@ -15,14 +15,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe
+from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe, AirframeError, AttitudeLoop
 from uavmpc.model import (
-    DISTURBANCE_STATES,
     NU,
     NX,
+    SETPOINT_INPUTS,
     QuadrotorParams,
     augmented_linearization,
     riccati_terminal_weight,
+    setpoint_linearization,
     zoh,
 )
 
@@ -33,6 +34,9 @@ BOUNDED_STATES = (3, 4, 5, 6, 7, 8)
 #: between samples). Measured without the speed rows: vy 4.99 -> 5.003 m/s at the samples
 #: but 5.047 m/s in between.
 INTERSAMPLE_STATES = (3, 4, 6, 7)
+#: The designs by name (``MpcDesign.name``): the paper's, the flight design (rotor-level, with
+#: the motor lag and a disturbance model) and the setpoint design (attitude setpoints).
+DESIGNS = ("paper", "flight", "setpoint")
 #: Soft-constraint slacks, one per kind of constraint (its own unit), in priority order.
 SLACK_GROUPS = ("attitude", "velocity", "workspace", "terminal_cell")
 #: The slack (index into SLACK_GROUPS) of each of BOUNDED_STATES.
@@ -56,10 +60,115 @@ FLIGHT_WEIGHTS = {
     "r2": 1.0e6,
     "state_bounds": (np.pi / 12, np.pi / 12, 0.1, 5.0, 5.0, 0.1),
 }
+#: Weights of the setpoint design (:meth:`MpcDesign.setpoint`): the flight design's on the
+#: positions, speeds and yaw; its inputs are normalised by their bounds
+#: (``MpcDesign.input_weights``).
+SETPOINT_WEIGHTS = {
+    "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 1.0, 1.0, 1.0),
+    "r1": 10.0,
+    "r2": 100.0,
+}
+#: The setpoint design's thrust band about hover, as a share of the band the rotor limits
+#: leave: the rest is the attitude loop's, whose differential thrust shares the rotors.
+SETPOINT_THRUST_SHARE = 0.5
+#: Its governor's speeds, at most this share of the airframe's speed bound (the Crazyflie's 1
+#: m/s: governed at 1.1 m/s its lagging attitude loop overshot the bound by 0.05 m/s).
+SETPOINT_SPEED_SHARE = 0.8
+#: Its sampling times (the rates autopilots take setpoints at: 50 to 10 Hz) and preview [s]
+#: (:func:`setpoint_rate`).
+SETPOINT_RATES, SETPOINT_PREVIEW = (0.02, 0.025, 0.04, 0.05, 0.1), 1.0
+
+
+def setpoint_rate(loop: AttitudeLoop) -> tuple[float, int]:
+    """The setpoint design's ``(Ts, horizon)`` for an identified attitude loop: the slowest
+    of ``SETPOINT_RATES`` within the roll and pitch time constants (a sample never longer
+    than the loop's response, so that the MPC shapes it rather than waits for it; the
+    Qball-X4's 0.18 s gives 0.1 s, the Crazyflie's 0.064 s 0.05 s, the Hummingbird's 0.042 s
+    0.04 s), and ``SETPOINT_PREVIEW`` of horizon."""
+    fastest = min(loop.time_constant[:2])
+    Ts = max([t for t in SETPOINT_RATES if t <= fastest], default=SETPOINT_RATES[0])
+    return Ts, round(SETPOINT_PREVIEW / Ts)
+
+
+class DesignInputs:
+    """What a design commands (a mixin of :class:`MpcDesign`, from its ``attitude_loop``,
+    ``rotor_lag``, ``disturbance``, bounds and ``params``): the 4 rotors of the paper's and
+    the flight design, or the setpoint design's roll and pitch setpoints and thrust."""
+
+    attitude_loop: AttitudeLoop | None
+    rotor_lag: bool
+    disturbance: bool
+    state_bounds: tuple[float, ...]
+    input_bound: float
+    thrust_bound: float
+    params: QuadrotorParams
+
+    @property
+    def setpoints(self) -> bool:
+        """Whether the agent commands attitude setpoints (``attitude_loop``), not rotors."""
+        return self.attitude_loop is not None
+
+    @property
+    def nu(self) -> int:
+        """Inputs per sample: the 4 rotors, or the 3 setpoints."""
+        return len(SETPOINT_INPUTS) if self.setpoints else NU
+
+    @property
+    def lag_inputs(self) -> tuple[int, ...]:
+        """The inputs whose lag the prediction state holds: the rotors with ``rotor_lag``,
+        the thrust of the setpoint design."""
+        if self.setpoints:
+            return (SETPOINT_INPUTS.index("thrust"),)
+        return tuple(range(NU)) if self.rotor_lag else ()
+
+    @property
+    def lag_states(self) -> tuple[int, ...]:
+        """Their states in the prediction state, after eq. (2)'s 12."""
+        return tuple(range(NX, NX + len(self.lag_inputs)))
+
+    @property
+    def disturbance_states(self) -> tuple[int, ...]:
+        """The disturbance ``[ax, ay, az]``'s states, last; () without ``disturbance``."""
+        start = NX + len(self.lag_inputs)
+        return tuple(range(start, start + 3)) if self.disturbance else ()
+
+    @property
+    def input_bounds(self) -> np.ndarray:
+        """``|u_tilde_j| <= input_bounds[j]`` (nu,): ``input_bound`` on every rotor, or the
+        tilt bound on the setpoints and ``thrust_bound`` on the thrust."""
+        if self.setpoints:
+            return np.array([self.state_bounds[0], self.state_bounds[1], self.thrust_bound])
+        return np.full(NU, self.input_bound)
+
+    @property
+    def input_weights(self) -> np.ndarray:
+        """The diagonal of ``R1 / r1`` and ``R2 / r2``: 1 for rotors; the setpoint design's
+        inputs weighed in units of their bounds (the thrust's relative to the tilt's)."""
+        if self.setpoints:
+            b = self.input_bounds
+            return (b[0] / b) ** 2
+        return np.ones(NU)
+
+    def input_effectiveness(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
+        """How much of each input the faulty vehicle delivers (nu,), for rotor
+        effectiveness ``eta`` (4,): ``eta`` itself, or for the setpoint design 1 on the
+        setpoints (the attitude loop holds them) and the mean of ``eta`` on the thrust."""
+        eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
+        if self.setpoints:
+            return np.array([1.0, 1.0, eta.mean()])
+        return eta
+
+    def hover_input(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
+        """The absolute inputs that hover (nu,): ``m g / (4 K eta)`` per rotor (Section
+        II-C), or level setpoints and the thrust ``m g`` over the thrust effectiveness."""
+        if not self.setpoints:
+            return self.params.hover_input(effectiveness)
+        p = self.params
+        return np.array([0.0, 0.0, p.m * p.g / self.input_effectiveness(effectiveness)[2]])
 
 
 @dataclass(frozen=True)
-class MpcDesign:
+class MpcDesign(DesignInputs):
     """Fixed-size MPC problem (23) and its limits.
 
     Attributes
@@ -99,6 +208,14 @@ class MpcDesign:
         start 11 m from its cell tilted to 3.1 rad and fell).
     slack_quadratic : float
         Small quadratic penalty on the slacks, which keeps the Hessian positive definite.
+    attitude_loop : AttitudeLoop or None
+        The setpoint design (:meth:`setpoint`): predict with the vehicle's identified closed
+        attitude loop (``uavmpc.model.setpoint_linearization``) and command its roll and
+        pitch setpoints and collective thrust (``uavmpc.model.SETPOINT_INPUTS``); None: the
+        rotor-level designs.
+    thrust_bound : float
+        The setpoint design's ``|T - m g|`` bound [N] (its tilt setpoints are bounded by
+        the tilt bound of X); unused by the rotor-level designs.
     rotor_lag : bool
         Predict with the motor lag of eq. (14) (``params.tau_m``): the state gains the four
         rotor inputs and the QP's decision variables are the commands. The paper neglects
@@ -140,6 +257,8 @@ class MpcDesign:
     intersample: bool = True
     rotor_lag: bool = False
     disturbance: bool = False
+    attitude_loop: AttitudeLoop | None = None
+    thrust_bound: float = 0.0
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
     airframe: str = DEFAULT_AIRFRAME
     objective_speed: float = 2.0
@@ -153,8 +272,10 @@ class MpcDesign:
         (:meth:`Airframe.params`, at the design's Ts and altitude unless ``changes`` give
         ``params``), its input bound and its bounds of X with the design's yaw bound. The
         default airframe gives ``MpcDesign()`` and ``MpcDesign.flight()`` exactly."""
-        if design not in ("paper", "flight"):
-            raise ValueError(f"design must be 'paper' or 'flight', got {design!r}")
+        if design not in DESIGNS:
+            raise ValueError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
+        if design == "setpoint":
+            return cls.setpoint(airframe, **changes)
         base = cls.flight() if design == "flight" else cls()
         Ts, z_bar = base.params.Ts, base.params.z_bar
         given = changes.pop("params", None)
@@ -192,9 +313,20 @@ class MpcDesign:
         speeds = {"objective_speed": FLIGHT_OBJECTIVE_SPEED, "exit_speed": FLIGHT_EXIT_SPEED}
         return cls(**{**flight, **speeds, **changes})
 
+    @classmethod
+    def setpoint(cls, airframe: Airframe, **changes: object) -> MpcDesign:
+        """The setpoint design for ``airframe``: its identified attitude loop
+        (``airframe.attitude_loop``) in the prediction, the flight design's disturbance model
+        and governor, roll and pitch setpoints within the tilt bound and the thrust within
+        ``SETPOINT_THRUST_SHARE`` of the band about hover that the rotor limits leave."""
+        return cls(**{**_setpoint_fields(airframe, changes.pop("params", None)), **changes})
+
     @property
     def name(self) -> str:
-        """``"paper"`` or ``"flight"`` (the prediction model's name)."""
+        """``"paper"``, ``"flight"`` or ``"setpoint"`` (:data:`DESIGNS`: the prediction
+        model's name)."""
+        if self.setpoints:
+            return "setpoint"
         return "flight" if self.rotor_lag or self.disturbance else "paper"
 
     def __post_init__(self) -> None:
@@ -213,6 +345,9 @@ class MpcDesign:
         for name in ("max_faces", "max_workspace_edges"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 3):
                 raise ValueError(f"MpcDesign.{name} must be an integer >= 3")
+        if self.setpoints and (self.rotor_lag or not self.thrust_bound > 0):
+            raise ValueError("the setpoint design (attitude_loop) predicts no rotors "
+                             "(rotor_lag False) and needs thrust_bound > 0")  # fmt: skip
         if not (isinstance(self.max_agents, int) and 2 <= self.max_agents <= MAX_AGENTS_LIMIT):
             raise ValueError(
                 f"MpcDesign.max_agents must be an integer in [2, {MAX_AGENTS_LIMIT}], got "
@@ -225,16 +360,17 @@ class MpcDesign:
 
     @property
     def R1(self) -> np.ndarray:
-        return self.r1 * np.eye(NU)
+        return self.r1 * np.diag(self.input_weights)
 
     @property
     def R2(self) -> np.ndarray:
-        return self.r2 * np.eye(NU)
+        return self.r2 * np.diag(self.input_weights)
 
     @property
     def nx(self) -> int:
-        """Size of the prediction state: eq. (2)'s 12, plus 4 rotors and 3 disturbances."""
-        return NX + NU * self.rotor_lag + len(DISTURBANCE_STATES) * self.disturbance
+        """Size of the prediction state: eq. (2)'s 12, plus the lagging inputs (4 rotors, or
+        the setpoint design's thrust) and 3 disturbances."""
+        return NX + len(self.lag_inputs) + len(self.disturbance_states)
 
     @property
     def Q_prediction(self) -> np.ndarray:
@@ -245,14 +381,17 @@ class MpcDesign:
 
     def prediction_model(self, Ts: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(F, G)`` of the prediction (23c), exact at ``Ts`` (default: the model's)."""
-        A, B = augmented_linearization(self.params, self.rotor_lag, self.disturbance)
+        if self.setpoints:
+            A, B = setpoint_linearization(self.params, self.attitude_loop, self.disturbance)
+        else:
+            A, B = augmented_linearization(self.params, self.rotor_lag, self.disturbance)
         return zoh(A, B, self.params.Ts if Ts is None else Ts)
 
     def terminal_weight(self) -> np.ndarray:
         """``P`` of eq. (24) on the controllable part (the disturbance is not: the objective
         is the steady state for the current disturbance, so the error does not see it)."""
         F, G = self.prediction_model()
-        n = self.nx - len(DISTURBANCE_STATES) * self.disturbance
+        n = self.nx - len(self.disturbance_states)
         P = np.zeros((self.nx, self.nx))
         P[:n, :n] = riccati_terminal_weight(F[:n, :n], G[:n], self.Q_prediction[:n, :n], self.R1)
         return P
@@ -260,24 +399,30 @@ class MpcDesign:
     def prediction_state(
         self, x: np.ndarray, rotors: np.ndarray | None = None, disturbance: np.ndarray | None = None
     ) -> np.ndarray:
-        """The prediction state of quadrotor state ``x`` (12): with the flight design, the
-        rotors' effective inputs and the disturbance appended (default 0)."""
+        """The prediction state of quadrotor state ``x`` (12): with the lagging inputs'
+        states (``rotors``: the flight design's rotors' effective inputs, the setpoint
+        design's thrust) and the disturbance appended (default 0)."""
         parts = [np.asarray(x, dtype=float)]
-        if self.rotor_lag:
-            parts.append(np.zeros(NU) if rotors is None else np.asarray(rotors, dtype=float))
-        if self.disturbance:
-            nd = len(DISTURBANCE_STATES)
+        nl, nd = len(self.lag_inputs), len(self.disturbance_states)
+        if nl:
+            parts.append(np.zeros(nl) if rotors is None else np.asarray(rotors, dtype=float))
+        if nd:
             parts.append(np.zeros(nd) if disturbance is None else np.asarray(disturbance, float))
         return np.concatenate(parts)
 
     def objective_input(self, disturbance: np.ndarray | None = None) -> np.ndarray:
-        """The effective input deviations (4,) that hold the equilibrium under a constant
-        vertical acceleration ``az`` (``disturbance[2]``): the thrust ``-m az`` shared by the
-        four rotors, ``-m az / (4 K)`` each; 0 without a disturbance model."""
+        """The effective input deviations (nu,) that hold the equilibrium under a constant
+        acceleration ``disturbance`` ``[ax, ay, az]``: the thrust ``-m az``, shared by the
+        four rotors (``-m az / (4 K)`` each; their tilt is held by no input), or the setpoint
+        design's thrust and the setpoints of the tilt of :meth:`objective` (``phi / k``); 0
+        without a disturbance model."""
         if not (self.disturbance and disturbance is not None):
-            return np.zeros(NU)
-        p = self.params
-        return np.full(NU, -p.m * float(disturbance[2]) / (NU * p.K))
+            return np.zeros(self.nu)
+        p, (ax, ay, az) = self.params, (float(v) for v in disturbance)
+        if not self.setpoints:
+            return np.full(NU, -p.m * az / (NU * p.K))
+        k = self.attitude_loop.gain
+        return np.array([ay / p.g / k[0], -ax / p.g / k[1], -p.m * az])
 
     def objective(self, x_obj: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
         """The equilibrium (23b) at hover state ``x_obj`` (12) under a constant acceleration
@@ -289,10 +434,15 @@ class MpcDesign:
         if self.disturbance and disturbance is not None:
             ax, ay, _ = disturbance
             x[3], x[4] = ay / self.params.g, -ax / self.params.g
-        return self.prediction_state(x, self.objective_input(disturbance), disturbance)
+        lag = self.objective_input(disturbance)[list(self.lag_inputs)]
+        return self.prediction_state(x, lag, disturbance)
 
     def to_dict(self) -> dict[str, object]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "params"}
+        if not self.setpoints:  # the rotor-level designs' digests as before the setpoint one
+            del d["attitude_loop"], d["thrust_bound"]
+        else:
+            d["attitude_loop"] = dataclasses.asdict(self.attitude_loop)
         d = {k: (list(map(float, v)) if isinstance(v, tuple) else v) for k, v in d.items()}
         d["params"] = self.params.to_dict()
         return d
@@ -300,3 +450,32 @@ class MpcDesign:
     def digest(self) -> str:
         """SHA-256 of the design and model, checked against a generated solver's manifest."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def _setpoint_fields(airframe: Airframe, given: object) -> dict[str, object]:
+    """:meth:`MpcDesign.setpoint`'s fields for ``airframe`` (``given``: params whose Ts and
+    altitude to take)."""
+    if airframe.attitude_loop is None:
+        raise AirframeError(
+            airframe.origin or f"airframe {airframe.name!r}", "attitude_loop",
+            "missing: the setpoint design predicts with the identified attitude loop "
+            "(docs/identify_attitude_loop.py writes it)",
+        )  # fmt: skip
+    Ts, horizon = setpoint_rate(airframe.attitude_loop)
+    p = airframe.params(Ts, QuadrotorParams.z_bar)
+    lo, hi = (4 * p.K * u for u in airframe.rotor_limits)
+    hover = p.m * p.g
+    if isinstance(given, QuadrotorParams):
+        p = airframe.params(given.Ts, given.z_bar)
+    vxy = airframe.speed_bounds[0]  # the governor within the airframe's speed bound
+    speeds = {
+        "objective_speed": min(FLIGHT_OBJECTIVE_SPEED, SETPOINT_SPEED_SHARE * vxy),
+        "exit_speed": min(FLIGHT_EXIT_SPEED, SETPOINT_SPEED_SHARE * vxy),
+    }
+    base = {
+        **SETPOINT_WEIGHTS, **speeds, "disturbance": True, "horizon": horizon,
+        "attitude_loop": airframe.attitude_loop, "airframe": airframe.name, "params": p,
+        "thrust_bound": SETPOINT_THRUST_SHARE * min(hi - hover, hover - lo),
+        "state_bounds": airframe.state_bounds(FLIGHT_WEIGHTS["state_bounds"][2]),
+    }  # fmt: skip
+    return base

@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -291,12 +292,57 @@ def augmented_linearization(
         A = np.block([[A, B], [np.zeros((NU, NX)), -np.eye(NU) / p.tau_m]])
         B = np.vstack([np.zeros((NX, NU)), np.eye(NU) / p.tau_m])
     if disturbance:
-        n, nd = len(A), len(DISTURBANCE_STATES)
-        E = np.zeros((n, nd))
-        E[6:9] = np.eye(nd)
-        A = np.block([[A, E], [np.zeros((nd, n + nd))]])
-        B = np.vstack([B, np.zeros((nd, NU))])
+        A, B = _with_disturbance(A, B)
     return A, B
+
+
+#: The setpoint design's inputs: roll and pitch setpoints [rad] and the collective thrust [N]
+#: to the vehicle's own attitude loop (its yaw setpoint held: ``MpcDesign.attitude_loop``).
+SETPOINT_INPUTS = ("roll_sp", "pitch_sp", "thrust")
+#: Its extra prediction state: the collective thrust applied, lagging its command.
+THRUST_STATE = NX
+
+
+def setpoint_linearization(
+    p: QuadrotorParams, loop: Any, disturbance: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The hover linearisation with the vehicle's closed attitude loop in place of its
+    rotors, for the setpoint design (Kamel, Stastny, Alexis and Siegwart 2017, Section 3).
+
+    The state keeps eq. (2)'s layout, the rates ``wx, wy, wz`` being the Euler rates (equal
+    to the body rates at hover), plus the thrust applied ``T`` (:data:`THRUST_STATE`, a
+    deviation from ``m g``) and, with ``disturbance``, the accelerations of
+    :func:`augmented_linearization`. Each axis ``a`` of roll, pitch and yaw answers its
+    setpoint as identified (``loop``: an ``uavmpc.airframe.AttitudeLoop``), ``a'' = (k a_sp
+    - a) / T^2 - 2 zeta a' / T``; the yaw setpoint is the held heading, 0. The thrust
+    follows its command with ``loop.thrust_time_constant``; ``vz' = T / m``; ``vx' = g
+    theta``, ``vy' = -g phi`` as in eq. (15). Inputs: :data:`SETPOINT_INPUTS`."""
+    n = NX + 1
+    A = np.zeros((n, n))
+    A[0:3, 6:9] = np.eye(3)
+    A[3:6, 9:12] = np.eye(3)
+    A[6, 4], A[7, 3], A[8, THRUST_STATE] = p.g, -p.g, 1.0 / p.m
+    B = np.zeros((n, len(SETPOINT_INPUTS)))
+    for axis in range(3):
+        T, zeta, k = loop.time_constant[axis], loop.damping[axis], loop.gain[axis]
+        A[9 + axis, 3 + axis], A[9 + axis, 9 + axis] = -1.0 / T**2, -2.0 * zeta / T
+        if axis < 2:
+            B[9 + axis, axis] = k / T**2
+    tau = loop.thrust_time_constant
+    A[THRUST_STATE, THRUST_STATE], B[THRUST_STATE, 2] = -1.0 / tau, 1.0 / tau
+    if disturbance:
+        A, B = _with_disturbance(A, B)
+    return A, B
+
+
+def _with_disturbance(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A, B`` with a constant acceleration ``[ax, ay, az]`` on vx', vy', vz' as three more
+    states (offset-free MPC)."""
+    n, nd = len(A), 3
+    E = np.zeros((n, nd))
+    E[6:9] = np.eye(nd)
+    A = np.block([[A, E], [np.zeros((nd, n + nd))]])
+    return A, np.vstack([B, np.zeros((nd, B.shape[1]))])
 
 
 def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:

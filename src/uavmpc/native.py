@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from uavmpc import _build
+from uavmpc.airframe import AttitudeLoop
 from uavmpc.design import MpcDesign
 from uavmpc.forms import StandardForms
 from uavmpc.geometry import EDGE_TOL, Workspace
@@ -189,6 +190,9 @@ class SolverLibrary:
 def _design_from_manifest(manifest: dict) -> MpcDesign:
     d = dict(manifest["design"])
     d["params"] = _Params(**d["params"])
+    if d.get("attitude_loop") is not None:  # the setpoint design's
+        loop = {k: tuple(v) if isinstance(v, list) else v for k, v in d["attitude_loop"].items()}
+        d["attitude_loop"] = AttitudeLoop(**loop)
     return MpcDesign(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 

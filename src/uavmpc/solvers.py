@@ -318,7 +318,8 @@ class MpcSolver:
         self._solve_fn, self._solve_args, self._info = qp_solve_call(
             batch, slot, self._p_in, self._z, self._y
         )
-        self._eta = np.ones(NU)
+        self.nu = nu = self.design.nu
+        self._eta = np.ones(nu)
         self._views = {
             name: self._p[e["offset"] : e["offset"] + int(np.prod(e["shape"]))].reshape(e["shape"])
             for name, e in lib.params.items()
@@ -354,7 +355,8 @@ class MpcSolver:
         soft: bool = True,
     ) -> None:
         """Write the parameters without validating them (arguments as in :meth:`pack`, with
-        ``u_prev``, ``u_bounds`` and ``effectiveness`` required): for callers whose
+        ``u_prev``, ``u_bounds`` and ``effectiveness`` required, this one the inputs'
+        effectiveness (nu,), ``MpcDesign.input_effectiveness``): for callers whose
         arguments are valid by construction, like the simulator. Polygons may be padded
         with ``H = 0, theta = inf`` rows."""
         v, eta = self._views, effectiveness
@@ -394,8 +396,9 @@ class MpcSolver:
             Current state and objective state (model coordinates, see the class notes):
             12 values for the paper's design; the flight design appends the four rotors'
             effective inputs and the disturbance estimate (``MpcDesign.nx``).
-        u_prev : (4,) array, optional
-            Rotor input deviation applied at the previous step (R2 term); default 0.
+        u_prev : (nu,) array, optional
+            Input deviation applied at the previous step (R2 term); default 0. The inputs
+            are the 4 rotors, or the setpoint design's roll and pitch setpoints and thrust.
         u_obj : (4,) array, optional
             Objective input deviation; default 0.
         cell : (H, theta), optional
@@ -410,26 +413,28 @@ class MpcSolver:
             Workspace polygon W for (23d), at most ``max_workspace_edges`` rows. None: W is
             replaced by X (Sections IV-B, IV-C).
         u_bounds : (lo, hi), optional
-            Bounds on the rotor input deviations; default ``+-input_bound``.
+            Bounds on the input deviations; default ``+-MpcDesign.input_bounds``.
         x_bounds : (lo, hi), optional
             Bounds on phi, theta, psi, vx, vy, vz (16-17); default ``+-state_bounds``.
         effectiveness : (4,) array, optional
-            Rotor effectiveness in [0.01, 1]; default 1.
+            Rotor effectiveness in [0.01, 1]; default 1 (the inputs' is
+            ``MpcDesign.input_effectiveness`` of it).
         soft : bool
             Soft state, workspace and terminal constraints (exact penalty); False makes
             them hard, which can be infeasible.
         """
-        eta = rotor_effectiveness(_vector("effectiveness", effectiveness, NU, default=1.0))
-        nx = self.design.nx
+        rotors = rotor_effectiveness(_vector("effectiveness", effectiveness, NU, default=1.0))
+        eta = self.design.input_effectiveness(rotors)
+        nx, nu = self.design.nx, self.nu
         x0, x_obj = _vector("x0", x0, nx), _vector("x_obj", x_obj, nx)
-        u_prev, u_obj = _vector("u_prev", u_prev, NU, 0.0), _vector("u_obj", u_obj, NU, 0.0)
+        u_prev, u_obj = _vector("u_prev", u_prev, nu, 0.0), _vector("u_obj", u_obj, nu, 0.0)
         if np.max(np.abs(self.F @ x_obj + self.G @ (eta * u_obj) - x_obj)) > 1e-9 * (
             1 + np.max(np.abs(x_obj))
         ):
             raise ValueError(
                 "x_obj and u_obj must be an equilibrium: x_obj = F x_obj + G u_obj (23b)"
             )
-        ub = self.design.input_bound * np.ones(NU)
+        ub = self.design.input_bounds
         u_bounds = _bounds("u_bounds", u_bounds, ub, finite=True)
         x_bounds = _bounds(
             "x_bounds (phi, theta, psi, vx, vy, vz)", x_bounds, np.asarray(self.design.state_bounds)
@@ -498,14 +503,15 @@ class MpcSolver:
         N = self.horizon
         eta = self._eta if effectiveness is None else effectiveness
         status = QpStatus(status)
+        nu = self.nu
         if status == QpStatus.OPTIMAL:
-            inputs = z[: NU * N].reshape(N, NU) / eta
+            inputs = z[: nu * N].reshape(N, nu) / eta
             states = y[: self.design.nx * N].reshape(N, self.design.nx).copy()
-            slacks = z[NU * N :].copy()
+            slacks = z[nu * N :].copy()
         else:
-            inputs = np.full((N, NU), np.nan)
+            inputs = np.full((N, nu), np.nan)
             states = np.full((N, self.design.nx), np.nan)
-            slacks = np.full(z.size - NU * N, np.nan)
+            slacks = np.full(z.size - nu * N, np.nan)
         return MpcSolution(
             inputs[0].copy(),
             inputs,

@@ -217,8 +217,7 @@ class AgentController:
         self.exit_target: np.ndarray | None = None
         #: Flight altitude to hold [m]; None: ``z_bar`` (the scenario's ``altitude`` steps).
         self.altitude: float | None = None
-        self._input_bound = solver.design.input_bound
-        self._u_prev = np.zeros(NU)
+        self._u_prev = np.zeros(self.design.nu)
         self._plan: np.ndarray | None = None
         self._next = 0  # index of the next unused input of the plan
         self.fault_time = 0.0
@@ -226,20 +225,27 @@ class AgentController:
 
     @property
     def hover_input(self) -> np.ndarray:
-        """``u_bar`` in effect: ``m g / (4 K eta)`` (Section V-B)."""
-        return self.params.hover_input(self.effectiveness)
+        """``u_bar`` in effect: ``m g / (4 K eta)`` (Section V-B), or the setpoint design's
+        level setpoints and ``m g`` (``MpcDesign.hover_input``)."""
+        return self.design.hover_input(self.effectiveness)
+
+    @property
+    def input_effectiveness(self) -> np.ndarray:
+        """How much of each input the vehicle delivers (``MpcDesign.input_effectiveness``)."""
+        return self.design.input_effectiveness(self.effectiveness)
 
     @property
     def input_bounds(self) -> np.ndarray:
-        """Per-rotor bound on ``|u_tilde|``: ``input_bound / eta`` (Section V-B)."""
-        return self._input_bound / self.effectiveness
+        """Per-input bound on ``|u_tilde|``: ``input_bounds / eta`` (Section V-B)."""
+        return self.design.input_bounds / self.input_effectiveness
 
     def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray, t: float = 0.0) -> None:
         """Perfect diagnosis of a rotor fault at ``t``: become ``OUTGOING`` towards
         ``exit_target``."""
         eta = rotor_effectiveness(effectiveness)
         if self.estimator is not None and self.estimator.x is not None:
-            self.estimator.rotor_fault(self.effectiveness, eta, self.params.hover_input())
+            e_new = self.design.input_effectiveness(eta)
+            self.estimator.input_fault(self.input_effectiveness, e_new, self.design.hover_input())
         self.effectiveness = eta
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode = Mode.OUTGOING
@@ -365,7 +371,8 @@ class AgentController:
         u_obj = None
         if self.estimator is not None:  # the steady state that cancels the disturbance
             x_obj = self.design.objective(x_obj, self.estimator.disturbance)
-            u_obj = self.design.objective_input(self.estimator.disturbance) / self.effectiveness
+            u_obj = self.design.objective_input(self.estimator.disturbance)
+            u_obj = u_obj / self.input_effectiveness
         bound = self.input_bounds
         polygons = {}
         holding = view is not None and view.alone and uses_cell(self.mode)
@@ -385,7 +392,7 @@ class AgentController:
             u_prev=self._u_prev,
             u_obj=u_obj,
             u_bounds=(-bound, bound),
-            effectiveness=self.effectiveness,
+            effectiveness=self.input_effectiveness,
             lam=self.settings.lam,
             **polygons,
         )
@@ -422,7 +429,7 @@ class AgentController:
             status, slacks, solve_time = sol.status, sol.slacks, sol.solve_time
         self._u_prev = u
         if self.estimator is not None and self.estimator.x is not None:
-            self.estimator.predict(self.effectiveness * u)
+            self.estimator.predict(self.input_effectiveness * u)
         return Command(u, self._target, status, fallback, slacks, solve_time)
 
     def _fallback(self) -> tuple[Fallback, np.ndarray]:
@@ -430,7 +437,7 @@ class AgentController:
         if self._plan is not None and self._next < len(self._plan):
             self._next += 1
             return Fallback.SHIFTED_PLAN, self._plan[self._next - 1]
-        return Fallback.HOVER, np.zeros(NU)
+        return Fallback.HOVER, np.zeros(self.design.nu)
 
 
 def joining_target(

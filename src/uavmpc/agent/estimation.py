@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg
 
 from uavmpc.design import MpcDesign
-from uavmpc.model import DISTURBANCE_STATES, NX, ROTOR_STATES
+from uavmpc.model import NU, NX
 
 
 @dataclass(frozen=True)
@@ -98,10 +98,11 @@ def _prior_covariance(design: MpcDesign, settings: EstimatorSettings) -> tuple[n
     W[6:9] = (s.acceleration_noise * Ts) ** 2
     W[3:6] = (0.5 * s.angular_acceleration_noise * Ts**2) ** 2
     W[9:12] = (s.angular_acceleration_noise * Ts) ** 2
-    if design.rotor_lag:
-        W[list(ROTOR_STATES)] = s.rotor_noise**2
+    if design.lag_states:  # the rotor inputs', or the setpoint design's thrust [N]
+        unit = NU * design.params.K if design.setpoints else 1.0
+        W[list(design.lag_states)] = (s.rotor_noise * unit) ** 2
     if design.disturbance:
-        W[list(DISTURBANCE_STATES)] = [s.disturbance_drift**2] * 2 + [s.vertical_drift**2]
+        W[list(design.disturbance_states)] = [s.disturbance_drift**2] * 2 + [s.vertical_drift**2]
     return scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V), C, V
 
 
@@ -152,8 +153,8 @@ class KalmanEstimator:
     def disturbance(self) -> np.ndarray:
         """The estimated acceleration disturbance ``[ax, ay, az]`` [m/s^2] (3,)."""
         if not self.design.disturbance or self.x is None:
-            return np.zeros(len(DISTURBANCE_STATES))
-        return self.x[list(DISTURBANCE_STATES)].copy()
+            return np.zeros(3)
+        return self.x[list(self.design.disturbance_states)].copy()
 
     def correct(self, y: np.ndarray) -> np.ndarray:
         """The estimate after the measurement ``y`` (12, model coordinates); returns it."""
@@ -180,11 +181,13 @@ class KalmanEstimator:
         """The estimate at the next sample for the effective input ``v = eta * u_tilde``."""
         self.x = self.F @ self.x + self.G @ np.asarray(v, dtype=float)
 
-    def rotor_fault(self, eta_old: np.ndarray, eta_new: np.ndarray, hover: np.ndarray) -> None:
-        """A change of rotor effectiveness: the rotors' physical inputs stay continuous, so
-        their effective deviations ``eta u - hover`` jump (``hover``: the healthy rotors'
-        ``u_bar = m g / 4K``, ``QuadrotorParams.hover_input()``)."""
-        if self.x is None or not self.design.rotor_lag:
+    def input_fault(self, e_old: np.ndarray, e_new: np.ndarray, hover: np.ndarray) -> None:
+        """A change of the inputs' effectiveness (a rotor fault, ``MpcDesign.
+        input_effectiveness``): the physical inputs of the lagging states (the rotors, or
+        the setpoint design's thrust) stay continuous, so their effective deviations ``e u
+        - hover`` jump (``hover``: the healthy ``MpcDesign.hover_input()``)."""
+        lag, states = list(self.design.lag_inputs), list(self.design.lag_states)
+        if self.x is None or not lag:
             return
-        r = self.x[list(ROTOR_STATES)]
-        self.x[list(ROTOR_STATES)] = eta_new / eta_old * (r + hover) - hover
+        r, ratio, h = self.x[states], (e_new / e_old)[lag], hover[lag]
+        self.x[states] = ratio * (r + h) - h

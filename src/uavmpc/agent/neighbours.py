@@ -71,7 +71,9 @@ class NeighbourTables:
     def __init__(self, n: int, settings, max_agents: int) -> None:
         self.n, self.max_agents = n, max_agents
         self.timeout, self.limit = settings.neighbour_timeout, settings.prediction_limit
-        self.predict = settings.design == "flight"
+        # the designs that estimate their own state predict the others' (agent_cell.c's
+        # UAVMPC_ESTIMATOR): all but the paper's
+        self.predict = settings.design != "paper"
         shape = (n, max_agents)
         self.live = np.zeros(shape, dtype=bool)
         self.flags = np.zeros(shape, dtype=int)

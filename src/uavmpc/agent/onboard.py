@@ -50,16 +50,23 @@ AVOIDANCE_CODES = {"barycenter": 0, "regions": 1}
 JOINING_CODES = {"direct": 0, "cells": 1}
 
 
+#: ``uavmpc_setpoint`` (agent.h): the setpoint design's commands to the attitude loop
+SETPOINT_FIELDS = ("roll", "pitch", "yaw", "yaw_rate", "thrust")
+
+
 def _record(fields: list[tuple]) -> np.dtype:
     return np.dtype(fields, align=True)
 
 
 @cache  # a swarm's set-up: making the record types costs more than ten agents' sample
-def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str, np.dtype]:
-    """The record types of ``agent.h`` for the generated sizes; ``real`` is
-    ``uavmpc_real`` (float32 in a single-precision build). Times stay double."""
+def layouts(
+    max_faces: int, n_slacks: int, real: type = np.float64, nu: int = NU
+) -> dict[str, np.dtype]:
+    """The record types of ``agent.h`` for the generated sizes (``nu``: the design's inputs);
+    ``real`` is ``uavmpc_real`` (float32 in a single-precision build). Times stay double."""
     f8, r, i4, ptr = np.float64, real, np.intc, np.uintp
     qp_info = _record([("status", i4), ("iterations", i4), ("n_active", i4), ("time", f8)])
+    setpoint = _record([(name, r) for name in SETPOINT_FIELDS])
     return {
         "message": message_type(real),
         "config": _record(
@@ -103,8 +110,8 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
             [
                 ("mode", i4),
                 ("flags", i4),
-                ("u", r, NU),
-                ("u_tilde", r, NU),
+                ("u", r, nu),
+                ("u_tilde", r, nu),
                 ("target", r, 2),
                 ("has_cell", i4),
                 ("nfaces", i4),
@@ -122,6 +129,7 @@ def layouts(max_faces: int, n_slacks: int, real: type = np.float64) -> dict[str,
                 ("qp_info", qp_info),
                 ("neighbours", i4),
                 ("rejections", np.uintc, len(CHECKS)),
+                ("setpoint", setpoint),
             ]
         ),
     }
@@ -192,8 +200,8 @@ class OnboardSwarm:
         dims = library.dims
         self.library = library
         self.real = np.float32 if library.precision == "single" else np.float64
-        n_slacks = dims["nz"] - NU * dims["horizon"]
-        self.types = t = layouts(dims["max_faces"], n_slacks, self.real)
+        n_slacks = dims["nz"] - dims["nu"] * dims["horizon"]
+        self.types = t = layouts(dims["max_faces"], n_slacks, self.real, dims["nu"])
         sizes = agent_struct_sizes(library)
         mine = [t[k].itemsize for k in ("message", "config", "input", "output")]
         if list(sizes)[:4] != mine:

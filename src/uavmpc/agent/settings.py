@@ -140,7 +140,7 @@ AVOIDANCE = ("barycenter", "regions")
 #: How joining agents approach W (``ControllerSettings.joining``).
 JOINING = ("direct", "cells")
 #: The controller designs (``ControllerSettings.design``).
-DESIGNS = ("paper", "flight")
+DESIGNS = ("paper", "flight", "setpoint")
 #: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).
 SETTING_RULES = {
     "lam": (lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
