@@ -20,8 +20,14 @@ def max_workspace_edges() -> int:
 
 
 def design_for(design: str, airframe: Airframe) -> MpcDesign:
-    """The design ``design`` (``"paper"``, ``"flight"``) for ``airframe``, with the packaged
-    tree's limits, Ts and horizon: the packaged design itself for its own airframe."""
+    """The design ``design`` (``"paper"``, ``"flight"``, ``"setpoint"``) for ``airframe``,
+    with the packaged tree's limits, Ts and horizon: the packaged design itself for its own
+    airframe. The setpoint design has no packaged tree: its own Ts and horizon, the paper
+    tree's limits (its trees are made in the cache, ``uavmpc.trees``)."""
+    if design == "setpoint":
+        base = generated_design("paper")
+        limits = ("max_faces", "max_workspace_edges", "max_agents")
+        return MpcDesign.setpoint(airframe, **{k: getattr(base, k) for k in limits})
     base = generated_design(design)
     limits = ("horizon", "max_faces", "max_workspace_edges", "max_agents", "params")
     made = MpcDesign.for_airframe(airframe, design, **{k: getattr(base, k) for k in limits})
@@ -29,8 +35,14 @@ def design_for(design: str, airframe: Airframe) -> MpcDesign:
 
 
 def generated_settings(design: str = "paper") -> dict[str, Any]:
-    """Ts, horizon and weights of a design's generated solver, under their TOML keys."""
-    design = generated_design(design)
+    """Ts, horizon and weights of a design's generated solver, under their TOML keys (the
+    setpoint design's: the default airframe's)."""
+    if design == "setpoint":
+        from uavmpc.airframe import DEFAULT_AIRFRAME, builtin_airframe
+
+        design = design_for(design, builtin_airframe(DEFAULT_AIRFRAME))
+    else:
+        design = generated_design(design)
     return {
         "ts": design.params.Ts,
         "horizon": design.horizon,

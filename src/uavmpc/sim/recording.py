@@ -51,17 +51,25 @@ class Recorder(Probe):
         The generated ``max_faces`` (the shape of an empty LP record).
     seen : (T, n, n, 2) array, optional
         Where to write each agent's sites of its own tessellation (``RealismRecord.seen``).
+    nu : int
+        The design's inputs per sample (``MpcDesign.nu``).
     """
 
     def __init__(
-        self, t: np.ndarray, n: int, record: bool, max_faces: int, seen: np.ndarray | None
+        self,
+        t: np.ndarray,
+        n: int,
+        record: bool,
+        max_faces: int,
+        seen: np.ndarray | None,
+        nu: int = NU,
     ) -> None:
         self.t = t
         T, full = len(t), np.full
         self.rec = {
             "x": full((T, n, NX), np.nan),
-            "u": full((T, n, NU), np.nan),
-            "u_bar": full((T, n, NU), np.nan),
+            "u": full((T, n, nu), np.nan),
+            "u_bar": full((T, n, nu), np.nan),
             "target": full((T, n, 2), np.nan),
             "cell_center": full((T, n, 2), np.nan),
             "mode": full((T, n), -1, dtype=np.int8),
@@ -194,7 +202,8 @@ class Recorder(Probe):
         return Trajectory(
             scenario=scenario,
             params=design.params,
-            input_bound=design.input_bound,
+            input_bound=design.input_bounds if design.setpoints else design.input_bound,
+            hover=design.hover_input() if design.setpoints else None,
             state_bounds=np.asarray(design.state_bounds, dtype=float),
             t=self.t,
             active=self.rec["mode"] >= 0,

@@ -116,7 +116,9 @@ class _Run:
         self._present: list[int] = []
         self.agents: list = []  # the present agents' controllers
         self.rows: slice | np.ndarray = slice(0, 0)  # of the present agents (_joined)
-        self.u_bar = np.full((N, NU), np.nan)  # every agent's hover input (eq. 15)
+        self.design = library.design
+        self.u_bar = np.full((N, self.design.nu), np.nan)  # every agent's hover input (eq. 15)
+        self.rotor_states: np.ndarray | None = None  # the setpoint design's, builtin plant
         self.inside = np.zeros(N, dtype=bool)
         self.fault_order: list[int] = []
         self.events: dict[int, list[tuple[str, object]]] = {}  # sample -> its events
@@ -131,8 +133,12 @@ class _Run:
         self.realism = Disturbances(sc.plant_realism, sc.seed, N, len(t), p.Ts)
         self.deliveries = Deliveries(self.realism, N, self.settings.joining == "cells")
         self.substeps = sc.plant_substeps
+        if self.design.setpoints:  # sub-steps: the vehicles' attitude-loop periods
+            from uavmpc.sim.setpoint_plant import inner_periods
+
+            self.substeps = inner_periods(p.Ts)
         seen = self.realism.rec.get("seen")
-        self.rec = Recorder(t, N, record, library.dims["max_faces"], seen)
+        self.rec = Recorder(t, N, record, library.dims["max_faces"], seen, self.design.nu)
         swarm = onboard_swarm(sc, library, onboard)
         self.swarm = PythonAgents(self) if swarm is None else OnboardAgents(self, swarm)
         self._plant_step: PlantStep | RotorPyStep | None = None
@@ -200,7 +206,7 @@ class _Run:
         self.x[new, :2] = [s.position for s in specs]
         self.x[new, 6:8] = [s.velocity for s in specs]
         self.inside[new] = self.W.contains_finite(self.x[new, :2])  # Scenario checked them
-        self.u_bar[new] = self.params.hover_input(self.eta[new])
+        self.u_bar[new] = [self.design.hover_input(e) for e in self.eta[new]]
         altitude = self.scenario.altitude_at(float(self.t[k]))
         for i, spec in zip(joining, specs, strict=True):
             mode = Mode.DEPLOY if self.inside[i] else Mode.INCOMING
@@ -229,7 +235,7 @@ class _Run:
     def inject(self, fault: FaultSpec) -> None:
         i = fault.agent  # present: Scenario checks that a fault comes after the join
         self.eta[i, fault.rotor] = fault.effectiveness
-        self.u_bar[i] = self.params.hover_input(self.eta[i])
+        self.u_bar[i] = self.design.hover_input(self.eta[i])
         target = [self.x[i, a] if c is None else c for a, c in enumerate(fault.exit_target)]
         self.controllers[i].fail(self.eta[i].copy(), np.asarray(target), float(self.t[self.rec.k]))
         self.fault_order.append(i)
@@ -271,20 +277,32 @@ class _Run:
 
     def _engine_step(self) -> PlantStep | RotorPyStep:
         """The plant's step for the present agents: the builtin plant's, made anew, or the
-        run's RotorPy engine, moved onto them."""
+        run's RotorPy engine, moved onto them; for the setpoint design, one attitude-loop
+        period of it inside the vehicles' attitude loop (``uavmpc.sim.setpoint_plant``)."""
+        if not self.design.setpoints:
+            return self._rotor_step(self.substeps)
+        from uavmpc.sim.setpoint_plant import attitude_loop_step
+
+        engine = self._rotor_step(1, self.scenario.plant_motor_lag or None)
+        return attitude_loop_step(self, engine, self.scenario.plant_airframe, self.plant is None)
+
+    def _rotor_step(self, substeps: int, lag: float | None = 0.0) -> PlantStep | RotorPyStep:
+        """The rotor-level step of ``substeps`` sub-steps of ``Ts / self.substeps``; ``lag``
+        None: the builtin plant's rotors lag with the simulated airframe's motors."""
         h, peak = self.params.Ts / self.substeps, self.rec.peak
         if self.plant is not None:
             tau = self.scenario.plant_realism.rotor_tau
             disturbed = self.realism.rotor is not None
-            return PlantStep(self.plant, self.rows, self.x, peak, self.eta, h, self.substeps,
+            if lag is None:
+                tau, disturbed = self.scenario.plant_airframe.motor_time_constant, True
+            return PlantStep(self.plant, self.rows, self.x, peak, self.eta, h, substeps,
                              disturbed, tau)  # fmt: skip
         if self._rotorpy is None:
             from uavmpc.sim import rotorpy_plant  # RotorPy: imported only when it flies
 
             self._rotorpy = rotorpy_plant.scenario_step(
-                self.scenario, self.rows, self.x, peak, self.eta, h, self.substeps,
-                self.params.z_bar,
-            )  # fmt: skip
+                self.scenario, self.rows, self.x, peak, self.eta, h, substeps, self.params.z_bar
+            )
         else:
             self._rotorpy.set_rows(self.rows)
         return self._rotorpy
