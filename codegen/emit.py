@@ -17,7 +17,7 @@ from uavmpc_codegen.problem import TERMS, QpProblem, param_layout
 from uavmpc.agent.controller import JOIN_MARGIN
 from uavmpc.agent.estimation import EstimatorSettings, innovation_information, kalman_gain
 from uavmpc.agent.neighbourhood import JOINING_BOX_MARGIN
-from uavmpc.agent.settings import ControllerSettings
+from uavmpc.agent.settings import ENTER_TOL, ControllerSettings
 from uavmpc.design import BOUNDED_STATES, SLACK_GROUPS, MpcDesign
 from uavmpc.model import NU, NX
 from uavmpc.scenarios.specs import DEFAULT_SAFETY_DISTANCE
@@ -262,6 +262,7 @@ class Generated:
         hover = ", ".join(_c_number(u) for u in d.hover_input())
         lag_inputs = ", ".join(str(j) for j in d.lag_inputs) or "0"
         loop = d.attitude_loop
+        fault_offsets = ", ".join(_c_number(v) for v in d.fault_offsets.ravel())
         lines += [
             f"#define UAVMPC_Z_BAR {_c_number(pr.z_bar)}",
             f"#define UAVMPC_MASS {_c_number(pr.m)}",
@@ -275,8 +276,11 @@ class Generated:
             f"#define UAVMPC_NLAG {len(d.lag_inputs)}",  # lagging inputs, states from 12
             f"#define UAVMPC_LAG_INPUTS {{{lag_inputs}}}",
             f"#define UAVMPC_DISTURBANCE_START {NX + len(d.lag_inputs)}",
+            f"#define UAVMPC_ND {len(d.disturbance_states)}",  # its components
+            f"#define UAVMPC_FAULT_OFFSETS {{{fault_offsets}}}",  # (2, 4), row-major
             f"#define UAVMPC_STATE_BOUNDS {{{bounds}}}",
             f"#define UAVMPC_JOIN_MARGIN {_c_number(JOIN_MARGIN)}",
+            f"#define UAVMPC_ENTER_TOL {_c_number(ENTER_TOL)}",
             f"#define UAVMPC_JOINING_BOX_MARGIN {_c_number(JOINING_BOX_MARGIN)}",
             *(
                 f"#define UAVMPC_DEFAULT_{name.upper()} {_c_number(getattr(settings, name))}"
@@ -448,7 +452,8 @@ class Generated:
             "/* the prediction model, the stationary Kalman gain and the inverse of the\n"
             " * innovation's covariance (row-major) */"
         )
-        d, unit = self.design, np.eye(3)
+        d = self.design
+        unit = np.eye(len(d.disturbance_states))
         Xd = np.column_stack([d.objective(np.zeros(NX), e) for e in unit])  # (nx, 3)
         Ud = np.column_stack([d.objective_input(e) for e in unit])  # (nu, 3)
         for name, M in zip(ESTIMATOR_TABLES, (F, G, L, S_inv, Xd, Ud), strict=True):

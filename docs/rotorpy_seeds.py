@@ -1,12 +1,16 @@
 """The built-in scenarios on RotorPy, seed by seed (docs/results.md, "On RotorPy"):
-``python docs/rotorpy_seeds.py KIND AIRFRAME DESIGN SEEDS [--mismatch] [--workers N]``,
-e.g. ``outgoing qball-x4 flight 0-19``; one JSON line per run on standard output.
+``python docs/rotorpy_seeds.py KIND AIRFRAME DESIGN SEEDS [--mismatch] [--workers N]
+[--plant FILE] [--duration-factor F]``, e.g. ``outgoing qball-x4 flight 0-19`` or
+``crazyflie-outgoing crazyflie setpoint 0-19 --plant examples/rotorpy-crazyflie.toml
+--duration-factor 1.5``; one JSON line per run on standard output.
 
 Each run is the built-in (``deploy``, ``incoming``, or ``outgoing`` with the working
-regions) at twice its duration, on ``examples/rotorpy-qball.toml``: RotorPy 3.0.0 with its
-aerodynamics, a Dryden wind of mean 2 m/s and sigma (0.5, 0.5, 0.25) m/s, the Qball-X4's
-sensor and network realism, 4 RK4 sub-steps per sample. ``--mismatch``: the simulated
-vehicle 10 % heavier than the generated airframe and its motors twice as slow.
+regions; or one of the Crazyflie-scale ``crazyflie-*``) at ``F`` (default 2) times its
+duration, on the ``[plant]`` and ``[realism]`` of ``FILE``, by default
+``examples/rotorpy-qball.toml``: RotorPy 3.0.0 with its aerodynamics, a Dryden wind of mean
+2 m/s and sigma (0.5, 0.5, 0.25) m/s, the Qball-X4's sensor and network realism, 4 RK4
+sub-steps per sample. ``--mismatch``: the simulated vehicle 10 % heavier than the generated
+airframe and its motors twice as slow (with ``--mismatch mass``: only 10 % heavier).
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from uavmpc.airframe import load_airframe
+from uavmpc.design import DESIGNS
 from uavmpc.scenarios import builtin, load_plant, load_realism
+from uavmpc.scenarios.builtins import LAB_BUILTINS
 from uavmpc.sim.metrics import (
     altitude_error,
     check_success,
@@ -32,22 +38,26 @@ from uavmpc.sim.metrics import (
 from uavmpc.sim.simulator import simulate
 
 FILE = Path(__file__).resolve().parents[1] / "examples" / "rotorpy-qball.toml"
+KINDS = ("deploy", "incoming", "outgoing", *LAB_BUILTINS)
 
 
-def run(job: tuple[str, str, str, int, bool]) -> dict:
+def run(job: tuple[str, str, str, int, str, str, float]) -> dict:
     """One run: every criterion it failed, its convergence time, the largest altitude
     error at rest [m], the lowest any agent flew [m], the closest approach [m]."""
-    kind, name, design, seed, mismatch = job
+    kind, name, design, seed, mismatch, file, factor = job
     airframe = load_airframe(name)
-    plant = load_plant(FILE, airframe)
+    plant = load_plant(Path(file), airframe)
     if mismatch:
         changes = (("mass", 1.1 * airframe.mass),)
-        changes += (("motor_time_constant", 2 * airframe.motor_time_constant),)
+        if mismatch != "mass":
+            changes += (("motor_time_constant", 2 * airframe.motor_time_constant),)
         plant = dataclasses.replace(plant, changes=changes)
     sc = builtin(kind, seed)
-    sc = sc.with_overrides(design=design, airframe=airframe, plant=plant, duration=2 * sc.duration)
-    regions = {"avoidance": "regions"} if kind == "outgoing" else {}
-    sc = dataclasses.replace(sc, realism=load_realism(FILE, airframe), **regions)
+    sc = sc.with_overrides(
+        design=design, airframe=airframe, plant=plant, duration=factor * sc.duration
+    )
+    regions = {"avoidance": "regions"} if kind.endswith("outgoing") else {}
+    sc = dataclasses.replace(sc, realism=load_realism(Path(file), airframe), **regions)
     t0 = time.perf_counter()
     tr = simulate(sc)
     return {
@@ -63,15 +73,18 @@ def run(job: tuple[str, str, str, int, bool]) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("kind", choices=["deploy", "incoming", "outgoing"])
+    ap.add_argument("kind", choices=KINDS)
     ap.add_argument("airframe")
-    ap.add_argument("design", choices=["paper", "flight"])
+    ap.add_argument("design", choices=DESIGNS)
     ap.add_argument("seeds", help="A-B (inclusive)")
-    ap.add_argument("--mismatch", action="store_true")
+    ap.add_argument("--mismatch", nargs="?", const="both", choices=["both", "mass"])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--plant", default=str(FILE), help="the [plant] and [realism] file")
+    ap.add_argument("--duration-factor", type=float, default=2.0)
     args = ap.parse_args()
     a, b = (int(s) for s in args.seeds.split("-"))
-    jobs = [(args.kind, args.airframe, args.design, s, args.mismatch) for s in range(a, b + 1)]
+    common = (args.mismatch or "", args.plant, args.duration_factor)
+    jobs = [(args.kind, args.airframe, args.design, s, *common) for s in range(a, b + 1)]
     with ProcessPoolExecutor(args.workers) as ex:
         for row in ex.map(run, jobs):
             print(json.dumps(row), flush=True)

@@ -57,9 +57,9 @@ int uavmpc_agent_record_batch(int n, const int *agent, int N, const double *x_al
             (o->flags ? UAVMPC_RECORD_FLAGS : 0) | (o->fallback >= 0 ? UAVMPC_RECORD_FALLBACK : 0);
         if (known[a] != o->mode) bits |= UAVMPC_RECORD_MODE, known[a] = o->mode;
         const double *p = x_all + a * UAVMPC_PLANT_NX;
-        int in = 1; /* Workspace.contains_finite: H p <= theta */
+        int in = 1; /* Workspace.contains_finite: H p <= theta + ENTER_TOL */
         for (int e = 0; e < m_W && in; ++e)
-            in = W_H[2 * e] * p[0] + W_H[2 * e + 1] * p[1] <= W_theta[e];
+            in = W_H[2 * e] * p[0] + W_H[2 * e + 1] * p[1] <= W_theta[e] + UAVMPC_ENTER_TOL;
         crossed[i] = in != inside[a];
         if (crossed[i]) bits |= UAVMPC_RECORD_BORDER, inside[a] = (unsigned char)in;
     }

@@ -31,6 +31,10 @@ void uavmpc_estimator_predict(uavmpc_real *x, const uavmpc_real *v);
  * hover jump. */
 void uavmpc_estimator_input_fault(uavmpc_real *x, const uavmpc_real *e_old,
                                   const uavmpc_real *e_new);
+/* The setpoint design's setpoint offsets that a change of rotor effectiveness eta (4) brings
+ * (MpcDesign.fault_offsets); nothing in the other designs. */
+void uavmpc_estimator_attitude_fault(uavmpc_real *x, const uavmpc_real *eta_old,
+                                     const uavmpc_real *eta_new);
 
 #ifdef __cplusplus
 }

@@ -17,7 +17,8 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 #: The parts, lowest first: a module may import its own layer's modules (without a circle)
 #: and lower layers', never a higher layer's (docs/architecture.md draws them).
 LAYERS = (
-    ("uavmpc._build", "uavmpc.model", "uavmpc.airframe", "uavmpc.design", "uavmpc.forms"),
+    ("uavmpc._build", "uavmpc.model", "uavmpc.airframe", "uavmpc.design_inputs", "uavmpc.design"),
+    ("uavmpc.forms", "uavmpc.autopilot"),
     ("uavmpc.geometry", "uavmpc.voronoi", "uavmpc.native", "uavmpc.solvers", "uavmpc.realism"),
     ("uavmpc.trees",),
     ("uavmpc.agent", "uavmpc.tuning"),
@@ -30,7 +31,9 @@ LAYERS = (
 PURE = {
     "uavmpc.model": set(),
     "uavmpc.airframe": {"uavmpc.model"},
-    "uavmpc.design": {"uavmpc.model", "uavmpc.airframe"},
+    "uavmpc.design_inputs": {"uavmpc.model", "uavmpc.airframe"},
+    "uavmpc.design": {"uavmpc.model", "uavmpc.airframe", "uavmpc.design_inputs"},
+    "uavmpc.autopilot": {"uavmpc.airframe", "uavmpc.model"},
     "uavmpc.geometry": {"uavmpc.design"},
     "uavmpc.voronoi": {"uavmpc.geometry", "uavmpc.design"},
 }

@@ -56,27 +56,29 @@ def test_the_model_is_the_identified_loop_and_eq_15_s_translation() -> None:
     A, B = np.zeros((n, n)), np.zeros((n, 3))
     A[0:3, 6:9], A[3:6, 9:12] = np.eye(3), np.eye(3)
     A[6, 4], A[7, 3], A[8, 12] = p.g, -p.g, 1 / p.m  # vx' = g theta, vy' = -g phi, vz' = T/m
-    A[6:9, 13:16] = np.eye(3)  # the disturbance
+    A[6:9, 13:16] = np.eye(3)  # the disturbance: accelerations, then setpoint offsets
     for a in range(3):
         T, zeta = loop.time_constant[a], loop.damping[a]
         A[9 + a, 3 + a], A[9 + a, 9 + a] = -1 / T**2, -2 * zeta / T
-    B[9, 0] = loop.gain[0] / loop.time_constant[0] ** 2
-    B[10, 1] = loop.gain[1] / loop.time_constant[1] ** 2
+    B[9, 0] = A[9, 16] = loop.gain[0] / loop.time_constant[0] ** 2
+    B[10, 1] = A[10, 17] = loop.gain[1] / loop.time_constant[1] ** 2
     A[12, 12], B[12, 2] = -1 / loop.thrust_time_constant, 1 / loop.thrust_time_constant
     Fd, Gd, *_ = scipy.signal.cont2discrete((A, B, np.eye(n), 0), p.Ts)
     np.testing.assert_allclose(F, Fd, atol=1e-12)
     np.testing.assert_allclose(G, Gd, atol=1e-12)
-    assert d.nu == 3 and d.lag_states == (NX,) and d.disturbance_states == (13, 14, 15)
+    assert d.nu == 3 and d.lag_states == (NX,) and d.disturbance_states == (13, 14, 15, 16, 17)
 
 
 def test_the_objective_is_an_equilibrium_that_cancels_the_disturbance() -> None:
-    """For any constant acceleration disturbance the objective and its inputs are an
-    equilibrium of the prediction (23b), tilted against the horizontal part and thrusting
-    ``-m az`` against the vertical one."""
+    """For any constant disturbance (accelerations, setpoint offsets) the objective and its
+    inputs are an equilibrium of the prediction (23b), tilted against the horizontal
+    acceleration, thrusting ``-m az`` against the vertical one, the setpoints less the
+    offsets."""
     d = design()
     F, G = d.prediction_model()
     p = d.params
-    for dist in np.random.default_rng(0).normal(scale=0.5, size=(5, 3)):
+    k = CRAZYFLIE.attitude_loop.gain
+    for dist in np.random.default_rng(0).normal(scale=0.5, size=(5, 5)):
         x_obj = d.objective(np.r_[1.0, 2.0, np.zeros(NX - 2)], dist)
         u_obj = d.objective_input(dist)
         np.testing.assert_allclose(F @ x_obj + G @ u_obj, x_obj, atol=1e-12)
@@ -84,6 +86,8 @@ def test_the_objective_is_an_equilibrium_that_cancels_the_disturbance() -> None:
             dist[1]
         )
         assert u_obj[2] == pytest.approx(-p.m * dist[2])
+        assert k[0] * (u_obj[0] + dist[3]) == pytest.approx(x_obj[3])  # the loop's own angle
+        assert k[1] * (u_obj[1] + dist[4]) == pytest.approx(x_obj[4])
 
 
 def test_without_an_identified_loop_the_setpoint_design_names_the_field() -> None:

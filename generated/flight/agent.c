@@ -102,7 +102,10 @@ static void fail(uavmpc_agent_work *work, const uavmpc_agent_input *in) {
     uavmpc_real e[NU];
     input_effectiveness(in->effectiveness, e);
 #if UAVMPC_ESTIMATOR
-    if (work->est_started) uavmpc_estimator_input_fault(work->est, work->input_effectiveness, e);
+    if (work->est_started) {
+        uavmpc_estimator_input_fault(work->est, work->input_effectiveness, e);
+        uavmpc_estimator_attitude_fault(work->est, work->effectiveness, in->effectiveness);
+    }
 #endif
     memcpy(work->input_effectiveness, e, sizeof(e));
     memcpy(work->effectiveness, in->effectiveness, sizeof(work->effectiveness));
@@ -114,10 +117,13 @@ static void fail(uavmpc_agent_work *work, const uavmpc_agent_input *in) {
 
 /* Whether the flight design's estimate rejects the measurement y (model coordinates) as an
  * outlier: a chi-square test of its innovation, while the estimate is recent enough to
- * trust (a measurement accepted within hold_time). */
+ * trust (a measurement accepted within hold_time), and not within hold_time of a diagnosed
+ * fault (the model is wrong until the estimate learns it). */
 static int outlier(const uavmpc_agent_work *work, const uavmpc_real *y, int recent) {
 #if UAVMPC_ESTIMATOR
-    return recent && work->est_started &&
+    int learning = work->mode == UAVMPC_MODE_OUTGOING &&
+                   work->t - work->fault_time <= work->config.hold_time + TIME_TOL;
+    return recent && work->est_started && !learning &&
            !(uavmpc_estimator_innovation(work->est, y) <= work->config.gate);
 #else
     (void)work, (void)y, (void)recent;
@@ -202,7 +208,8 @@ static void check_sample(uavmpc_agent_work *work, const uavmpc_agent_input *in) 
 /* ---- phase 1: own modes and the broadcast ----------------------------------------------- */
 
 static int contains(const uavmpc_agent_work *work, const uavmpc_real p[2]) {
-    return work->has_W && uavmpc_polygon_contains(work->W_H, work->W_theta, work->m_W, p, 0);
+    return work->has_W &&
+           uavmpc_polygon_contains(work->W_H, work->W_theta, work->m_W, p, UAVMPC_ENTER_TOL);
 }
 
 /* The closest point of W to p (Workspace.closest_point); p itself without a W yet. */
@@ -260,7 +267,7 @@ static void objective_input(const uavmpc_agent_work *work, uavmpc_real u_obj[NU]
     const uavmpc_real *d = work->est + UAVMPC_DISTURBANCE_START;
     if (work->est_started)
         for (int j = 0; j < NU; ++j)
-            for (int k = 0; k < 3; ++k) u_obj[j] += uavmpc_est_Ud[3 * j + k] * d[k];
+            for (int k = 0; k < UAVMPC_ND; ++k) u_obj[j] += uavmpc_est_Ud[UAVMPC_ND * j + k] * d[k];
 #endif
     (void)work;
 }
@@ -278,7 +285,7 @@ static void objective(const uavmpc_agent_work *work, const uavmpc_real target[2]
     const uavmpc_real *d = work->est + UAVMPC_DISTURBANCE_START;
     if (work->est_started)
         for (int j = 3; j < NX; ++j)
-            for (int k = 0; k < 3; ++k) x_obj[j] += uavmpc_est_Xd[3 * j + k] * d[k];
+            for (int k = 0; k < UAVMPC_ND; ++k) x_obj[j] += uavmpc_est_Xd[UAVMPC_ND * j + k] * d[k];
 #endif
 }
 

@@ -60,3 +60,15 @@ void uavmpc_estimator_input_fault(uavmpc_real *x, const uavmpc_real *e_old,
     (void)x, (void)e_old, (void)e_new;
 #endif
 }
+
+void uavmpc_estimator_attitude_fault(uavmpc_real *x, const uavmpc_real *eta_old,
+                                     const uavmpc_real *eta_new) {
+#if UAVMPC_SETPOINTS && UAVMPC_DISTURBANCE
+    static const uavmpc_real offsets[8] = UAVMPC_FAULT_OFFSETS;
+    for (int a = 0; a < 2; ++a)
+        for (int i = 0; i < 4; ++i)
+            x[UAVMPC_DISTURBANCE_START + 3 + a] += offsets[4 * a + i] * (eta_new[i] - eta_old[i]);
+#else
+    (void)x, (void)eta_old, (void)eta_new;
+#endif
+}

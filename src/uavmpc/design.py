@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe, AirframeError, AttitudeLoop
+from uavmpc.design_inputs import DesignInputs
 from uavmpc.model import (
     NU,
     NX,
-    SETPOINT_INPUTS,
     QuadrotorParams,
     augmented_linearization,
     riccati_terminal_weight,
@@ -88,83 +88,6 @@ def setpoint_rate(loop: AttitudeLoop) -> tuple[float, int]:
     fastest = min(loop.time_constant[:2])
     Ts = max([t for t in SETPOINT_RATES if t <= fastest], default=SETPOINT_RATES[0])
     return Ts, round(SETPOINT_PREVIEW / Ts)
-
-
-class DesignInputs:
-    """What a design commands (a mixin of :class:`MpcDesign`, from its ``attitude_loop``,
-    ``rotor_lag``, ``disturbance``, bounds and ``params``): the 4 rotors of the paper's and
-    the flight design, or the setpoint design's roll and pitch setpoints and thrust."""
-
-    attitude_loop: AttitudeLoop | None
-    rotor_lag: bool
-    disturbance: bool
-    state_bounds: tuple[float, ...]
-    input_bound: float
-    thrust_bound: float
-    params: QuadrotorParams
-
-    @property
-    def setpoints(self) -> bool:
-        """Whether the agent commands attitude setpoints (``attitude_loop``), not rotors."""
-        return self.attitude_loop is not None
-
-    @property
-    def nu(self) -> int:
-        """Inputs per sample: the 4 rotors, or the 3 setpoints."""
-        return len(SETPOINT_INPUTS) if self.setpoints else NU
-
-    @property
-    def lag_inputs(self) -> tuple[int, ...]:
-        """The inputs whose lag the prediction state holds: the rotors with ``rotor_lag``,
-        the thrust of the setpoint design."""
-        if self.setpoints:
-            return (SETPOINT_INPUTS.index("thrust"),)
-        return tuple(range(NU)) if self.rotor_lag else ()
-
-    @property
-    def lag_states(self) -> tuple[int, ...]:
-        """Their states in the prediction state, after eq. (2)'s 12."""
-        return tuple(range(NX, NX + len(self.lag_inputs)))
-
-    @property
-    def disturbance_states(self) -> tuple[int, ...]:
-        """The disturbance ``[ax, ay, az]``'s states, last; () without ``disturbance``."""
-        start = NX + len(self.lag_inputs)
-        return tuple(range(start, start + 3)) if self.disturbance else ()
-
-    @property
-    def input_bounds(self) -> np.ndarray:
-        """``|u_tilde_j| <= input_bounds[j]`` (nu,): ``input_bound`` on every rotor, or the
-        tilt bound on the setpoints and ``thrust_bound`` on the thrust."""
-        if self.setpoints:
-            return np.array([self.state_bounds[0], self.state_bounds[1], self.thrust_bound])
-        return np.full(NU, self.input_bound)
-
-    @property
-    def input_weights(self) -> np.ndarray:
-        """The diagonal of ``R1 / r1`` and ``R2 / r2``: 1 for rotors; the setpoint design's
-        inputs weighed in units of their bounds (the thrust's relative to the tilt's)."""
-        if self.setpoints:
-            b = self.input_bounds
-            return (b[0] / b) ** 2
-        return np.ones(NU)
-
-    def input_effectiveness(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
-        """How much of each input the faulty vehicle delivers (nu,), for rotor
-        effectiveness ``eta`` (4,): ``eta`` itself, or for the setpoint design 1 on the
-        setpoints (the attitude loop holds them) and the mean of ``eta`` on the thrust."""
-        eta = np.ones(NU) if effectiveness is None else np.asarray(effectiveness, dtype=float)
-        if self.setpoints:
-            return np.array([1.0, 1.0, eta.mean()])
-        return eta
-
-    def hover_input(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
-        """The absolute inputs that hover (nu,): ``m g / (4 K eta)`` per rotor (Section
-        II-C), or level setpoints and the thrust ``m g`` over the thrust effectiveness."""
-        if not self.setpoints:
-            return self.params.hover_input(effectiveness)
-        p = self.params
-        return np.array([0.0, 0.0, p.m * p.g / self.input_effectiveness(effectiveness)[2]])
 
 
 @dataclass(frozen=True)
@@ -418,11 +341,12 @@ class MpcDesign(DesignInputs):
         without a disturbance model."""
         if not (self.disturbance and disturbance is not None):
             return np.zeros(self.nu)
-        p, (ax, ay, az) = self.params, (float(v) for v in disturbance)
+        p, d = self.params, [float(v) for v in disturbance]
+        ax, ay, az = d[:3]
         if not self.setpoints:
             return np.full(NU, -p.m * az / (NU * p.K))
-        k = self.attitude_loop.gain
-        return np.array([ay / p.g / k[0], -ax / p.g / k[1], -p.m * az])
+        k = self.attitude_loop.gain  # the setpoints that hold the tilt against the offsets
+        return np.array([ay / p.g / k[0] - d[3], -ax / p.g / k[1] - d[4], -p.m * az])
 
     def objective(self, x_obj: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
         """The equilibrium (23b) at hover state ``x_obj`` (12) under a constant acceleration
@@ -432,7 +356,7 @@ class MpcDesign(DesignInputs):
         2009)."""
         x = np.array(x_obj, dtype=float)
         if self.disturbance and disturbance is not None:
-            ax, ay, _ = disturbance
+            ax, ay = disturbance[0], disturbance[1]
             x[3], x[4] = ay / self.params.g, -ax / self.params.g
         lag = self.objective_input(disturbance)[list(self.lag_inputs)]
         return self.prediction_state(x, lag, disturbance)

@@ -301,6 +301,9 @@ def augmented_linearization(
 SETPOINT_INPUTS = ("roll_sp", "pitch_sp", "thrust")
 #: Its extra prediction state: the collective thrust applied, lagging its command.
 THRUST_STATE = NX
+#: Its disturbance states (:func:`setpoint_linearization`): accelerations [m/s^2], then
+#: offsets of the roll and pitch setpoints [rad].
+SETPOINT_DISTURBANCES = ("ax", "ay", "az", "roll_offset", "pitch_offset")
 
 
 def setpoint_linearization(
@@ -316,7 +319,13 @@ def setpoint_linearization(
     setpoint as identified (``loop``: an ``uavmpc.airframe.AttitudeLoop``), ``a'' = (k a_sp
     - a) / T^2 - 2 zeta a' / T``; the yaw setpoint is the held heading, 0. The thrust
     follows its command with ``loop.thrust_time_constant``; ``vz' = T / m``; ``vx' = g
-    theta``, ``vy' = -g phi`` as in eq. (15). Inputs: :data:`SETPOINT_INPUTS`."""
+    theta``, ``vy' = -g phi`` as in eq. (15). Inputs: :data:`SETPOINT_INPUTS`.
+
+    With ``disturbance`` the state ends with :data:`SETPOINT_DISTURBANCES`: the three
+    accelerations and an offset of the roll and of the pitch setpoint, constant: offset-free
+    in the attitude too, as the vehicle's loop holds a torque (a rotor fault, a centre of
+    mass off the rotors' centroid) with a steady angle error, which no translational
+    disturbance explains (a Crazyflie's 20 % rotor loss: 0.14 rad under RotorPy's PD)."""
     n = NX + 1
     A = np.zeros((n, n))
     A[0:3, 6:9] = np.eye(3)
@@ -332,6 +341,9 @@ def setpoint_linearization(
     A[THRUST_STATE, THRUST_STATE], B[THRUST_STATE, 2] = -1.0 / tau, 1.0 / tau
     if disturbance:
         A, B = _with_disturbance(A, B)
+        n = len(A)  # the offsets act as the setpoints do
+        A = np.block([[A, B[:, :2]], [np.zeros((2, n + 2))]])
+        B = np.vstack([B, np.zeros((2, B.shape[1]))])
     return A, B
 
 

@@ -246,7 +246,9 @@ class AgentController:
         if self.estimator is not None and self.estimator.x is not None:
             e_new = self.design.input_effectiveness(eta)
             self.estimator.input_fault(self.input_effectiveness, e_new, self.design.hover_input())
+            self.estimator.attitude_fault(self.effectiveness, eta)
         self.effectiveness = eta
+        self.own.fault_time = t
         self.exit_target = np.asarray(exit_target, dtype=float).reshape(2)
         self.mode = Mode.OUTGOING
         self.fault_time = t

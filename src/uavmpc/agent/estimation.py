@@ -71,6 +71,8 @@ class EstimatorSettings:
         sinks at 1.6 m/s^2 until then, sinks 0.46 m, against 0.77 m with 0.05) and keeps the
         outlier gate's reach: a 1 m/s outlier in vz scores 146 (0.05: 176; 0.5: 55, under
         the gate of 100, and such outliers then crashed agents).
+    offset_drift : float
+        The same for the setpoint design's roll and pitch setpoint offsets [rad].
     """
 
     position_noise: float = 0.01
@@ -82,6 +84,7 @@ class EstimatorSettings:
     angular_acceleration_noise: float = 2.0
     rotor_noise: float = 3e-3
     disturbance_drift: float = 0.2
+    offset_drift: float = 0.003
     vertical_drift: float = 0.1
 
 
@@ -102,7 +105,9 @@ def _prior_covariance(design: MpcDesign, settings: EstimatorSettings) -> tuple[n
         unit = NU * design.params.K if design.setpoints else 1.0
         W[list(design.lag_states)] = (s.rotor_noise * unit) ** 2
     if design.disturbance:
-        W[list(design.disturbance_states)] = [s.disturbance_drift**2] * 2 + [s.vertical_drift**2]
+        drift = [s.disturbance_drift**2] * 2 + [s.vertical_drift**2]
+        drift += [s.offset_drift**2] * (len(design.disturbance_states) - 3)
+        W[list(design.disturbance_states)] = drift
     return scipy.linalg.solve_discrete_are(F.T, C.T, np.diag(W), V), C, V
 
 
@@ -151,9 +156,10 @@ class KalmanEstimator:
 
     @property
     def disturbance(self) -> np.ndarray:
-        """The estimated acceleration disturbance ``[ax, ay, az]`` [m/s^2] (3,)."""
+        """The estimated disturbance: ``[ax, ay, az]`` [m/s^2], with the setpoint design
+        its setpoint offsets [rad] (``MpcDesign.disturbance_states``)."""
         if not self.design.disturbance or self.x is None:
-            return np.zeros(3)
+            return np.zeros(len(self.design.disturbance_states) or 3)
         return self.x[list(self.design.disturbance_states)].copy()
 
     def correct(self, y: np.ndarray) -> np.ndarray:
@@ -191,3 +197,12 @@ class KalmanEstimator:
             return
         r, ratio, h = self.x[states], (e_new / e_old)[lag], hover[lag]
         self.x[states] = ratio * (r + h) - h
+
+    def attitude_fault(self, eta_old: np.ndarray, eta_new: np.ndarray) -> None:
+        """The setpoint design's setpoint offsets that a change of rotor effectiveness
+        brings (``MpcDesign.fault_offsets``): known at once, not learnt."""
+        if self.x is None or not self.design.setpoints or not self.design.disturbance:
+            return
+        self.x[list(self.design.disturbance_states[3:])] += self.design.fault_offsets @ (
+            np.asarray(eta_new) - np.asarray(eta_old)
+        )

@@ -49,6 +49,8 @@ class OwnState:
         The last sample's ``HELD``, ``NO_MEASUREMENT`` and rejection bits.
     rejections : (len(CHECKS),) int array
         Own inputs rejected so far, by kind.
+    fault_time : float
+        When a fault was diagnosed (-inf: none): no gate for ``hold_time`` from then.
     """
 
     def __init__(self, settings, params, estimator: KalmanEstimator | None) -> None:
@@ -56,6 +58,7 @@ class OwnState:
         self.z_bar, self.Ts, self.estimator = params.z_bar, params.Ts, estimator
         self.x, self.stamp, self.flags, self.t = np.zeros(12), -np.inf, 0, None
         self.restarted = False
+        self.fault_time = -np.inf  # a diagnosed fault's (AgentController.fail)
         self._measured, self._measured_time = np.zeros(12), -np.inf
         self.rejections = np.zeros(len(CHECKS), dtype=np.int64)
 
@@ -79,7 +82,10 @@ class OwnState:
         if ok:
             y = np.array(x, dtype=float)
             y[2] -= self.z_bar
-            gated = est is not None and recent and est.x is not None
+            # within hold_time of a diagnosed fault the model is wrong until the estimate
+            # learns it: no gate (the faulty vehicle's attitude steps from the prediction)
+            learning = t - self.fault_time <= self.hold_time + TIME_TOL
+            gated = est is not None and recent and est.x is not None and not learning
             if gated and not est.innovation(y) <= self.gate:
                 flags, ok = self._reject("outlier"), False
         else:

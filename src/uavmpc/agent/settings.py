@@ -139,6 +139,10 @@ class ControllerSettings:
 AVOIDANCE = ("barycenter", "regions")
 #: How joining agents approach W (``ControllerSettings.joining``).
 JOINING = ("direct", "cells")
+#: How far outside W an agent still counts as in it [m]: the incoming agent of IV-C flies to
+#: the closest point of W and joins once in W; an approach without overshoot (the setpoint
+#: design's) stops 1e-4 m short of the border, so joining at the border itself never came.
+ENTER_TOL = 1e-3
 #: The controller designs (``ControllerSettings.design``).
 DESIGNS = ("paper", "flight", "setpoint")
 #: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).

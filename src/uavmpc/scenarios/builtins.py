@@ -3,6 +3,7 @@ beyond it, all from the same seeded starts."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,18 @@ DURATIONS = {
     "silent": 60.0,
     "lost-link": 70.0,
 }
-BUILTINS = tuple(DURATIONS)
+#: The paper's scenarios at a Crazyflie's scale (issue 24): W a 4 m square, the starts, exit
+#: targets and joining agents scaled with it, agents 0.3 m apart at least (the safety
+#: distance, the corridor and side margin scaled with it, the exit radius with W), the Crazyflie
+#: flown by the setpoint design. Its governor's 0.8 m/s over 5 times shorter distances: the
+#: fault at 10 s and half the durations. The fault leaves rotor 1 ``LAB_EFFECTIVENESS``:
+#: the Crazyflie's attitude loop (RotorPy's PD, no integral) holds a rotor's torque
+#: deficit with a steady tilt error ``d K l / (I kp)``, 0.29 rad (past the tilt bound) for
+#: the paper's 0.6, 0.14 rad for 0.8.
+LAB_SCALE, LAB_SAFETY_DISTANCE, LAB_TIME, LAB_EFFECTIVENESS = 4.0 / 20.0, 0.3, 0.5, 0.8
+LAB_BUILTINS = {"crazyflie-deploy": "deploy", "crazyflie-incoming": "incoming",
+                "crazyflie-outgoing": "outgoing"}  # fmt: skip
+BUILTINS = tuple(DURATIONS) + tuple(LAB_BUILTINS)
 #: The ``noisy`` built-in: ``deploy`` with every realism option on, at the levels of an
 #: indoor motion-capture testbed like the paper's (Qball-X4s at Concordia's NAVL):
 #: positions measured to 1 cm and velocities to 2 cm/s (per axis, white), neighbours'
@@ -108,6 +120,8 @@ MULTI_FAULTS = (
 
 def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
     """One of ``BUILTINS`` (Section V), with the 7 starts drawn from ``seed``."""
+    if name in LAB_BUILTINS:
+        return lab_scale(builtin(LAB_BUILTINS[name], seed), name)
     if name not in DURATIONS:
         raise ScenarioError(
             "command line",
@@ -151,6 +165,32 @@ def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
         design="flight" if name == "qball" else ControllerSettings.design,
         realism={"noisy": NOISY, "qball": QBALL}.get(name, Realism()),
     )
+
+
+def lab_scale(paper: Scenario, name: str) -> Scenario:
+    """``paper`` (a built-in at the paper's scale) at the Crazyflie's (``LAB_SCALE``, the
+    module's notes): the outgoing one with the ``"regions"`` avoidance."""
+    from uavmpc.airframe import builtin_airframe
+
+    k, ks = LAB_SCALE, LAB_SAFETY_DISTANCE / paper.safety_distance
+    agents = tuple(
+        dataclasses.replace(a, position=tuple(k * float(c) for c in a.position),
+                            join_time=LAB_TIME * a.join_time)
+        for a in paper.agents
+    )  # fmt: skip
+    faults = tuple(
+        dataclasses.replace(f, time=LAB_TIME * f.time, effectiveness=LAB_EFFECTIVENESS,
+                            exit_target=tuple(None if c is None else k * c for c in f.exit_target))
+        for f in paper.faults
+    )  # fmt: skip
+    return dataclasses.replace(
+        paper, name=name, workspace=Workspace.square(k * PAPER_SIDE), agents=agents,
+        faults=faults, duration=LAB_TIME * paper.duration, design="setpoint",
+        airframe=builtin_airframe("crazyflie"), safety_distance=LAB_SAFETY_DISTANCE,
+        corridor=ks * paper.corridor, exit_radius=k * paper.exit_radius,
+        side_margin=ks * paper.side_margin,
+        avoidance="regions" if paper.faults else paper.avoidance,
+    )  # fmt: skip
 
 
 def load_scenario(spec: str, seed: int | None = None) -> Scenario:

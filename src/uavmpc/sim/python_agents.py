@@ -23,7 +23,7 @@ from uavmpc.agent.controller import AgentController, in_tessellation, uses_cell
 from uavmpc.agent.controller import uses_neighbourhood as reads_view
 from uavmpc.agent.neighbourhood import Neighbourhoods, joining_agents
 from uavmpc.agent.neighbours import ALONE, MESSAGE, NEIGHBOUR_LOST, NeighbourTables
-from uavmpc.agent.settings import Mode
+from uavmpc.agent.settings import ENTER_TOL, Mode
 from uavmpc.native import QpBatch
 from uavmpc.scenarios import Scenario
 from uavmpc.sim.recording import cell_centers
@@ -85,7 +85,7 @@ class PythonAgents:
         positions; returns the modes before."""
         run, present, rows = self.run, self.run.present, self.run.rows
         before = [run.controllers[i].mode for i in present]
-        inside = run.W.contains_finite(run.x[rows, :2])
+        inside = run.W.contains_finite(run.x[rows, :2], ENTER_TOL)
         changed = inside != run.inside[rows]
         if changed.any():
             for j in np.flatnonzero(changed):

@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from uavmpc.agent.settings import Mode
+from uavmpc.agent.settings import ENTER_TOL, Mode
 from uavmpc.design import MpcDesign
 from uavmpc.model import NU, NX, hover_state
 from uavmpc.native import SolverLibrary
@@ -205,7 +205,7 @@ class _Run:
         self.x[new] = hover_state(np.zeros(2), self.params)
         self.x[new, :2] = [s.position for s in specs]
         self.x[new, 6:8] = [s.velocity for s in specs]
-        self.inside[new] = self.W.contains_finite(self.x[new, :2])  # Scenario checked them
+        self.inside[new] = self.W.contains_finite(self.x[new, :2], ENTER_TOL)  # Scenario checked
         self.u_bar[new] = [self.design.hover_input(e) for e in self.eta[new]]
         altitude = self.scenario.altitude_at(float(self.t[k]))
         for i, spec in zip(joining, specs, strict=True):
