@@ -1,6 +1,7 @@
 """The flight-MCU section of ``bench/RESULTS.md`` (``test_bench_mcu.py``): flash, RAM per
 agent, instructions per QP and LP under QEMU with the time they estimate on the flight
-chips, the host's float build against its double build, and issue 11's MCU targets."""
+chips, the host's float build against its double build, issue 11's MCU targets, and the
+setpoint design's whole sample on the Cortex-M4F against its targets."""
 
 from __future__ import annotations
 
@@ -40,6 +41,20 @@ AGENT_TEXT = [
 ]
 
 
+SETPOINT_TEXT = [
+    "The setpoint design's agent (3 inputs: roll and pitch setpoints, thrust; 18-state",
+    "prediction) replayed as above on the Cortex-M4F in float, from its airframe's tree:",
+    "every sample of `crazyflie-deploy`, `crazyflie-incoming` and `crazyflie-outgoing`",
+    "(horizon 20, Ts 0.05 s), and of `deploy`, `incoming` and `outgoing` with",
+    '`design = "setpoint"` on the Qball-X4 (the packaged `generated/setpoint`: horizon 10,',
+    "Ts 0.1 s); the share of Ts is the estimated time (one cycle per instruction at 168 MHz)",
+    "over the sample period. A skipped QP is a sample without an accepted measurement",
+    "(`UAVMPC_AGENT_QP_SKIPPED`: the agent holds its plan, then hovers).",
+]
+#: the setpoint design's targets on the M4F: median and maximum [% of Ts], RAM per agent
+SETPOINT_MEDIAN_PCT, SETPOINT_MAX_PCT, SETPOINT_RAM_BYTES = 5.0, 25.0, 32 * 1024
+
+
 def _kb(n: int) -> str:
     return f"{n / 1024:.1f}"
 
@@ -50,6 +65,55 @@ def _rows(rs: list[dict]) -> list[dict]:
 
 def _agents(rs: list[dict]) -> list[dict]:
     return [r["extra"] for r in rs if r["group"] == "mcu-agent"]
+
+
+def _setpoints(rs: list[dict]) -> list[dict]:
+    return [r["extra"] for r in rs if r["group"] == "mcu-setpoint"]
+
+
+def _triple(s: dict, fmt: str) -> str:
+    return " / ".join(format(s[k], fmt) for k in ("median", "p99", "max"))
+
+
+def setpoint_table(sets: list[dict]) -> list[str]:
+    """One row per scenario set of the setpoint design's replay on the M4F."""
+    lines = [
+        "| scenario set | Ts [s] | samples | RAM per agent: agent workspace [B] | stack peak [B] "
+        "| instructions per sample: median / p99 / max | est. [ms]: median / p99 / max "
+        "| % of Ts: median / p99 / max | max QP iterations | QP failed: solver / skipped "
+        "| fallbacks "
+        "| bitwise equal to host |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in sets:
+        ms = {k: v / 1e3 for k, v in e["est_us"].items()}
+        lines.append(
+            f"| {e['scenario_set']} | {e['ts_s']:g} | {e['samples']} "
+            f"| {e['agent_work_bytes']:,} | {e['stack_bytes']:,} "
+            f"| {_triple(e['instructions'], ',.0f')} | {_triple(ms, '.3f')} "
+            f"| {_triple(e['pct_of_ts'], '.2f')} | {e['max_qp_iterations']} "
+            f"| {e['qp_solver_failed']} / {e['qp_failed'] - e['qp_solver_failed']} "
+            f"| {e['fallbacks']} | {'yes' if e['equal_to_host'] else 'NO'} |"
+        )
+    return lines
+
+
+def setpoint_targets(sets: list[dict]) -> list[Target]:
+    """The setpoint design's targets on the M4F, per scenario set."""
+    out = []
+    for e in sets:
+        name, pct, ram = e["scenario_set"], e["pct_of_ts"], e["agent_work_bytes"]
+        out += [
+            (f"{name}: median sample", f"<= {SETPOINT_MEDIAN_PCT:g} % of Ts",
+             f"{pct['median']:.2f} %", pct["median"] <= SETPOINT_MEDIAN_PCT),
+            (f"{name}: longest sample", f"<= {SETPOINT_MAX_PCT:g} % of Ts",
+             f"{pct['max']:.2f} %", pct["max"] <= SETPOINT_MAX_PCT),
+            (f"{name}: RAM per agent", f"<= {SETPOINT_RAM_BYTES // 1024} KB",
+             f"{ram:,} B", ram <= SETPOINT_RAM_BYTES),
+            (f"{name}: M4F equals the host float build", "bitwise",
+             "equal" if e["equal_to_host"] else "differ", e["equal_to_host"]),
+        ]  # fmt: skip
+    return out
 
 
 def _agent_table(agents: list[dict]) -> list[str]:
@@ -160,8 +224,8 @@ def targets(mcu: list[dict], agents: list[dict]) -> list[Target]:
 
 
 def section(rs: list[dict]) -> list[str]:
-    mcu, agents, host = _rows(rs), _agents(rs), _host(rs)
-    if not mcu and not agents and host is None:
+    mcu, agents, host, sets = _rows(rs), _agents(rs), _host(rs), _setpoints(rs)
+    if not mcu and not agents and host is None and not sets:
         return []
     lines = [
         "## The onboard C on flight MCUs, under QEMU (issue 11)",
@@ -180,7 +244,10 @@ def section(rs: list[dict]) -> list[str]:
     if agents:
         lines += ["### The agent's whole sample (agent.h: broadcast + step)", "", *AGENT_TEXT]
         lines += ["", *_agent_table(agents), ""]
-    if mcu or agents:
+    if sets:
+        lines += ["### The setpoint design's sample on the Cortex-M4F", "", *SETPOINT_TEXT]
+        lines += ["", *setpoint_table(sets), "", *target_table(setpoint_targets(sets)), ""]
+    if mcu or agents or sets:
         lines += [*ASSUMPTIONS, ""]
     if host is not None:
         lines += [*_host_lines(host), ""]

@@ -1,7 +1,8 @@
 """The onboard C on flight MCUs under QEMU (issue 11 item 4), and the float build against
 the double one on the host (issue 13 item 5): every recorded QP and LP of the three
 scenarios replayed by ``mcu/replay.c`` (``uavmpc.mcu``), one workspace hot-started along each
-agent's stream."""
+agent's stream; the agent's whole sample (``mcu/agent_replay.c``) of the paper's design, and
+of the setpoint design on the Cortex-M4F against its targets (``-k setpoint``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ import pytest
 from instances import SCENARIOS, scenario_replay
 
 from uavmpc.mcu import (
+    M4F,
     MCU_TARGETS,
+    Build,
     ReplayResult,
     build,
     estimated_us,
@@ -23,11 +26,18 @@ from uavmpc.mcu import (
     missing_tools,
     run,
 )
-from uavmpc.mcu.agent import record_agent_samples, run_agent
-from uavmpc.scenarios import builtin
+from uavmpc.mcu.agent import AgentReplay, AgentSamples, record_agent_samples, run_agent
+from uavmpc.scenarios import Scenario, builtin, load_scenario
 
 #: alternated host rounds per precision (the host is noisy; ratios from the same run)
 HOST_ROUNDS = 5
+#: the setpoint design's agent on its two airframes' trees: the Crazyflie-scale built-ins
+#: (which select it) and the Qball-X4's scenarios with ``design="setpoint"`` (the packaged
+#: ``generated/setpoint``)
+SETPOINT_SETS = {
+    "crazyflie": ("crazyflie-deploy", "crazyflie-incoming", "crazyflie-outgoing"),
+    "qball-x4": ("deploy", "incoming", "outgoing"),
+}
 
 
 def _stats(values: np.ndarray) -> dict[str, float]:
@@ -88,6 +98,36 @@ def _agent_samples() -> dict:
     return {name: record_agent_samples(builtin(name)) for name in SCENARIOS}
 
 
+def _agent_extra(
+    target, res: list[AgentReplay], host: list[AgentReplay]
+) -> tuple[dict, np.ndarray]:
+    """What a replay of the agent's samples on ``target`` reports (``res``: one replay per
+    scenario, ``host``: the same on the host build of its precision) and its instructions."""
+    out = np.concatenate([r.out for r in res])
+    same = all(
+        np.array_equal(r.out[f], h.out[f], equal_nan=f == "setpoint")
+        for r, h in zip(res, host, strict=True) for f in out.dtype.names if f != "ticks"
+    )  # fmt: skip
+    instr = instructions(out["ticks"])
+    extra = dict(
+        target=target.name,
+        chip=target.chip,
+        clock_mhz=target.clock_hz / 1e6,
+        precision=target.precision,
+        samples=len(out),
+        agent_work_bytes=res[0].work_size,
+        stack_bytes=max(r.stack_used for r in res),
+        instructions=_stats(instr),
+        est_us=_stats(estimated_us(instr, target)),
+        max_qp_iterations=max(r.max_qp_iterations for r in res),
+        qp_failed=int((out["qp_status"] != 0).sum()),
+        qp_solver_failed=int((out["qp_status"] > 0).sum()),  # not skipped: solved and failed
+        fallbacks=int((out["fallback"] >= 0).sum()),
+        equal_to_host=same,
+    )
+    return extra, instr
+
+
 @needs_mcu
 @pytest.mark.parametrize("target", MCU_TARGETS, ids=[t.name for t in MCU_TARGETS])
 def test_mcu_agent_replay(benchmark, tmp_path: Path, target) -> None:
@@ -100,27 +140,51 @@ def test_mcu_agent_replay(benchmark, tmp_path: Path, target) -> None:
     res = benchmark.pedantic(
         lambda: [run_agent(prog, smp) for smp in samples.values()], rounds=1, iterations=1
     )
-    host = [run_agent(host_prog, smp).out for smp in samples.values()]
-    out = np.concatenate([r.out for r in res])
-    same = all(
-        np.array_equal(r.out[f], h[f]) for r, h in zip(res, host, strict=True)
-        for f in out.dtype.names if f != "ticks"
-    )  # fmt: skip
-    instr = instructions(out["ticks"])
+    host = [run_agent(host_prog, smp) for smp in samples.values()]
+    benchmark.extra_info.update(_agent_extra(target, res, host)[0])
+
+
+def _setpoint_scenario(name: str) -> Scenario:
+    """Built-in ``name`` (seed 0) with the setpoint design (the Crazyflie's have it)."""
+    sc = load_scenario(name, seed=0)
+    setpoint = sc.controller_settings.design == "setpoint"
+    return sc if setpoint else sc.with_overrides(design="setpoint")
+
+
+def _setpoint_builds(tmp_path: Path, tree: Path) -> tuple[Build, Build]:
+    """``agent_replay`` of ``tree`` for the M4F and the host in float."""
+    host = host_target("gcc", single=True)
+    m4f, host = (build(t, tmp_path / t.name, tree, "agent_replay") for t in (M4F, host))
+    return m4f, host
+
+
+@needs_mcu
+@pytest.mark.parametrize("scenario_set", list(SETPOINT_SETS))
+def test_mcu_setpoint_agent_replay(benchmark, tmp_path: Path, scenario_set: str) -> None:
+    """The setpoint design's whole sample on the Cortex-M4F in float, every sample of every
+    agent of the set's three scenarios, against its targets (a share of Ts, RAM per agent)."""
+    scenarios = {name: _setpoint_scenario(name) for name in SETPOINT_SETS[scenario_set]}
+    samples: dict[str, AgentSamples] = {n: record_agent_samples(s) for n, s in scenarios.items()}
+    (tree,) = {smp.tree for smp in samples.values()}  # one airframe: one tree
+    (ts,) = {s.mpc_design.params.Ts for s in scenarios.values()}
+    prog, host_prog = _setpoint_builds(tmp_path, tree)
+    benchmark.group = "mcu-setpoint"
+    res = benchmark.pedantic(
+        lambda: [run_agent(prog, smp, timeout=1800.0) for smp in samples.values()],
+        rounds=1,
+        iterations=1,
+    )
+    host = [run_agent(host_prog, smp, timeout=600.0) for smp in samples.values()]
+    extra, instr = _agent_extra(M4F, res, host)
+    share = _stats(100 * estimated_us(instr, M4F) / (ts * 1e6))
     benchmark.extra_info.update(
-        target=target.name,
-        chip=target.chip,
-        clock_mhz=target.clock_hz / 1e6,
-        precision=target.precision,
-        samples=len(out),
-        agent_work_bytes=res[0].work_size,
-        stack_bytes=max(r.stack_used for r in res),
-        instructions=_stats(instr),
-        est_us=_stats(estimated_us(instr, target)),
-        max_qp_iterations=max(r.max_qp_iterations for r in res),
-        qp_failed=int((out["qp_status"] != 0).sum()),
-        fallbacks=int((out["fallback"] >= 0).sum()),
-        equal_to_host=same,
+        extra,
+        scenario_set=scenario_set,
+        scenarios={n: len(s.inputs) for n, s in samples.items()},
+        tree=str(tree),
+        nu=next(iter(samples.values())).nu,
+        ts_s=ts,
+        pct_of_ts=share,
     )
 
 

@@ -7,8 +7,12 @@
  * Usage: agent_replay [IN OUT] (default agent.in and agent.out). Little-endian; "real" is
  * uavmpc_real.
  *
+ * Any generated tree's agent (a design's inputs are UAVMPC_NU: the rotors' 4, the setpoint
+ * design's 3); the header names the sizes the samples are of, and a replay built from
+ * another tree refuses them.
+ *
  * IN:  header int32[8] = MAGIC, VERSION, n_samples, UAVMPC_PLANT_NX,
- *                        UAVMPC_MAX_WORKSPACE_EDGES (E), sizeof(uavmpc_real), 0, 0
+ *                        UAVMPC_MAX_WORKSPACE_EDGES (E), sizeof(uavmpc_real), UAVMPC_NU, 0
  *      config double[12] = lam, w, kappa, exit_radius, time_budget_s, corridor,
  *                          safety_distance, side_margin, neighbour_timeout,
  *                          prediction_limit, hold_time, gate;
@@ -22,10 +26,12 @@
  *                         real[8] = position, velocity, site, exit_target }
  *      }
  * OUT: header int32[8] = MAGIC, VERSION, n_samples, sizeof(uavmpc_real),
- *                        uavmpc_agent_work_size(), 0, 0, 0
+ *                        uavmpc_agent_work_size(), UAVMPC_NU, 0, 0
  *      n_samples x { int32[8] = mode, flags, qp_status, fallback, has_cell, lp_status,
  *                               QP iterations, ticks (broadcast + step);
- *                    real[16] = u[4], u_tilde[4], target[2], center[2], radius, 0, 0, 0 }
+ *                    real[2 UAVMPC_NU + 10] = u[UAVMPC_NU], u_tilde[UAVMPC_NU], target[2],
+ *                        center[2], radius, setpoint (roll, pitch, yaw, yaw_rate, thrust;
+ *                        NaN but in the setpoint design) }
  *      trailer int32[4] = max QP iterations, stack bytes used (-1: not measured), 0, 0
  * Exit status 0 when every sample was read and every result written, else 1.
  */
@@ -37,11 +43,13 @@
 #include "uavmpc_platform.h"
 
 #define MAGIC 0x47414d55 /* "UMAG" */
-#define VERSION 4
+#define VERSION 5
 #define E UAVMPC_MAX_WORKSPACE_EDGES
 #define NXP UAVMPC_PLANT_NX
 /* the most messages that may arrive at one sample (the agent keeps one per sender) */
 #define MAX_INBOX 256
+/* an output record's reals: u, u_tilde, target, center, radius, setpoint */
+#define NV (2 * UAVMPC_NU + 10)
 
 static uavmpc_agent_work work; /* one agent's workspace, static as on board */
 static uavmpc_agent_message inbox[MAX_INBOX];
@@ -64,7 +72,7 @@ static int read_header(replay_state *s, int32_t *n) {
         replay_read(s->in, limits, sizeof(limits)) != 0)
         return -1;
     if (h[0] != MAGIC || h[1] != VERSION || h[2] < 0 || h[3] != NXP || h[4] != E ||
-        h[5] != (int32_t)sizeof(uavmpc_real))
+        h[5] != (int32_t)sizeof(uavmpc_real) || h[6] != UAVMPC_NU)
         return -1;
     *n = h[2];
     s->config.lam = (uavmpc_real)c[0], s->config.w = (uavmpc_real)c[1];
@@ -76,7 +84,7 @@ static int read_header(replay_state *s, int32_t *n) {
     s->config.gate = (uavmpc_real)c[11];
     s->config.avoidance = limits[1], s->config.joining = limits[2];
     const int32_t size = (int32_t)uavmpc_agent_work_size(), real = (int32_t)sizeof(uavmpc_real);
-    const int32_t out[8] = {MAGIC, VERSION, h[2], real, size, 0, 0, 0};
+    const int32_t out[8] = {MAGIC, VERSION, h[2], real, size, UAVMPC_NU, 0, 0};
     return replay_write(s->out, out, sizeof(out));
 }
 
@@ -122,12 +130,15 @@ static int read_sample(replay_state *s, sample_arrays *a, uavmpc_agent_input *in
 static int write_output(const replay_state *s, const uavmpc_agent_output *o, uint32_t ticks) {
     const int32_t head[8] = {o->mode,     o->flags,     o->qp_status,          o->fallback,
                              o->has_cell, o->lp_status, o->qp_info.iterations, (int32_t)ticks};
-    uavmpc_real v[16] = {0};
+    const uavmpc_setpoint *sp = &o->setpoint;
+    uavmpc_real v[NV];
     memcpy(v, o->u, sizeof(o->u));
-    memcpy(v + 4, o->u_tilde, sizeof(o->u_tilde));
-    memcpy(v + 8, o->target, sizeof(o->target));
-    memcpy(v + 10, o->center, sizeof(o->center));
-    v[12] = o->radius;
+    memcpy(v + UAVMPC_NU, o->u_tilde, sizeof(o->u_tilde));
+    uavmpc_real *rest = v + 2 * UAVMPC_NU;
+    memcpy(rest, o->target, sizeof(o->target));
+    memcpy(rest + 2, o->center, sizeof(o->center));
+    rest[4] = o->radius, rest[5] = sp->roll, rest[6] = sp->pitch, rest[7] = sp->yaw;
+    rest[8] = sp->yaw_rate, rest[9] = sp->thrust;
     if (replay_write(s->out, head, sizeof(head)) != 0) return -1;
     return replay_write(s->out, v, sizeof(v));
 }

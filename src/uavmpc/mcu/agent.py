@@ -2,10 +2,12 @@
 ``mcu/agent_replay.c`` on a flight MCU under QEMU or on the host (``uavmpc.mcu``).
 
 A sample of one agent is what its flight computer gets (its measured state, W, a fault
-command, the messages it received) and what it answers (mode, rotor commands, cell centre,
-statuses). :func:`record_agent_samples` takes them from the simulator's calls into the C
-agents (``uavmpc.agent.onboard.OnboardSwarm.sample``, wrapped while it runs), so the replay
-can be checked against the simulator's own answers as well as across builds.
+command, the messages it received) and what it answers (mode, commands: rotor inputs or the
+setpoint design's setpoints, cell centre, statuses). :func:`record_agent_samples` takes them
+from the simulator's calls into the C agents (``uavmpc.agent.onboard.OnboardSwarm.sample``,
+wrapped while it runs), so the replay can be checked against the simulator's own answers as
+well as across builds. The samples are of the scenario's design and airframe, whose generated
+tree (:attr:`AgentSamples.tree`) the replay must be built from.
 """
 
 from __future__ import annotations
@@ -17,13 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from uavmpc._build import generated_dir
-from uavmpc.agent.onboard import AVOIDANCE_CODES, JOINING_CODES, OnboardSwarm
-from uavmpc.mcu.build import Build, McuError, _dims, _real, execute
+from uavmpc.agent.onboard import AVOIDANCE_CODES, JOINING_CODES, SETPOINT_FIELDS, OnboardSwarm
+from uavmpc.mcu.build import Build, McuError, _real, design_digest, execute
 from uavmpc.model import NX
+from uavmpc.native import SolverLibrary
 from uavmpc.sim.simulator import simulate
+from uavmpc.trees import library_for
 
-MAGIC, VERSION = 0x47414D55, 4
+MAGIC, VERSION = 0x47414D55, 5
 #: the config's reals, in the replay's order (mcu/agent_replay.c)
 CONFIG_REALS = (
     "lam", "w", "kappa", "exit_radius", "time_budget_s", "corridor", "safety_distance",
@@ -53,12 +56,20 @@ class AgentSamples:
         (``uavmpc.agent.onboard.layouts``' ``message``).
     answers : structured array
         Per sample, the simulator's ``uavmpc_agent_output``.
+    tree : Path
+        The generated tree of the agent that answered (its design's ``library.src``).
     """
 
     config: dict
     inputs: np.ndarray
     messages: list[np.ndarray]
     answers: np.ndarray
+    tree: Path
+
+    @property
+    def nu(self) -> int:
+        """The design's inputs (``UAVMPC_NU``)."""
+        return int(self.answers["u"].shape[1])
 
 
 def _input_type(nx: int, edges: int) -> np.dtype:
@@ -129,7 +140,7 @@ def _recording(rec: _Recorder):
         OnboardSwarm.sample, OnboardSwarm.init = sample, init
 
 
-def record_agent_samples(scenario) -> AgentSamples:
+def record_agent_samples(scenario, library: SolverLibrary | None = None) -> AgentSamples:
     """Run ``scenario`` with the onboard C agent and keep every agent's samples (what the
     simulator passed to ``OnboardSwarm.sample`` and what it returned; the agent's own
     modes come from ``OnboardSwarm.init``).
@@ -138,14 +149,18 @@ def record_agent_samples(scenario) -> AgentSamples:
     ----------
     scenario : Scenario
         In the onboard agent's scope (``uavmpc.sim.onboard.onboard_scope``).
+    library : SolverLibrary, optional
+        The generated solvers of the scenario's design and airframe (default:
+        ``uavmpc.trees.library_for(scenario.mpc_design)``, as the simulator takes them).
 
     Returns
     -------
     AgentSamples
     """
-    rec = _Recorder(_dims(generated_dir())["max_workspace_edges"])
+    library = library_for(scenario.mpc_design) if library is None else library
+    rec = _Recorder(library.dims["max_workspace_edges"])
     with _recording(rec):
-        simulate(scenario, onboard=True)
+        simulate(scenario, library=library, onboard=True)
     inputs = np.concatenate(rec.rows)
     order = np.argsort(inputs["agent"], kind="stable")
     s, (max_iter, budget) = rec.swarm.settings, rec.swarm.limits
@@ -158,7 +173,8 @@ def record_agent_samples(scenario) -> AgentSamples:
         prediction_limit=s.prediction_limit, hold_time=s.hold_time, gate=s.gate,
     )  # fmt: skip
     answers = np.concatenate(rec.answers)[order]
-    return AgentSamples(config, inputs[order], [rec.messages[i] for i in order], answers)
+    messages = [rec.messages[i] for i in order]
+    return AgentSamples(config, inputs[order], messages, answers, Path(library.src).resolve())
 
 
 # ---- the replay's files (layout: mcu/agent_replay.c) -------------------------------------
@@ -168,7 +184,7 @@ def write_agent_input(path: Path, smp: AgentSamples, single: bool) -> None:
     nx, edges = inp["x"].shape[1], inp["W_theta"].shape[1]
     c = smp.config
     parts = [
-        np.array([MAGIC, VERSION, len(inp), nx, edges, real.itemsize, 0, 0], "<i4").tobytes(),
+        np.array([MAGIC, VERSION, len(inp), nx, edges, real.itemsize, smp.nu, 0], "<i4").tobytes(),
         np.array([c[k] for k in CONFIG_REALS], "<f8").tobytes(),
         np.array([c["max_iter"], c["avoidance"], c["joining"], 0], "<i4").tobytes(),
     ]
@@ -196,8 +212,10 @@ class AgentReplay:
     ----------
     out : structured array
         Per sample: ``mode``, ``flags``, ``qp_status``, ``fallback``, ``has_cell``,
-        ``lp_status``, ``iterations``, ``ticks``, ``u``, ``u_tilde``, ``target``,
-        ``center``, ``radius``.
+        ``lp_status``, ``iterations``, ``ticks``, ``u``, ``u_tilde`` (the design's
+        ``UAVMPC_NU`` each), ``target``, ``center``, ``radius``, ``setpoint`` (the
+        ``uavmpc_setpoint`` record's reals in ``SETPOINT_FIELDS`` order; NaN but in the
+        setpoint design).
     work_size : int
         ``uavmpc_agent_work_size()`` on the target [bytes].
     max_qp_iterations : int
@@ -211,15 +229,19 @@ class AgentReplay:
     stack_used: int
 
 
+def _output_type(real: np.dtype, nu: int) -> np.dtype:
+    ints = [(name, "<i4") for name in (*OUTPUT_FIELDS, "iterations")] + [("ticks", "<u4")]
+    reals = [("u", real, nu), ("u_tilde", real, nu), ("target", real, 2), ("center", real, 2)]
+    return np.dtype([*ints, *reals, ("radius", real), ("setpoint", real, len(SETPOINT_FIELDS))])
+
+
 def read_agent_output(path: Path, single: bool) -> AgentReplay:
-    """Parse ``agent_replay``'s output file."""
+    """Parse ``agent_replay``'s output file (of any design: it names its ``UAVMPC_NU``)."""
     raw, real = path.read_bytes(), _real(single)
     head = np.frombuffer(raw[:32], "<i4")
-    if head[0] != MAGIC or head[1] != VERSION or head[3] != real.itemsize:
+    if head[0] != MAGIC or head[1] != VERSION or head[3] != real.itemsize or head[5] < 1:
         raise McuError(f"{path}: not an agent_replay output with {real.itemsize}-byte reals")
-    ints = [(name, "<i4") for name in (*OUTPUT_FIELDS, "iterations")] + [("ticks", "<u4")]
-    reals = [("u", real, 4), ("u_tilde", real, 4), ("target", real, 2), ("center", real, 2)]
-    rec_t = np.dtype([*ints, *reals, ("radius", real), ("pad", real, 3)])
+    rec_t = _output_type(real, int(head[5]))
     n = int(head[2])
     end = 32 + n * rec_t.itemsize
     if len(raw) != end + 16:
@@ -230,7 +252,19 @@ def read_agent_output(path: Path, single: bool) -> AgentReplay:
 
 def run_agent(prog: Build, smp: AgentSamples, timeout: float = 120.0) -> AgentReplay:
     """Replay ``smp`` with an ``agent_replay`` build (``uavmpc.mcu.build(...,
-    program="agent_replay")``), under QEMU for an MCU."""
+    program="agent_replay")``) of the samples' tree (``build(..., src=smp.tree)``), under
+    QEMU for an MCU.
+
+    Raises
+    ------
+    McuError
+        If ``prog`` was built from a tree of another design, or the replay failed.
+    """
+    if prog.src is not None and design_digest(prog.src) != design_digest(smp.tree):
+        raise McuError(
+            f"the samples are of the design of {smp.tree}, but {prog.program.name} was built "
+            f"from {prog.src}: build(..., src=samples.tree)"
+        )
     single = prog.target.single
     with tempfile.TemporaryDirectory(prefix="uavmpc-agent-") as tmp:
         work = Path(tmp)

@@ -156,11 +156,14 @@ class Build:
         Host executable or MCU ELF.
     onboard_objects : tuple of Path
         The objects of the manifest's onboard sources (what flash holds of the solvers).
+    src : Path or None
+        The generated tree it was built from.
     """
 
     target: Target
     program: Path
     onboard_objects: tuple[Path, ...]
+    src: Path | None = None
 
 
 def _run(cmd: list[str], what: str, **kwargs) -> subprocess.CompletedProcess:
@@ -239,7 +242,7 @@ def build_programs(
     for name, main in zip(programs, main_objs, strict=True):
         exe = out_dir / (f"{name}.elf" if target.is_mcu else name)
         _run(_link_command(target, [*shared, main], exe), f"linking {name} for {target.name}")
-        out[name] = Build(target, exe, tuple(objs[: len(onboard)]))
+        out[name] = Build(target, exe, tuple(objs[: len(onboard)]), src)
     return out
 
 
@@ -268,6 +271,11 @@ def calibrate(target: Target, program: Path, timeout: float = 30.0) -> tuple[int
 
 def _dims(src: Path) -> dict:
     return _manifest(src)["dims"]
+
+
+def design_digest(src: Path) -> str:
+    """The design a generated tree was made for (its manifest's ``design_digest``)."""
+    return _manifest(src)["design_digest"]
 
 
 def _real(single: bool) -> np.dtype:
