@@ -63,8 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--horizon",
         type=int,
-        help=f"prediction horizon Np (default: the design's, {d.horizon} but the setpoint "
-        "design's 1 s: uavmpc.design.setpoint_rate)",
+        help=f"prediction horizon Np (default: the design's, {d.horizon})",
     )
     ap.add_argument(
         "--ts",

@@ -135,3 +135,18 @@ def test_the_crazyflie_deploys_on_its_own_attitude_loop() -> None:
     traj = simulate(crazyflie_deploy(40.0))
     assert check_success(traj) == []
     assert np.nanmax(np.abs(traj.x[-1, :, 2] - traj.params.z_bar)) < 0.01
+
+
+@pytest.mark.parametrize("name", ["crazyflie-incoming", "crazyflie-outgoing"])
+def test_the_float_agent_flies_the_crazyflie_scale_and_meets_the_criteria(name: str) -> None:
+    """The setpoint design's onboard sources in float (as on the Crazyflie's STM32F405) fly
+    the lab-scale built-ins (joining, and the fault with the working regions): every
+    criterion, no QP failure, within 5 cm of the double swarm where no agent can take the
+    other way round the faulty one (measured: 2.8 cm, in a transient)."""
+    sc = load_scenario(name, seed=0)
+    single = simulate(sc, library=library_for(sc.mpc_design, "single"), onboard=True)
+    assert check_success(single) == []
+    assert single.qp_failures.sum() == 0
+    if name == "crazyflie-incoming":
+        double = simulate(sc, onboard=True)
+        assert np.nanmax(np.abs(single.x[..., :2] - double.x[..., :2])) <= 0.05

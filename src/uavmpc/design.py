@@ -74,9 +74,9 @@ SETPOINT_THRUST_SHARE = 0.5
 #: Its governor's speeds, at most this share of the airframe's speed bound (the Crazyflie's 1
 #: m/s: governed at 1.1 m/s its lagging attitude loop overshot the bound by 0.05 m/s).
 SETPOINT_SPEED_SHARE = 0.8
-#: Its sampling times (the rates autopilots take setpoints at: 50 to 10 Hz) and preview [s]
-#: (:func:`setpoint_rate`).
-SETPOINT_RATES, SETPOINT_PREVIEW = (0.02, 0.025, 0.04, 0.05, 0.1), 1.0
+#: Its sampling times (the rates autopilots take setpoints at: 50 to 10 Hz) and horizon, the
+#: paper's 10 (:func:`setpoint_rate`).
+SETPOINT_RATES, SETPOINT_HORIZON = (0.02, 0.025, 0.04, 0.05, 0.1), 10
 
 
 def setpoint_rate(loop: AttitudeLoop) -> tuple[float, int]:
@@ -84,10 +84,12 @@ def setpoint_rate(loop: AttitudeLoop) -> tuple[float, int]:
     of ``SETPOINT_RATES`` within the roll and pitch time constants (a sample never longer
     than the loop's response, so that the MPC shapes it rather than waits for it; the
     Qball-X4's 0.18 s gives 0.1 s, the Crazyflie's 0.064 s 0.05 s, the Hummingbird's 0.042 s
-    0.04 s), and ``SETPOINT_PREVIEW`` of horizon."""
+    0.04 s), and ``SETPOINT_HORIZON`` samples: a 0.5 s preview for the Crazyflie, whose
+    agent must fit a Crazyflie app's 32 KB of RAM (the QP's work grows with the horizon
+    squared: 68.8 KB in float at 20 samples, 31.8 KB at 10; both fly the lab built-ins)."""
     fastest = min(loop.time_constant[:2])
     Ts = max([t for t in SETPOINT_RATES if t <= fastest], default=SETPOINT_RATES[0])
-    return Ts, round(SETPOINT_PREVIEW / Ts)
+    return Ts, SETPOINT_HORIZON
 
 
 @dataclass(frozen=True)

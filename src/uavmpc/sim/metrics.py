@@ -125,7 +125,7 @@ def bound_excess(traj: Trajectory) -> dict[str, float]:
         n: _nanmax(traj.peak[:, k]) - b
         for n, k, b in zip(BOUND_NAMES, (3, 4, 5, 6, 7, 8), traj.state_bounds, strict=True)
     }
-    excess["u_tilde"] = float(np.nanmax(np.abs(traj.u_tilde) - traj.u_limit))
+    excess["u_tilde"] = float(np.nanmax(np.abs(traj.u_tilde) - (1 + INPUT_RTOL) * traj.u_limit))
     return excess
 
 
@@ -280,8 +280,10 @@ PSI_TOL = 0.15
 #: 0.036 (deploy, outgoing, incoming), 0.066 (noisy); of the flight design with the
 #: Qball-X4 realism (seeds 0-19): 0.104 (qball), 0.197 (outgoing, the faulty agent).
 VZ_TOL = 0.16
-#: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only.
-INPUT_TOL = 1e-9
+#: The inputs are hard bounds of the QP (and the fallbacks reuse its inputs): rounding only,
+#: absolute after a relative ``INPUT_RTOL`` (4 float ulps: a single-precision agent's bound
+#: of 0.52 rad was exceeded by 7e-8).
+INPUT_TOL, INPUT_RTOL = 1e-9, 4 * 2.0**-23
 #: Largest final speed of a formation agent at a fixed point [m/s]. In the tail an agent
 #: closes a distance d to its center at about d per second, so this matches
 #: CONVERGENCE_TOL.
