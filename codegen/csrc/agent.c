@@ -306,6 +306,20 @@ static void govern(uavmpc_agent_work *work, const uavmpc_real pos[2], uavmpc_rea
 }
 #endif
 
+/* Input j's range [lo, hi] narrowed by the estimated setpoint offsets d: the setpoint
+ * design's roll and pitch setpoints also within -+tilt - d, so that the angle the vehicle's
+ * loop makes of them stays within the tilt bound (MpcDesign.input_range). */
+static void input_range(const uavmpc_agent_work *work, int j, uavmpc_real *lo, uavmpc_real *hi) {
+#if UAVMPC_SETPOINTS && UAVMPC_DISTURBANCE
+    if (j < 2 && work->est_started) {
+        uavmpc_real d = work->est[UAVMPC_DISTURBANCE_START + 3 + j];
+        *lo = fmax(*lo, -state_bounds[j] - d), *hi = fmin(*hi, state_bounds[j] - d);
+    }
+#else
+    (void)work, (void)j, (void)lo, (void)hi;
+#endif
+}
+
 /* The parameters of (23) (MpcSolver.fill): model coordinates, effective inputs. */
 static void fill_qp(uavmpc_agent_work *work, const uavmpc_polygon_ref *ws,
                     const uavmpc_agent_output *out, const uavmpc_real *x0, const uavmpc_real *x_obj,
@@ -315,11 +329,12 @@ static void fill_qp(uavmpc_agent_work *work, const uavmpc_polygon_ref *ws,
     for (int j = 0; j < NX; ++j) p[UAVMPC_P_X0 + j] = x0[j], p[UAVMPC_P_X_OBJ + j] = x_obj[j];
     objective_input(work, u_obj);
     for (int j = 0; j < NU; ++j) {
-        uavmpc_real bound = input_bounds[j] / eta[j];
+        uavmpc_real lo = -input_bounds[j], hi = input_bounds[j];
+        input_range(work, j, &lo, &hi);
         p[UAVMPC_P_U_PREV + j] = eta[j] * work->u_prev[j];
         p[UAVMPC_P_U_OBJ + j] = u_obj[j];
-        p[UAVMPC_P_U_MIN + j] = eta[j] * -bound;
-        p[UAVMPC_P_U_MAX + j] = eta[j] * bound;
+        p[UAVMPC_P_U_MIN + j] = eta[j] * (lo / eta[j]);
+        p[UAVMPC_P_U_MAX + j] = eta[j] * (hi / eta[j]);
     }
     for (int j = 0; j < 6; ++j)
         p[UAVMPC_P_X_MIN + j] = -state_bounds[j], p[UAVMPC_P_X_MAX + j] = state_bounds[j];

@@ -80,6 +80,21 @@ class DesignInputs:
             return (b[0] / b) ** 2
         return np.ones(NU)
 
+    def input_range(self, disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` (nu,) of the effective input deviations: ``-+input_bounds``; the
+        setpoint design's roll and pitch setpoints, with the estimated setpoint offsets
+        ``d`` (``disturbance[3:]``), also within ``-+tilt - d``: the angle the vehicle's loop
+        makes of them, ``sp + d`` at rest, stays within the tilt bound, so the offsets are
+        cancelled but the setpoints never ask for more tilt than X allows (up to twice it
+        they did, and the Crazyflie's loop, lightly damped beyond its second-order model,
+        overshot the bound by 0.08 rad when its neighbour failed)."""
+        hi = np.array(self.input_bounds, dtype=float)
+        lo = -hi
+        if self.setpoints and self.disturbance and disturbance is not None:
+            tilt, d = np.asarray(self.state_bounds[:2]), np.asarray(disturbance[3:5], float)
+            lo[:2], hi[:2] = np.maximum(lo[:2], -tilt - d), np.minimum(hi[:2], tilt - d)
+        return lo, hi
+
     def input_effectiveness(self, effectiveness: np.ndarray | None = None) -> np.ndarray:
         """How much of each input the faulty vehicle delivers (nu,), for rotor
         effectiveness ``eta`` (4,): ``eta`` itself, or for the setpoint design 1 on the

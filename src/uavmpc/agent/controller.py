@@ -375,7 +375,10 @@ class AgentController:
             x_obj = self.design.objective(x_obj, self.estimator.disturbance)
             u_obj = self.design.objective_input(self.estimator.disturbance)
             u_obj = u_obj / self.input_effectiveness
-        bound = self.input_bounds
+        e, dist = self.input_effectiveness, None
+        if self.estimator is not None and self.estimator.x is not None:
+            dist = self.estimator.disturbance
+        lo, hi = self.design.input_range(dist)
         polygons = {}
         holding = view is not None and view.alone and uses_cell(self.mode)
         if view is not None and not holding and uses_neighbourhood(self.mode):
@@ -393,7 +396,7 @@ class AgentController:
             x_obj,
             u_prev=self._u_prev,
             u_obj=u_obj,
-            u_bounds=(-bound, bound),
+            u_bounds=(lo / e, hi / e),
             effectiveness=self.input_effectiveness,
             lam=self.settings.lam,
             **polygons,

@@ -46,11 +46,14 @@ DURATIONS = {
 #: targets and joining agents scaled with it, agents 0.3 m apart at least (the safety
 #: distance, the corridor and side margin scaled with it, the exit radius with W), the Crazyflie
 #: flown by the setpoint design. Its governor's 0.8 m/s over 5 times shorter distances: the
-#: fault at 10 s and half the durations. The fault leaves rotor 1 ``LAB_EFFECTIVENESS``:
+#: fault at 10 s (``LAB_TIME``) and 3/4 of the durations (``LAB_DURATION``: the slowest
+#: of seeds 0-9 on the builtin plant converged at 19.5 s of deploy's 30 s, 24.7 s of
+#: outgoing's 45 s). The fault leaves rotor 1 ``LAB_EFFECTIVENESS``:
 #: the Crazyflie's attitude loop (RotorPy's PD, no integral) holds a rotor's torque
 #: deficit with a steady tilt error ``d K l / (I kp)``, 0.29 rad (past the tilt bound) for
 #: the paper's 0.6, 0.14 rad for 0.8.
-LAB_SCALE, LAB_SAFETY_DISTANCE, LAB_TIME, LAB_EFFECTIVENESS = 4.0 / 20.0, 0.3, 0.5, 0.8
+LAB_SCALE, LAB_SAFETY_DISTANCE, LAB_EFFECTIVENESS = 4.0 / 20.0, 0.3, 0.8
+LAB_TIME, LAB_DURATION = 0.5, 0.75
 LAB_BUILTINS = {"crazyflie-deploy": "deploy", "crazyflie-incoming": "incoming",
                 "crazyflie-outgoing": "outgoing"}  # fmt: skip
 BUILTINS = tuple(DURATIONS) + tuple(LAB_BUILTINS)
@@ -185,7 +188,7 @@ def lab_scale(paper: Scenario, name: str) -> Scenario:
     )  # fmt: skip
     return dataclasses.replace(
         paper, name=name, workspace=Workspace.square(k * PAPER_SIDE), agents=agents,
-        faults=faults, duration=LAB_TIME * paper.duration, design="setpoint",
+        faults=faults, duration=LAB_DURATION * paper.duration, design="setpoint",
         airframe=builtin_airframe("crazyflie"), safety_distance=LAB_SAFETY_DISTANCE,
         corridor=ks * paper.corridor, exit_radius=k * paper.exit_radius,
         side_margin=ks * paper.side_margin,
