@@ -234,11 +234,6 @@ class AgentController:
         """How much of each input the vehicle delivers (``MpcDesign.input_effectiveness``)."""
         return self.design.input_effectiveness(self.effectiveness)
 
-    @property
-    def input_bounds(self) -> np.ndarray:
-        """Per-input bound on ``|u_tilde|``: ``input_bounds / eta`` (Section V-B)."""
-        return self.design.input_bounds / self.input_effectiveness
-
     def fail(self, effectiveness: np.ndarray, exit_target: np.ndarray, t: float = 0.0) -> None:
         """Perfect diagnosis of a rotor fault at ``t``: become ``OUTGOING`` towards
         ``exit_target``."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
-from uavmpc.design import SLACK_GROUPS
+from uavmpc.design import DESIGNS, SLACK_GROUPS  # DESIGNS: ControllerSettings.design's values
 
 #: The flight design's outlier gate (``ControllerSettings.gate``): a chi-square threshold
 #: on the innovation (12 degrees of freedom). Its false-alarm rate under the filter's own
@@ -143,8 +143,6 @@ JOINING = ("direct", "cells")
 #: the closest point of W and joins once in W; an approach without overshoot (the setpoint
 #: design's) stops 1e-4 m short of the border, so joining at the border itself never came.
 ENTER_TOL = 1e-3
-#: The controller designs (``ControllerSettings.design``).
-DESIGNS = ("paper", "flight", "setpoint")
 #: Allowed values of the :class:`ControllerSettings` fields: name -> (test, description).
 SETTING_RULES = {
     "lam": (lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),

@@ -50,8 +50,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--lam", type=float, metavar="L", help="terminal set contraction lambda")
     ap.add_argument(
         "--design",
-        help="controller design: paper (the paper's MPC) or flight (motor lag, disturbance "
-        "and estimator in the MPC); default: the scenario's",
+        help="controller design: paper (the paper's MPC), flight (motor lag, disturbance "
+        "and estimator in the MPC) or setpoint (roll, pitch and thrust setpoints to the "
+        "vehicle's own attitude loop); default: the scenario's",
     )
     ap.add_argument(
         "--ts",
