@@ -137,6 +137,7 @@ def test_the_crazyflie_deploys_on_its_own_attitude_loop() -> None:
     assert np.nanmax(np.abs(traj.x[-1, :, 2] - traj.params.z_bar)) < 0.01
 
 
+@pytest.mark.slow  # 30 s: the float build's answers are checked bit for bit in test_mcu_agent
 @pytest.mark.parametrize("name", ["crazyflie-incoming", "crazyflie-outgoing"])
 def test_the_float_agent_flies_the_crazyflie_scale_and_meets_the_criteria(name: str) -> None:
     """The setpoint design's onboard sources in float (as on the Crazyflie's STM32F405) fly
