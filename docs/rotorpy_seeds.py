@@ -9,8 +9,10 @@ regions; or one of the Crazyflie-scale ``crazyflie-*``) at ``F`` (default 2) tim
 duration, on the ``[plant]`` and ``[realism]`` of ``FILE``, by default
 ``examples/rotorpy-qball.toml``: RotorPy 3.0.0 with its aerodynamics, a Dryden wind of mean
 2 m/s and sigma (0.5, 0.5, 0.25) m/s, the Qball-X4's sensor and network realism, 4 RK4
-sub-steps per sample. ``--mismatch``: the simulated vehicle 10 % heavier than the generated
-airframe and its motors twice as slow (with ``--mismatch mass``: only 10 % heavier).
+sub-steps per sample; ``--plant builtin``: the builtin plant without realism (the
+setpoint design's vehicles with their modelled attitude loop). ``--mismatch``: the
+simulated vehicle 10 % heavier than the generated airframe and its motors twice as slow
+(with ``--mismatch mass``: only 10 % heavier).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import numpy as np
 
 from uavmpc.airframe import load_airframe
 from uavmpc.design import DESIGNS
-from uavmpc.scenarios import builtin, load_plant, load_realism
+from uavmpc.realism import Realism
+from uavmpc.scenarios import PlantSpec, builtin, load_plant, load_realism
 from uavmpc.scenarios.builtins import LAB_BUILTINS
 from uavmpc.sim.metrics import (
     altitude_error,
@@ -46,7 +49,8 @@ def run(job: tuple[str, str, str, int, str, str, float]) -> dict:
     error at rest [m], the lowest any agent flew [m], the closest approach [m]."""
     kind, name, design, seed, mismatch, file, factor = job
     airframe = load_airframe(name)
-    plant = load_plant(Path(file), airframe)
+    builtin_plant = file == "builtin"
+    plant = PlantSpec() if builtin_plant else load_plant(Path(file), airframe)
     if mismatch:
         changes = (("mass", 1.1 * airframe.mass),)
         if mismatch != "mass":
@@ -57,7 +61,8 @@ def run(job: tuple[str, str, str, int, str, str, float]) -> dict:
         design=design, airframe=airframe, plant=plant, duration=factor * sc.duration
     )
     regions = {"avoidance": "regions"} if kind.endswith("outgoing") else {}
-    sc = dataclasses.replace(sc, realism=load_realism(Path(file), airframe), **regions)
+    realism = Realism() if builtin_plant else load_realism(Path(file), airframe)
+    sc = dataclasses.replace(sc, realism=realism, **regions)
     t0 = time.perf_counter()
     tr = simulate(sc)
     return {
@@ -79,7 +84,7 @@ def main() -> None:
     ap.add_argument("seeds", help="A-B (inclusive)")
     ap.add_argument("--mismatch", nargs="?", const="both", choices=["both", "mass"])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--plant", default=str(FILE), help="the [plant] and [realism] file")
+    ap.add_argument("--plant", default=str(FILE), help="the [plant] and [realism] file, or builtin")
     ap.add_argument("--duration-factor", type=float, default=2.0)
     args = ap.parse_args()
     a, b = (int(s) for s in args.seeds.split("-"))
