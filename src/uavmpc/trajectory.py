@@ -152,11 +152,11 @@ class Trajectory(Samples):
     scenario : Scenario
     params : QuadrotorParams
         Model of the plant and of the generated solver.
-    input_bound : float or (nu,) array
-        Nominal bound on ``|u_tilde|`` of the generated solver (per input:
-        ``MpcDesign.input_bounds``).
-    hover : (nu,) array or None
-        The healthy hover input (``MpcDesign.hover_input()``); None: the rotors'.
+    input_bound : (nu,) array
+        Nominal bound on each input's ``|u_tilde|`` of the generated solver
+        (``MpcDesign.input_bounds``).
+    hover : (nu,) array
+        The healthy hover input (``MpcDesign.hover_input()``).
     state_bounds : (6,) array
         Bounds on phi, theta, psi, vx, vy, vz (16)-(17).
     t, x, u, u_bar, target, cell_center, mode, active : arrays
@@ -193,7 +193,8 @@ class Trajectory(Samples):
 
     scenario: Scenario
     params: QuadrotorParams
-    input_bound: float | np.ndarray
+    input_bound: np.ndarray
+    hover: np.ndarray
     state_bounds: np.ndarray
     events: tuple[Event, ...]
     qp_times: np.ndarray
@@ -208,15 +209,13 @@ class Trajectory(Samples):
     wall_time: float = 0.0
     recorded: RecordedInstances | None = None
     realism: RealismRecord | None = None
-    hover: np.ndarray | None = None
 
     @property
     def u_limit(self) -> np.ndarray:
         """(T, N, nu) bound on ``|u_tilde|`` in effect: ``input_bound / eta`` (``eta``: the
         input's effectiveness, the healthy hover input over ``u_bar``; 1 where that is 0)."""
-        hover = self.params.hover_input() if self.hover is None else self.hover
         with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(hover != 0, self.u_bar / hover, 1.0)
+            ratio = np.where(self.hover != 0, self.u_bar / self.hover, 1.0)
         return self.input_bound * ratio
 
     def save(self, run_dir: str | Path, summary: dict) -> tuple[Path, Path]:

@@ -202,8 +202,8 @@ class Recorder(Probe):
         return Trajectory(
             scenario=scenario,
             params=design.params,
-            input_bound=design.input_bounds if design.setpoints else design.input_bound,
-            hover=design.hover_input() if design.setpoints else None,
+            input_bound=design.input_bounds,
+            hover=design.hover_input(),
             state_bounds=np.asarray(design.state_bounds, dtype=float),
             t=self.t,
             active=self.rec["mode"] >= 0,
