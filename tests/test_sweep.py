@@ -31,7 +31,7 @@ from uavmpc.sweep import table as trial_table
 from uavmpc.sweep import trials
 
 #: Short runs: each lasts just past the last possible event of its kind.
-DURATION = {"deploy": 8.0, "outgoing": 26.0, "incoming": 12.0}
+DURATION = {"deploy": 8.0, "outgoing": 26.0, "incoming": 12.0, "crazyflie-outgoing": 13.0}
 #: Columns that legitimately differ between two runs of the same trial.
 TIMING = ["wall_time"]
 
@@ -65,7 +65,7 @@ def _separations(points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[i] - points[j], axis=1)
 
 
-@pytest.mark.parametrize("kind", trials.KINDS)
+@pytest.mark.parametrize("kind", trials.PAPER_KINDS)
 def test_trial_scenario_is_reproducible_and_valid(kind):
     W_half = trials.SIDE / 2
     seen = set()
@@ -114,6 +114,40 @@ def test_trial_scenario_is_reproducible_and_valid(kind):
             assert sc.faults == ()
         seen.add(json.dumps(sc.to_dict()["agents"]))
     assert len(seen) == 25  # different seeds, different trials
+
+
+@pytest.mark.parametrize("kind", ["crazyflie-deploy", "crazyflie-incoming", "crazyflie-outgoing"])
+def test_a_crazyflie_trial_is_the_paper_trial_at_the_lab_scale(kind):
+    """W 4 m, every length x 0.2, the safety distance 0.3 m, the events at half the time,
+    3/4 of the duration, the setpoint design on the Crazyflie, the working regions when an
+    agent leaves (as the crazyflie-* built-ins)."""
+    paper_kind = kind.removeprefix("crazyflie-")
+    for seed in range(5):
+        lab, paper = (
+            trials.trial_scenario(kind, 8, seed),
+            trials.trial_scenario(paper_kind, 8, seed),
+        )
+        assert lab.name == f"{kind}-seed{seed}" and lab.seed == seed
+        assert np.allclose(lab.workspace.vertices, 0.2 * paper.workspace.vertices)
+        pos = np.array([a.position for a in lab.agents])
+        assert np.allclose(pos, 0.2 * np.array([a.position for a in paper.agents]))
+        assert [a.join_time for a in lab.agents] == [0.5 * a.join_time for a in paper.agents]
+        assert lab.duration == 0.75 * paper.duration
+        assert (lab.safety_distance, lab.design, lab.airframe.name) == (
+            0.3,
+            "setpoint",
+            "crazyflie",
+        )
+        assert lab.avoidance == ("regions" if paper.faults else "barycenter")
+        for f, g in zip(lab.faults, paper.faults, strict=True):
+            assert (f.agent, f.rotor, f.time, f.effectiveness) == (
+                g.agent,
+                g.rotor,
+                0.5 * g.time,
+                0.8,
+            )
+        assert Scenario.from_dict(lab.to_dict()).to_dict() == lab.to_dict()
+    assert trials.LATEST_EVENT[kind] == 0.5 * trials.LATEST_EVENT[paper_kind]
 
 
 def test_trials_vary_over_seeds():
@@ -699,3 +733,21 @@ def test_defaults_are_the_papers_swarm_and_a_fresh_folder(tmp_path, monkeypatch,
     (out,) = tmp_path.glob("uavmpc-sweep-deploy-*")
     assert f"outputs in {out}" in capsys.readouterr().out
     assert list(read_rows(out)["n_agents"]) == [7]
+
+
+def test_a_crazyflie_campaign_flies_its_kinds_design_and_airframe(tmp_path):
+    """Without --design, --avoidance or --airframe a crazyflie-* kind runs its own (the
+    setpoint design on the Crazyflie, the working regions), records them, and counts
+    collisions against its 0.3 m."""
+    out = tmp_path / "cf"
+    assert sweep.main(campaign(out, "crazyflie-outgoing", 1)) == 0
+    recorded = json.loads((out / "campaign.json").read_text())
+    assert (recorded["design"], recorded["avoidance"]) == ("setpoint", "regions")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["safety_distance"] == 0.3
+    (row,) = read_rows(out).to_dict("records")
+    n, traj = independent_trial("crazyflie-outgoing", 0)
+    assert traj.scenario.airframe.name == "crazyflie" and traj.scenario.design == "setpoint"
+    assert row["n_agents"] == n
+    assert row["min_separation"] == traj.closest[0]
+    assert bool(row["collision"]) == (row["min_separation"] < 0.3)

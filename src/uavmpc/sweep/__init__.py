@@ -1,7 +1,8 @@
 """``uavmpc-sweep``: Monte Carlo campaigns of random trials of the Section V scenarios.
 
 A campaign runs ``--trials`` random trials of one scenario kind (``deploy``, ``outgoing``,
-``incoming``, ``silent`` or ``lost-link``) and writes one row per trial to
+``incoming``, ``silent`` or ``lost-link``, or one of the first three at a Crazyflie's
+scale) and writes one row per trial to
 ``DIR/trials.csv`` (or ``.parquet``), then ``DIR/summary.json``, a printed summary and two
 figures::
 
@@ -60,6 +61,14 @@ Documented choices of the random trials
   least 2 m apart laterally (so that their straight paths to W keep 2 m apart too); each
   appears at a uniform time in [0, 10] s, the later ones farther out (so that none appears
   in the path of one already flying).
+* ``crazyflie-deploy``, ``crazyflie-incoming``, ``crazyflie-outgoing``: the trial of the
+  paper's kind at a Crazyflie's scale, as the ``crazyflie-*`` built-ins
+  (``uavmpc.scenarios.builtins.lab_scale``): every length x 0.2 (W a 4 m square, agents
+  0.4 m apart, joining agents 1-3 m outside), the safety distance 0.3 m, the events at
+  half the time (a fault at 7.5-12.5 s), 3/4 of the duration, the faulty rotor at 0.8
+  (a PD attitude loop holds no larger loss within the tilt bound), the working regions
+  when an agent leaves, and the setpoint design on the Crazyflie: ``--design``,
+  ``--avoidance``, ``--joining`` and ``--airframe`` default to the kind's own.
 * The draws: ``numpy.random.SeedSequence(seed)`` spawns two child seeds, one for the
   positions of the formation (``random_positions``), one for the events above, so that the
   first agents of a seed sit at the same places whatever N is.

@@ -44,6 +44,7 @@ from uavmpc.sweep.trials import (
     prepare_trees,
     run_dask,
     run_local,
+    trial_scenario,
 )
 from uavmpc.trajectory import json_safe
 
@@ -75,18 +76,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--format", choices=FORMATS, default="csv", help="table format")
     ap.add_argument("--duration", type=float, metavar="S", help="simulated time of every trial")
     ap.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    ap.add_argument(
-        "--avoidance", choices=AVOIDANCE, default=AVOIDANCE[0], help="IV-B rule (default: paper)"
-    )
-    ap.add_argument(
-        "--joining",
-        choices=JOINING_RULES,
-        default=JOINING_RULES[0],
-        help="IV-C rule (default: paper)",
-    )
-    ap.add_argument(
-        "--design", choices=DESIGNS, default=DESIGNS[0], help="controller design (default: paper)"
-    )
+    # default None: the kind's own (the paper's; a crazyflie-* kind's, its built-in's)
+    ap.add_argument("--avoidance", choices=AVOIDANCE, help="IV-B rule (default: the kind's)")
+    ap.add_argument("--joining", choices=JOINING_RULES, help="IV-C rule (default: the kind's)")
+    ap.add_argument("--design", choices=DESIGNS, help="controller design (default: the kind's)")
     ap.add_argument(
         "--realism",
         type=Path,
@@ -239,10 +232,14 @@ def main(argv: list[str] | None = None) -> int:
         try:
             campaign = {"scenario": args.scenario, "agents": [lo, hi]}
             campaign |= {"duration": args.duration, "format": args.format}
-            settings = (("avoidance", args.avoidance), ("joining", args.joining))
-            settings += (("design", args.design),)
+            kind = trial_scenario(args.scenario, lo, args.seed)  # the kind's defaults
+            settings = tuple(
+                (name, getattr(kind, name) if args.__dict__[name] is None else args.__dict__[name])
+                for name in ("avoidance", "joining", "design")
+            )
             campaign |= dict(settings)
-            airframe, plant = airframe_options(args, builtin_airframe(DEFAULT_AIRFRAME))
+            args.design = campaign["design"]
+            airframe, plant = airframe_options(args, kind.airframe)
             # without --realism a trial runs with the Scenario's default, Realism()
             realism = Realism() if args.realism is None else _realism(args.realism, airframe)
             if args.realism is not None:
@@ -274,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     df = table.read()
     df = df[df["seed"].isin(seeds)].drop_duplicates("seed", keep="last").sort_values("seed")
-    summary = campaign_summary(df)
+    summary = campaign_summary(df, kind.safety_distance)
     summary["agents"] = [lo, hi]
     summary["seeds"] = {"range": [seeds[0], seeds[-1]], **summary["seeds"]}
     summary["new_trials"] = len(specs)

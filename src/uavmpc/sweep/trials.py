@@ -25,13 +25,17 @@ from uavmpc.scenarios import (
     Scenario,
     random_positions,
 )
+from uavmpc.scenarios.builtins import LAB_BUILTINS, LAB_TIME, lab_scale
 from uavmpc.sim.metrics import check_success, run_tolerances, summarize
 from uavmpc.sim.simulator import plant_library, simulate
 from uavmpc.sweep.table import COLUMNS
 from uavmpc.trajectory import Trajectory
 from uavmpc.trees import library_for
 
-KINDS = ("deploy", "outgoing", "incoming", "silent", "lost-link")
+PAPER_KINDS = ("deploy", "outgoing", "incoming", "silent", "lost-link")
+#: The kinds at a Crazyflie's scale: a paper-scale trial of ``LAB_BUILTINS[kind]`` through
+#: ``lab_scale``, as the ``crazyflie-*`` built-ins (module docstring).
+KINDS = PAPER_KINDS + tuple(LAB_BUILTINS)
 #: Side of the square workspace W [m] (Section V-A).
 SIDE = 20.0
 #: Random starts of the formation: distance apart and from the border of W [m].
@@ -44,6 +48,7 @@ MAX_AGENTS = 50
 #: Fewest agents per kind: a faulty agent needs someone to avoid it, a joining agent a
 #: formation to join.
 MIN_AGENTS = {"deploy": 1, "outgoing": 2, "incoming": 2, "silent": 2, "lost-link": 2}
+MIN_AGENTS |= {lab: MIN_AGENTS[paper] for lab, paper in LAB_BUILTINS.items()}
 #: outgoing: remaining effectiveness of the faulty rotor, fault time [s], exit distance [m].
 EFFECTIVENESS = (0.4, 0.8)
 FAULT_TIME = (15.0, 25.0)
@@ -119,6 +124,7 @@ LATEST_EVENT = {
     "deploy": 0.0, "outgoing": FAULT_TIME[1], "incoming": JOIN_TIME[1], "silent": FAULT_TIME[1],
     "lost-link": FAULT_TIME[1] + LINK_DOWN[1],
 }  # fmt: skip
+LATEST_EVENT |= {lab: LAB_TIME * LATEST_EVENT[paper] for lab, paper in LAB_BUILTINS.items()}
 #: The N up to which a trial gets the short duration, and from which the long one.
 DURATION_RAMP = (10, 15)
 #: Seconds to wait for a Dask scheduler to answer.
@@ -171,6 +177,8 @@ def trial_scenario(kind: str, n_agents: int, seed: int) -> Scenario:
         raise ValueError(f"unknown scenario kind {kind!r}; allowed: {', '.join(KINDS)}")
     if n_agents < MIN_AGENTS[kind]:
         raise ValueError(f"{kind} needs at least {MIN_AGENTS[kind]} agents, got {n_agents}")
+    if kind in LAB_BUILTINS:
+        return lab_scale(trial_scenario(LAB_BUILTINS[kind], n_agents, seed), f"{kind}-seed{seed}")
     W = Workspace.square(SIDE)
     position_seed, event_seed = _child_seeds(seed, 2)
     rng = np.random.default_rng(event_seed)
