@@ -268,7 +268,6 @@ class Generated:
             f"#define UAVMPC_MASS {_c_number(pr.m)}",
             f"#define UAVMPC_GRAVITY {_c_number(pr.g)}",
             f"#define UAVMPC_THRUST_K {_c_number(pr.K)}",
-            f"#define UAVMPC_INPUT_BOUND {_c_number(d.input_bound)}",  # the rotors'
             f"#define UAVMPC_INPUT_BOUNDS {{{input_bounds}}}",  # |u_tilde_j|
             f"#define UAVMPC_HOVER_INPUT {{{hover}}}",  # healthy
             f"#define UAVMPC_SETPOINTS {int(d.setpoints)}",

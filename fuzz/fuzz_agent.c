@@ -6,7 +6,7 @@
  * "plausible" values (near the paper's 20 m square W centred at 0, agents inside it), so that
  * the cells, the LPs and the QPs are reached as well as the input checks.
  *
- * Build (from the repository root; D = generated or generated/flight, add
+ * Build (from the repository root; D = generated, generated/flight or generated/setpoint, add
  * -DUAVMPC_SINGLE_PRECISION for float; tests/test_fuzz.py does this):
  *
  *     clang -g -O1 -std=c99 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
@@ -15,11 +15,14 @@
  *
  * Checked after every step (abort() on failure, which libFuzzer reports as a crash):
  *   - every out.u[j] and out.u_tilde[j] finite;
- *   - the agent's effectiveness eta_j (work.effectiveness) in (0, 1], and
- *     |out.u_tilde[j]| <= (UAVMPC_INPUT_BOUND + tol) / eta_j, the QP's input bound (23c) on
- *     eta_j u_tilde_j within the solver's allowed violation of it as a row of the working
- *     set, tol = max(primal_tol, feasibility_check_tol * UAVMPC_INPUT_BOUND) (1.5e-8 in
- *     double, 1.5e-4 in float: 1 % of the bound), plus rounding;
+ *   - the rotors' effectiveness (work.effectiveness) and the inputs' eta_j
+ *     (work.input_effectiveness) in (0, 1], and |out.u_tilde[j]| <= (b_j + tol) / eta_j, the
+ *     QP's input bound (23c) b_j (UAVMPC_INPUT_BOUNDS) on eta_j u_tilde_j within the solver's
+ *     allowed violation of it as a row of the working set, tol = max(primal_tol,
+ *     feasibility_check_tol * min(1, b_j)) (1.5e-8 in double, 1.5e-4 in float: 1 % of the
+ *     rotor bound), plus rounding;
+ *   - the setpoint record: the setpoint design's u, heading 0, a finite yaw rate and a
+ *     positive thrust; NaN in the rotor-level designs;
  *   - out.mode a UAVMPC_MODE_*, out.qp_status a UAVMPC_QP_* or UAVMPC_AGENT_QP_SKIPPED and
  *     the step's return value, out.fallback a UAVMPC_FALLBACK_*, with has_cell
  *     0 <= nfaces <= UAVMPC_MAX_FACES;
@@ -314,21 +317,43 @@ static void check_message(const uavmpc_agent_message *m) {
                    k, (double)v[k / 2][k % 2]);
 }
 
+/* The setpoint record: the setpoint design's inputs, the heading 0 and a finite yaw rate;
+ * NaN in the rotor-level designs. */
+static void check_setpoint(const uavmpc_agent_output *out) {
+    const uavmpc_setpoint *sp = &out->setpoint;
+#if UAVMPC_SETPOINTS
+    FUZZ_CHECK(sp->roll == out->u[0] && sp->pitch == out->u[1] && sp->thrust == out->u[2],
+               "setpoint %g %g %g, u %g %g %g", (double)sp->roll, (double)sp->pitch,
+               (double)sp->thrust, (double)out->u[0], (double)out->u[1], (double)out->u[2]);
+    FUZZ_CHECK(sp->yaw == 0 && finite(sp->yaw_rate) && sp->thrust > 0,
+               "setpoint yaw %g, yaw_rate %g, thrust %g", (double)sp->yaw, (double)sp->yaw_rate,
+               (double)sp->thrust);
+#else
+    FUZZ_CHECK(isnan(sp->roll) && isnan(sp->pitch) && isnan(sp->yaw) && isnan(sp->yaw_rate) &&
+                   isnan(sp->thrust),
+               "a rotor-level design's setpoint record is not NaN (roll %g)", (double)sp->roll);
+#endif
+}
+
 static void check_output(const uavmpc_agent_output *out, int status) {
     /* the solver's allowed violation of an input bound, a row of W at the end (qp_solver.c's
      * row_holds: feasibility_check_tol relative to the bound, at least primal_tol) */
+    static const double bounds[UAVMPC_NU] = UAVMPC_INPUT_BOUNDS;
     const uavmpc_qp_settings *st = &work.qp.settings;
-    const double tol =
-        fmax(st->primal_tol, st->feasibility_check_tol * fmin(1.0, UAVMPC_INPUT_BOUND));
+    for (int j = 0; j < 4; ++j)
+        FUZZ_CHECK(work.effectiveness[j] > 0 && work.effectiveness[j] <= 1,
+                   "effectiveness[%d] = %g", j, (double)work.effectiveness[j]);
     for (int j = 0; j < UAVMPC_NU; ++j) {
-        double eta = work.effectiveness[j], u = out->u[j], ut = out->u_tilde[j];
+        double eta = work.input_effectiveness[j], u = out->u[j], ut = out->u_tilde[j];
+        double tol = fmax(st->primal_tol, st->feasibility_check_tol * fmin(1.0, bounds[j]));
         FUZZ_CHECK(finite(u) && finite(ut), "u[%d] = %g, u_tilde[%d] = %g (eta %g, mode %d)", j, u,
                    j, ut, eta, out->mode);
-        FUZZ_CHECK(eta > 0 && eta <= 1, "effectiveness[%d] = %g", j, eta);
-        double bound = (UAVMPC_INPUT_BOUND + tol) / eta * (1 + 16 * UAVMPC_EPS);
+        FUZZ_CHECK(eta > 0 && eta <= 1, "input_effectiveness[%d] = %g", j, eta);
+        double bound = (bounds[j] + tol) / eta * (1 + 16 * UAVMPC_EPS);
         FUZZ_CHECK(fabs(ut) <= bound, "|u_tilde[%d]| = %.17g > %.17g (eta %g, fallback %d)", j,
                    fabs(ut), bound, eta, out->fallback);
     }
+    check_setpoint(out);
     FUZZ_CHECK(out->mode >= UAVMPC_MODE_DEPLOY && out->mode <= UAVMPC_MODE_LEFT, "mode %d",
                out->mode);
     FUZZ_CHECK(out->qp_status == status, "qp_status %d, returned %d", out->qp_status, status);

@@ -72,9 +72,10 @@ static void nominal(uavmpc_real *p) {
     memset(p, 0, NP * sizeof(*p));
     p[UAVMPC_P_X0 + 0] = -4, p[UAVMPC_P_X0 + 1] = 1;
     p[UAVMPC_P_X_OBJ + 0] = center[0], p[UAVMPC_P_X_OBJ + 1] = center[1];
+    static const double u_max[UAVMPC_NU] = UAVMPC_INPUT_BOUNDS;
     for (int j = 0; j < UAVMPC_NU; ++j) {
-        p[UAVMPC_P_U_MIN + j] = (uavmpc_real)-UAVMPC_INPUT_BOUND;
-        p[UAVMPC_P_U_MAX + j] = (uavmpc_real)UAVMPC_INPUT_BOUND;
+        p[UAVMPC_P_U_MIN + j] = (uavmpc_real)-u_max[j];
+        p[UAVMPC_P_U_MAX + j] = (uavmpc_real)u_max[j];
     }
     for (int k = 0; k < 6; ++k) {
         p[UAVMPC_P_X_MIN + k] = (uavmpc_real)-x_max[k];

@@ -44,16 +44,19 @@ CFLAGS = ("-g", "-O1", "-std=c99", "-fno-omit-frame-pointer", "-fno-sanitize-rec
 #: with AddressSanitizer alone (so an access past CasADi's work arrays is still caught)
 KERNELS = {"uavmpc_kernels.c": "-fsanitize=address"}
 PRECISIONS = {"double": (), "single": ("-DUAVMPC_SINGLE_PRECISION",)}
-#: (target, design, precision): the agent in both designs and precisions; the solvers in
-#: the paper's design in double and the flight design in float (both designs and both
-#: precisions in two builds)
+#: (target, design, precision): the agent in the rotor-level designs in both precisions and
+#: the setpoint design in both; the solvers in the paper's design in double, the flight
+#: design in float and the setpoint design in double (every design and both precisions)
 BUILDS = (
     ("agent", "paper", "double"),
     ("agent", "paper", "single"),
     ("agent", "flight", "double"),
     ("agent", "flight", "single"),
+    ("agent", "setpoint", "double"),
+    ("agent", "setpoint", "single"),
     ("solvers", "paper", "double"),
     ("solvers", "flight", "single"),
+    ("solvers", "setpoint", "double"),
 )
 #: the smoke run: this many inputs (the committed corpus's included) from a fixed seed, so
 #: that it is the same run every time (about 1 s each under the sanitizers), at most
