@@ -33,6 +33,7 @@ from uavmpc.tuning import (
     MARGIN_CAPS,
     MAX_RADIUS,
     LinearLoop,
+    stability_margins,
     tuned,
     tuning_report,
 )
@@ -183,15 +184,24 @@ def test_the_rule_makes_every_airframes_loop_stable_over_its_lag_range(name: str
     assert 0 < d.objective_speed <= d.state_bounds[3]
 
 
+@pytest.mark.parametrize("design", ["flight", "setpoint"])
 @pytest.mark.parametrize("name", ["qball-x4", "hummingbird", "crazyflie"])
-def test_the_margins_are_the_edges_of_stability_and_hold_the_swept_mismatches(name: str) -> None:
-    """Each margin of the manifest is where the loop's spectral radius crosses 1: within
-    it 1 % is stable and 1 % past it is not (unless the search reached its cap). On the
-    Qball-X4 they cover every level of docs/mismatch_sweep.py: twice its motor lag, and
-    thrusts of 1/1.2 to 1.15 times the model's (mass +-20 %, K +-15 %)."""
-    d = design_for("flight", builtin_airframe(name))
-    loop, tau = LinearLoop(d), d.params.tau_m
-    margins = tuning_report(d).margins
+def test_the_margins_are_the_edges_of_stability_and_hold_the_swept_mismatches(
+    name: str, design: str
+) -> None:
+    """Each margin (the flight design's: those of its manifest; the setpoint design's: on
+    the vehicle's own attitude loop, its PD on the lagging rotors) is where the loop's
+    spectral radius crosses 1: within it 1 % is stable and 1 % past it is not (unless the
+    search reached its cap). On the Qball-X4 the flight design's cover every level of
+    docs/mismatch_sweep.py: twice its motor lag, and thrusts of 1/1.2 to 1.15 times the
+    model's (mass +-20 %, K +-15 %)."""
+    af = builtin_airframe(name)
+    d = design_for(design, af)
+    gains = af.attitude_gains if design == "setpoint" else None
+    loop, tau = LinearLoop(d, attitude_gains=gains), d.params.tau_m
+    margins = stability_margins(loop)
+    if design == "flight":
+        assert tuning_report(d).margins == margins
     edges = {
         "lag_low": (lambda f: loop.spectral_radius(f * tau), 0.0),
         "lag": (lambda f: loop.spectral_radius(f * tau), MARGIN_CAPS["lag"]),
@@ -205,6 +215,9 @@ def test_the_margins_are_the_edges_of_stability_and_hold_the_swept_mismatches(na
         assert radius(edge * inward) < 1.0, key
         if edge != cap:
             assert radius(edge / inward) > 1.0, key
+    if design == "setpoint":  # no lag is needed; each airframe takes a heavier plant by 1.2
+        assert margins["lag_low"] == 0.0 and margins["gain_low"] < 1 / 1.2
+        return
     if name == "qball-x4":
         assert margins["lag"] > 2.0 and margins["gain_low"] < 1 / 1.2 < 1.15 < margins["gain_high"]
     assert (margins["lag_low"] == 0.0) == (name != "crazyflie")  # its loop needs some lag

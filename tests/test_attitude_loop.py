@@ -9,13 +9,14 @@ import pytest
 import scipy.signal
 
 from uavmpc.airframe import builtin_airframe
-from uavmpc.model import mixer
+from uavmpc.model import dynamics, mixer
 from uavmpc.sim.attitude_loop import (
     H_INNER,
     AttitudeController,
     attitude_error,
     damped_gains,
     fly,
+    linearization,
     rotor_inputs,
 )
 from uavmpc.sim.plant import Plant
@@ -186,6 +187,47 @@ def test_the_built_in_airframes_carry_their_loops() -> None:
         loop = builtin_airframe(name).attitude_loop
         assert loop is not None and "identify_attitude_loop.py" in loop.source
         assert all(0.5 < k < 1.5 for k in loop.gain)
+
+
+CASES = [("crazyflie", 1.0, 1.0), ("crazyflie", 1.5, 0.8), ("hummingbird", 1.0, 1.2),
+         ("qball-x4", 0.0, 1.1)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "lag", "gain"), CASES)
+def test_the_linearisation_is_the_jacobian_of_the_plant_under_the_loop(
+    name: str, lag: float, gain: float
+) -> None:
+    """``linearization``'s transfer functions from the setpoints and the thrust to the 12
+    states equal those of the central-difference Jacobian of eqs. (3)-(14) (``dynamics``,
+    the rotors ``gain`` times as strong as believed) under the controller, with the rotors
+    lagging by ``lag`` times the airframe's (0: none), at 6 frequencies."""
+    af = builtin_airframe(name)
+    p, tau = af.params(0.05, 1.0), lag * af.motor_time_constant
+    ctl = AttitudeController.for_airframe(af, 0.05)
+    hover_u = np.full(4, af.hover_input)
+    eta = np.full(4, gain)
+
+    def rates(s: np.ndarray, v: np.ndarray) -> np.ndarray:
+        x, sp, ft = s[:12], np.array([v[0], v[1], 0.0]), p.m * p.g + v[2]
+        u = ctl.rotor_inputs(x[None], sp[None], np.array([ft]))[0]
+        if tau == 0:
+            return dynamics(x, u, p, eta)
+        return np.concatenate([dynamics(x, s[12:], p, eta), (u - s[12:]) / tau])
+
+    s0 = np.concatenate([[0, 0, 1.0], np.zeros(9)] + ([hover_u / gain] if tau else []))
+    n, h = len(s0), 1e-6
+    v0 = np.array([0.0, 0.0, p.m * p.g / gain - p.m * p.g])  # the thrust of the plant's hover
+    A = np.column_stack(
+        [(rates(s0 + h * e, v0) - rates(s0 - h * e, v0)) / (2 * h) for e in np.eye(n)]
+    )
+    B = np.column_stack(
+        [(rates(s0, v0 + h * e) - rates(s0, v0 - h * e)) / (2 * h) for e in np.eye(3)]
+    )
+    A_lin, B_lin = linearization(p, af.attitude_gains, tau, gain)
+    for s in (0.3j, 1j, 3j, 10j, 30j, 2 + 5j):
+        want = np.linalg.solve(s * np.eye(n) - A, B)[:12]
+        got = np.linalg.solve(s * np.eye(len(A_lin)) - A_lin, B_lin)[:12]
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7 * np.abs(want).max())
 
 
 def test_bad_arguments_are_named(plant: Plant) -> None:

@@ -16,11 +16,12 @@ from uavmpc.airframe import AirframeError, builtin_airframe
 from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace
 from uavmpc.model import NX, hover_state
-from uavmpc.scenarios import load_scenario
+from uavmpc.scenarios import PlantSpec, load_scenario
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
 from uavmpc.solvers import QpStatus
 from uavmpc.trees import library_for
+from uavmpc.tuning import LinearLoop, stability_margins
 
 CRAZYFLIE = builtin_airframe("crazyflie")
 SQUARE = Workspace.from_vertices(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]))
@@ -151,3 +152,29 @@ def test_the_float_agent_flies_the_crazyflie_scale_and_meets_the_criteria(name: 
     if name == "crazyflie-incoming":
         double = simulate(sc, onboard=True)
         assert np.nanmax(np.abs(single.x[..., :2] - double.x[..., :2])) <= 0.05
+
+
+def test_the_motor_lag_margin_holds_on_the_nonlinear_vehicle() -> None:
+    """The Crazyflie's margin on its motors (``stability_margins`` of the linearised loop on
+    its own PD attitude loop, 1.33 times its 72 ms) on the builtin plant, nonlinear, its
+    loop at 500 Hz: motors 0.9 times the margin as slow fly the lab deploy to rest; 1.2
+    times, its agents still tilt by over 0.05 rad back and forth after 12 s (measured 0.006
+    and 0.12 rad at 1.25 and 1.6 times their lag)."""
+    af = CRAZYFLIE
+    margin = stability_margins(LinearLoop(design(), attitude_gains=af.attitude_gains))
+    assert 1.2 < margin["lag"] < 1.5
+    late = {}
+    for f in (0.9, 1.2):
+        tau = f * margin["lag"] * af.motor_time_constant
+        sc = load_scenario("crazyflie-deploy", seed=0).with_overrides(duration=12.0)
+        sc = dataclasses.replace(sc, plant=PlantSpec(changes=(("motor_time_constant", tau),)))
+        late[f] = np.abs(simulate(sc).x[-20:, :, 3:5]).max()  # over the last second
+    assert late[0.9] < 0.02 < 0.05 < late[1.2]
+
+
+def test_a_loop_without_the_vehicles_gains_is_refused() -> None:
+    af = CRAZYFLIE
+    with pytest.raises(ValueError, match=r"give attitude_gains, the airframe's \(kp, kd\)"):
+        LinearLoop(MpcDesign.setpoint(af))
+    with pytest.raises(ValueError, match="commands rotors: no attitude_gains"):
+        LinearLoop(MpcDesign.flight(), attitude_gains=af.attitude_gains)

@@ -1,8 +1,10 @@
 """The flight design's weights as a function of the airframe: the rule ``uavmpc-codegen``
-runs (:func:`flight_tuning`), and the small-signal model of one agent's loop it is run on
+runs (:func:`tuned`), and the small-signal model of one agent's loop it is run on
 (:class:`LinearLoop`): the unconstrained MPC (23) as a linear feedback, derived here with
 numpy from the cost (not from the generated code), the on-board Kalman filter, and the
-linearised plant with a motor lag of its own."""
+linearised plant with a motor lag of its own (for the setpoint design, the vehicle with
+its own attitude loop on those motors). :func:`stability_margins` of either: how far the
+vehicle may be from the model."""
 
 from __future__ import annotations
 
@@ -15,56 +17,76 @@ import numpy as np
 
 from uavmpc.agent.estimation import EstimatorSettings, kalman_gain
 from uavmpc.design import MpcDesign
-from uavmpc.model import DISTURBANCE_STATES, NU, NX, augmented_linearization, zoh
+from uavmpc.model import NX, augmented_linearization, zoh
+from uavmpc.sim.attitude_loop import linearization as attitude_loop_linearization
 
 
 def mpc_feedback(d: MpcDesign) -> tuple[np.ndarray, np.ndarray]:
     """``(Kx, Ku)`` with ``v_0 = Kx x0 + Ku u_prev`` minimising (23a) without constraints,
-    the objective being the equilibrium for the disturbance in ``x0`` (``objective``)."""
+    the objective being the equilibrium for the disturbance in ``x0`` (``objective``,
+    ``objective_input``: the QP's ``x_obj`` and ``u_obj``, codegen/problem.py)."""
     F, G = d.prediction_model()
-    N, n = d.horizon, d.nx
+    N, n, nu = d.horizon, d.nx, d.nu
     Phi = np.vstack([np.linalg.matrix_power(F, k + 1) for k in range(N)])
-    Gam = np.zeros((N * n, N * NU))
+    Gam = np.zeros((N * n, N * nu))
     for k in range(N):
         for j in range(k + 1):
-            Gam[k * n : (k + 1) * n, j * NU : (j + 1) * NU] = np.linalg.matrix_power(F, k - j) @ G
+            Gam[k * n : (k + 1) * n, j * nu : (j + 1) * nu] = np.linalg.matrix_power(F, k - j) @ G
     Qb = np.kron(np.eye(N), d.Q_prediction)
     Qb[-n:, -n:] += d.terminal_weight()
-    D = np.eye(N * NU) - np.eye(N * NU, k=-NU)  # input increments
-    E1 = np.eye(N * NU, NU)
-    R2b = np.kron(np.eye(N), d.R2)
-    H = Gam.T @ Qb @ Gam + np.kron(np.eye(N), d.R1) + D.T @ R2b @ D
+    D = np.eye(N * nu) - np.eye(N * nu, k=-nu)  # input increments
+    E1 = np.eye(N * nu, nu)
+    R1b, R2b = np.kron(np.eye(N), d.R1), np.kron(np.eye(N), d.R2)
+    H = Gam.T @ Qb @ Gam + R1b + D.T @ R2b @ D
     obj = np.zeros((n, n))  # x0 -> the objective: the equilibrium for x0's disturbance
+    u_obj = np.zeros((nu, n))  # x0 -> the inputs that hold it
     if d.disturbance:
-        nd = len(DISTURBANCE_STATES)
-        obj[:, n - nd :] = np.column_stack([d.objective(np.zeros(NX), e) for e in np.eye(nd)])
-    V = np.linalg.solve(H, np.hstack([Gam.T @ Qb @ (np.vstack([obj] * N) - Phi), D.T @ R2b @ E1]))
-    return V[:NU, :n], V[:NU, n:]
+        nd, unit = len(d.disturbance_states), np.eye(len(d.disturbance_states))
+        obj[:, n - nd :] = np.column_stack([d.objective(np.zeros(NX), e) for e in unit])
+        u_obj[:, n - nd :] = np.column_stack([d.objective_input(e) for e in unit])
+    to_objective = Gam.T @ Qb @ (np.vstack([obj] * N) - Phi) + R1b @ np.vstack([u_obj] * N)
+    V = np.linalg.solve(H, np.hstack([to_objective, D.T @ R2b @ E1]))
+    return V[:nu, :n], V[:nu, n:]
 
 
 class LinearLoop:
     """The linearised loop plant - filter - MPC of a design, its feedback and filter gain
-    computed once; :meth:`matrix` for a plant whose motors lag by ``plant_tau``."""
+    computed once; :meth:`matrix` for a plant whose motors lag by ``plant_tau``. A setpoint
+    design's plant is the vehicle with its own attitude loop as it is (``attitude_gains``,
+    the airframe's ``(kp, kd)``), not as identified: the margins then say how far the
+    identified loop may be from the vehicle's."""
 
-    def __init__(self, design: MpcDesign, estimator: EstimatorSettings | None = None) -> None:
+    def __init__(
+        self,
+        design: MpcDesign,
+        estimator: EstimatorSettings | None = None,
+        attitude_gains: tuple[float, float] | None = None,
+    ) -> None:
+        if design.setpoints != (attitude_gains is not None):
+            raise ValueError(
+                f"LinearLoop: the {design.name} design "
+                + ("flies on the vehicle's attitude loop: give attitude_gains, the airframe's "
+                   "(kp, kd)" if design.setpoints else "commands rotors: no attitude_gains")
+            )  # fmt: skip
+        self.attitude_gains = attitude_gains
         self.design = d = design
         self.Kx, self.Ku = mpc_feedback(d)
         self.F, self.G = d.prediction_model()
         self.L = kalman_gain(d, estimator or EstimatorSettings()) if d.nx > NX else np.eye(d.nx, NX)
 
     def matrix(self, plant_tau: float, delay: float = 0.0, gain: float = 1.0) -> np.ndarray:
-        """The loop's transition matrix over one sample, on the state [plant (12, and its 4
-        rotors with a lag), predicted estimate, the last ``1 + delay // Ts`` inputs]; the
-        estimate is corrected first. The plant receives each input ``delay`` [s] late
+        """The loop's transition matrix over one sample, on the state [plant (12, and its
+        lag's: :meth:`vehicle`), predicted estimate, the last ``1 + delay // Ts`` inputs];
+        the estimate is corrected first. The plant receives each input ``delay`` [s] late
         (computation and actuation latency, which the model does not know of) and makes
         ``gain`` times its thrust (a thrust coefficient, or a weight, off by that)."""
         d, F, G, L = self.design, self.F, self.G, self.L
         Fp, late, early, whole = self._plant(plant_tau, delay, gain)
-        m, n = len(Fp), d.nx
-        size = m + n + (whole + 1) * NU
+        m, n, nu = len(Fp), d.nx, d.nu
+        size = m + n + (whole + 1) * nu
         corr = np.hstack([L, np.zeros((n, m - NX))]), np.eye(n) - L @ np.eye(NX, n)
-        past = [np.eye(NU, size, m + n + j * NU) for j in range(whole + 1)]  # v_{k-1-j}
-        v = np.hstack([self.Kx @ corr[0], self.Kx @ corr[1], np.zeros((NU, size - m - n))])
+        past = [np.eye(nu, size, m + n + j * nu) for j in range(whole + 1)]  # v_{k-1-j}
+        v = np.hstack([self.Kx @ corr[0], self.Kx @ corr[1], np.zeros((nu, size - m - n))])
         v += self.Ku @ past[0]  # this sample's input, from the state
         plant = np.zeros((m, size))
         plant[:, :m] = Fp
@@ -76,13 +98,23 @@ class LinearLoop:
         """``(Fp, late, early, whole)``: the plant's step ``Fp x + late v_{k-whole} + early
         v_{k-whole-1}`` when its input comes ``delay = whole Ts + rest`` late (the older
         input over the first ``rest`` of the sample)."""
+        A, B = self.vehicle(plant_tau, gain)
+        whole, rest = divmod(delay, self.design.params.Ts)
+        Fl, late = zoh(A, B, self.design.params.Ts - rest)
+        Fe, early = zoh(A, B, rest)
+        return Fl @ Fe, late, Fl @ early, int(whole)
+
+    def vehicle(self, plant_tau: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
+        """The plant, continuous ``(A, B)`` on its state (12, then its lag's): the rotors
+        of eq. (13) lagging by ``plant_tau``, or the setpoint design's vehicle with its own
+        attitude loop (``attitude_gains``, ``uavmpc.sim.attitude_loop.linearization``) on
+        rotors lagging by ``plant_tau``; ``gain`` times the thrust per command."""
         d = self.design
+        if self.attitude_gains is not None:
+            return attitude_loop_linearization(d.params, self.attitude_gains, plant_tau, gain)
         p = dataclasses.replace(d.params, tau_m=plant_tau) if plant_tau > 0 else d.params
         A, B = augmented_linearization(p, plant_tau > 0, False)
-        whole, rest = divmod(delay, d.params.Ts)
-        Fl, late = zoh(A, B * gain, d.params.Ts - rest)
-        Fe, early = zoh(A, B * gain, rest)
-        return Fl @ Fe, late, Fl @ early, int(whole)
+        return A, B * gain
 
     def spectral_radius(self, plant_tau: float, delay: float = 0.0, gain: float = 1.0) -> float:
         return float(max(abs(np.linalg.eigvals(self.matrix(plant_tau, delay, gain)))))
@@ -91,7 +123,7 @@ class LinearLoop:
         """Time for a 1 m position error along x (in the plant and the estimate alike) to
         stay within ``tol`` [s]; ``horizon`` if never."""
         M, Ts = self.matrix(plant_tau), self.design.params.Ts
-        m = len(M) - self.design.nx - NU  # the plant's states
+        m = len(M) - self.design.nx - self.design.nu  # the plant's states
         x = np.zeros(len(M))
         x[0] = x[m] = 1.0
         errors = []
@@ -137,7 +169,7 @@ def steady_offset(d: MpcDesign, accel: np.ndarray) -> np.ndarray:
     F, G = d.prediction_model()
     Fd, _ = zoh(*augmented_linearization(d.params, False, True), d.params.Ts)
     e = Fd[:NX, NX : NX + len(accel)] @ accel  # what the wind adds over one sample
-    K = np.linalg.solve(np.eye(NU) - Ku, Kx)  # u = Kx x + Ku u at rest
+    K = np.linalg.solve(np.eye(d.nu) - Ku, Kx)  # u = Kx x + Ku u at rest
     return np.linalg.solve(np.eye(NX) - F - G @ K, e)
 
 
@@ -158,7 +190,7 @@ def ramp_tilt(loop: LinearLoop, plant_tau: float, duration: float = 10.0) -> flo
     1 m/s from rest (the reference governor's ramp, ``duration`` long); linear in the
     speed."""
     M, Ts = loop.matrix(plant_tau), loop.design.params.Ts
-    m = len(M) - loop.design.nx - NU  # the plant's states
+    m = len(M) - loop.design.nx - loop.design.nu  # the plant's states
     x, peak = np.zeros(len(M)), 0.0
     for _ in range(int(round(duration / Ts))):
         x[0] -= Ts  # the objective moves on: the position errors of plant and estimate grow
