@@ -9,14 +9,13 @@ import pytest
 import scipy.signal
 
 from uavmpc.airframe import builtin_airframe
-from uavmpc.model import dynamics, mixer
+from uavmpc.model import attitude_loop_linearization, dynamics, mixer
 from uavmpc.sim.attitude_loop import (
     H_INNER,
     AttitudeController,
     attitude_error,
     damped_gains,
     fly,
-    linearization,
     rotor_inputs,
 )
 from uavmpc.sim.plant import Plant
@@ -197,10 +196,10 @@ CASES = [("crazyflie", 1.0, 1.0), ("crazyflie", 1.5, 0.8), ("hummingbird", 1.0, 
 def test_the_linearisation_is_the_jacobian_of_the_plant_under_the_loop(
     name: str, lag: float, gain: float
 ) -> None:
-    """``linearization``'s transfer functions from the setpoints and the thrust to the 12
-    states equal those of the central-difference Jacobian of eqs. (3)-(14) (``dynamics``,
-    the rotors ``gain`` times as strong as believed) under the controller, with the rotors
-    lagging by ``lag`` times the airframe's (0: none), at 6 frequencies."""
+    """``attitude_loop_linearization``'s transfer functions from the setpoints and the
+    thrust to the 12 states equal those of the central-difference Jacobian of eqs. (3)-(14)
+    (``dynamics``, the rotors ``gain`` times as strong as believed) under the controller,
+    with the rotors lagging by ``lag`` times the airframe's (0: none), at 6 frequencies."""
     af = builtin_airframe(name)
     p, tau = af.params(0.05, 1.0), lag * af.motor_time_constant
     ctl = AttitudeController.for_airframe(af, 0.05)
@@ -223,7 +222,7 @@ def test_the_linearisation_is_the_jacobian_of_the_plant_under_the_loop(
     B = np.column_stack(
         [(rates(s0, v0 + h * e) - rates(s0, v0 - h * e)) / (2 * h) for e in np.eye(3)]
     )
-    A_lin, B_lin = linearization(p, af.attitude_gains, tau, gain)
+    A_lin, B_lin = attitude_loop_linearization(p, af.attitude_gains, tau, gain)
     for s in (0.3j, 1j, 3j, 10j, 30j, 2 + 5j):
         want = np.linalg.solve(s * np.eye(n) - A, B)[:12]
         got = np.linalg.solve(s * np.eye(len(A_lin)) - A_lin, B_lin)[:12]

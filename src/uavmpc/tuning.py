@@ -17,8 +17,7 @@ import numpy as np
 
 from uavmpc.agent.estimation import EstimatorSettings, kalman_gain
 from uavmpc.design import MpcDesign
-from uavmpc.model import NX, augmented_linearization, zoh
-from uavmpc.sim.attitude_loop import linearization as attitude_loop_linearization
+from uavmpc.model import NX, attitude_loop_linearization, augmented_linearization, zoh
 
 
 def mpc_feedback(d: MpcDesign) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +106,7 @@ class LinearLoop:
     def vehicle(self, plant_tau: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
         """The plant, continuous ``(A, B)`` on its state (12, then its lag's): the rotors
         of eq. (13) lagging by ``plant_tau``, or the setpoint design's vehicle with its own
-        attitude loop (``attitude_gains``, ``uavmpc.sim.attitude_loop.linearization``) on
+        attitude loop (``attitude_gains``, ``model.attitude_loop_linearization``) on
         rotors lagging by ``plant_tau``; ``gain`` times the thrust per command."""
         d = self.design
         if self.attitude_gains is not None:

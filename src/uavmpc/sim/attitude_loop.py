@@ -260,39 +260,6 @@ def fly(
     return x, rotor
 
 
-def linearization(
-    params: QuadrotorParams, gains: tuple[float, float], tau_m: float, gain: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """The vehicle flown by this loop, linearised about hover: continuous ``(A, B)``.
-
-    The state is ``x`` (12, the rates as Euler rates) and, with rotors that lag (``tau_m >
-    0`` [s]), the angular accelerations their moments make (3) and their thrust less ``m
-    g`` (1); the inputs are ``uavmpc.model.SETPOINT_INPUTS`` (deviations from hover; the yaw
-    setpoint the held heading, 0). Each axis closes ``tau_m a''' + a'' + c kd a' + c kp a =
-    c kp a_sp`` (the module docstring), ``c = gain`` the rotors' thrust per command over the
-    controller's belief: a thrust-coefficient error scales the moments and the thrust alike.
-    """
-    kp, kd = (c * gain for c in gains)
-    lag = tau_m > 0
-    n = NX + 4 * lag
-    A, B = np.zeros((n, n)), np.zeros((n, 3))
-    A[0:3, 6:9], A[3:6, 9:12] = np.eye(3), np.eye(3)
-    A[6, 4], A[7, 3] = params.g, -params.g
-    rows = range(NX, NX + 3) if lag else range(9, 12)  # where the PD's accelerations enter
-    for axis, r in enumerate(rows):
-        A[r, 3 + axis], A[r, 9 + axis] = -kp, -kd
-        B[r, axis] = kp if axis < 2 else 0.0
-    if lag:
-        A[9:12, NX : NX + 3] = np.eye(3)
-        A[8, NX + 3] = 1.0 / params.m
-        B[NX + 3, 2] = gain
-        A[NX:], B[NX:] = A[NX:] / tau_m, B[NX:] / tau_m
-        A[NX:, NX:] -= np.eye(4) / tau_m
-    else:
-        B[8, 2] = gain / params.m
-    return A, B
-
-
 def damped_gains(tau_m: float, zeta_min: float = 0.5) -> tuple[float, float]:
     """Attitude gains ``(kp, kd)`` for rotors of time constant ``tau_m`` [s] that publish
     none: the fastest slowest-pole decay with every pole damped at ``zeta >= zeta_min``.
