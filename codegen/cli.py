@@ -13,8 +13,7 @@ from uavmpc_codegen.emit import generate
 
 from uavmpc import _build
 from uavmpc.airframe import BUILTIN_AIRFRAMES, DEFAULT_AIRFRAME, load_airframe
-from uavmpc.design import DESIGNS
-from uavmpc.design import MpcDesign
+from uavmpc.design import DESIGNS, MpcDesign
 from uavmpc.model import QuadrotorParams
 from uavmpc.trees import cache_tree
 from uavmpc.tuning import tuned
