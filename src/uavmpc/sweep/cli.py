@@ -238,7 +238,6 @@ def main(argv: list[str] | None = None) -> int:
                 for name in ("avoidance", "joining", "design")
             )
             campaign |= dict(settings)
-            args.design = campaign["design"]
             airframe, plant = airframe_options(args, kind.airframe)
             # without --realism a trial runs with the Scenario's default, Realism()
             realism = Realism() if args.realism is None else _realism(args.realism, airframe)
@@ -248,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
                 if args.__dict__[name] is not None:  # recorded only when given: old folders
                     settings += ((name, value),)
                     campaign[name] = value.to_dict()
-            campaign |= {"realism": realism.to_dict(), **_code(args.design, airframe)}
+            campaign |= {"realism": realism.to_dict(), **_code(campaign["design"], airframe)}
             _check_campaign(args.out, campaign)
             table = TrialTable(args.out / f"{TABLE}.{args.format}")
             done = set(table.read()["seed"].dropna().astype(int))
