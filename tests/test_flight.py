@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from uavmpc import MpcSolver, load_library
 from uavmpc.agent.checks import MSG_MEMBER
@@ -23,7 +24,7 @@ from uavmpc.realism import ROTOR_TAU, Realism
 from uavmpc.scenarios import QBALL, AgentSpec, Scenario, builtin, load_realism, load_scenario
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
-from uavmpc.tuning import spectral_radius, steady_offset
+from uavmpc.tuning import LinearLoop, spectral_radius, stability_margins, steady_offset
 
 FLIGHT = MpcDesign.flight()
 
@@ -123,6 +124,40 @@ def test_paper_loop_is_unstable_with_the_qball_motor_lag() -> None:
     """What the flight design is for: the paper's MPC on the Qball-X4's own rotors."""
     assert spectral_radius(MpcDesign(), ROTOR_TAU) > 1.0
     assert spectral_radius(MpcDesign(), 0.0) < 0.9
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_disturbance_response_is_the_loops_steady_sinusoid(axis: int) -> None:
+    """The frequency response against the loop stepped in time under a sampled cosine push
+    (its last period, after 150 s of transient)."""
+    loop, f, Ts = LinearLoop(FLIGHT), 0.1, FLIGHT.params.Ts
+    M = loop.matrix(FLIGHT.params.tau_m)
+    A, _ = loop.vehicle(FLIGHT.params.tau_m, 1.0)
+    block = np.zeros((len(A) + 1, len(A) + 1))  # the plant and a constant 1 m/s^2 push
+    block[: len(A), : len(A)], block[6 + axis, -1] = A, 1.0
+    push = np.zeros(len(M))
+    push[: len(A)] = scipy.linalg.expm(block * Ts)[: len(A), -1]  # over one sample
+    x, positions = np.zeros(len(M)), []
+    for k in range(800):
+        x = M @ x + push * np.cos(2 * np.pi * f * k * Ts)
+        positions.append(x[axis])
+    amplitude = np.ptp(positions[-int(round(1 / (f * Ts))) :]) / 2
+    assert loop.disturbance_response(axis, [f])[0] == pytest.approx(amplitude, rel=0.03)
+
+
+def test_the_altitude_weight_halves_the_gusts_response_and_moves_no_margin() -> None:
+    """The flight design's altitude weight (1000, against 100 on x and y): a resting agent
+    moves half as much under a slow vertical push, where gusts live, and the margins, the
+    horizontal loop's, are the same."""
+    weights = list(FLIGHT.q_diag)
+    weights[2] = 100.0
+    before, now = LinearLoop(replace(FLIGHT, q_diag=tuple(weights))), LinearLoop(FLIGHT)
+    slow = [0.02, 0.05, 0.1, 0.2]
+    z_now, z_before = (loop.disturbance_response(2, slow) for loop in (now, before))
+    assert (z_now < 0.65 * z_before).all()
+    x_now, x_before = (loop.disturbance_response(0, slow) for loop in (now, before))
+    np.testing.assert_allclose(x_now, x_before)
+    assert stability_margins(now) == pytest.approx(stability_margins(before), rel=1e-3)
 
 
 def test_flight_library_is_the_flight_design() -> None:

@@ -55,7 +55,7 @@ FLIGHT_OBJECTIVE_SPEED = 1.1
 FLIGHT_EXIT_SPEED = 2.2
 #: Weights of ``MpcDesign.flight`` (its docstring says how they were chosen).
 FLIGHT_WEIGHTS = {
-    "q_diag": (100.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
+    "q_diag": (100.0, 100.0, 1000.0, 1.0, 1.0, 100.0, 10.0, 10.0, 100.0, 30.0, 30.0, 100.0),
     "r1": 1000.0,
     "r2": 1.0e6,
     "state_bounds": (np.pi / 12, np.pi / 12, 0.1, 5.0, 5.0, 0.1),
@@ -226,6 +226,14 @@ class MpcDesign(DesignInputs):
         pitch rates weigh 30, which keeps the loop stable for every lag in that range
         (spectral radius <= 0.89) where the paper's weights are unstable below 20 ms of
         lag; the position weight 100 keeps a 1 m step settling in 1.6 s.
+
+        The altitude weighs 1000. The vertical loop is decoupled from the horizontal one
+        in the hover model (15), so this moves none of the margins (``tuning_report``:
+        they are the horizontal loop's) and halves the altitude's response to a vertical
+        force at 0.02-0.2 Hz, where gusts move a resting agent (0.154 m per m/s^2 at 0.1 Hz,
+        against 0.31 with 100: ``docs/vertical_gusts.py``). With 100, 10 of 300 trials on
+        RotorPy's Dryden gusts ended 5.1-6.7 cm off their altitude against the 5 cm
+        tolerance; with 1000 those ten end within 2.0-4.0 cm.
 
         The bounds are the paper's but for ``|psi| <= 0.1`` rad (the paper's 0.01). The
         linear model (15) lacks the Euler-rate coupling ``psi' = (wy sin phi + wz cos phi) /

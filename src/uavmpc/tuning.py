@@ -118,6 +118,20 @@ class LinearLoop:
     def spectral_radius(self, plant_tau: float, delay: float = 0.0, gain: float = 1.0) -> float:
         return float(max(abs(np.linalg.eigvals(self.matrix(plant_tau, delay, gain)))))
 
+    def disturbance_response(self, axis: int, frequencies: np.ndarray) -> np.ndarray:
+        """How far a sinusoidal acceleration on the plant along ``axis`` (0, 1, 2: x, y, z)
+        moves it: the amplitude of its position per m/s^2 at each of ``frequencies`` [Hz]
+        (at the model's own motor lag), sampled as the loop samples it. A gust is such an
+        acceleration; at low frequencies the loop's integral action cancels it."""
+        M, Ts = self.matrix(self.design.params.tau_m), self.design.params.Ts
+        A, _ = self.vehicle(self.design.params.tau_m, 1.0)
+        push = np.zeros((len(A), 1))
+        push[6 + axis] = 1.0  # the plant's velocity along axis
+        E = np.zeros((len(M), 1))
+        E[: len(A)] = zoh(A, push, Ts)[1]
+        z = np.exp(2j * np.pi * np.asarray(frequencies, dtype=float) * Ts)
+        return np.array([abs(np.linalg.solve(w * np.eye(len(M)) - M, E)[axis, 0]) for w in z])
+
     def settling_time(self, plant_tau: float, tol: float = 0.05, horizon: float = 20.0) -> float:
         """Time for a 1 m position error along x (in the plant and the estimate alike) to
         stay within ``tol`` [s]; ``horizon`` if never."""
