@@ -16,7 +16,7 @@ from uavmpc_codegen.problem import TERMS, QpProblem, param_layout
 
 from uavmpc.agent.controller import JOIN_MARGIN
 from uavmpc.agent.estimation import EstimatorSettings, innovation_information, kalman_gain
-from uavmpc.agent.neighbourhood import JOINING_BOX_MARGIN
+from uavmpc.agent.neighbourhood import JOINING_BOX_SHARE
 from uavmpc.agent.settings import ENTER_TOL, ControllerSettings
 from uavmpc.design import BOUNDED_STATES, SLACK_GROUPS, MpcDesign
 from uavmpc.model import NU, NX
@@ -280,7 +280,7 @@ class Generated:
             f"#define UAVMPC_STATE_BOUNDS {{{bounds}}}",
             f"#define UAVMPC_JOIN_MARGIN {_c_number(JOIN_MARGIN)}",
             f"#define UAVMPC_ENTER_TOL {_c_number(ENTER_TOL)}",
-            f"#define UAVMPC_JOINING_BOX_MARGIN {_c_number(JOINING_BOX_MARGIN)}",
+            f"#define UAVMPC_JOINING_BOX_SHARE {_c_number(JOINING_BOX_SHARE)}",
             *(
                 f"#define UAVMPC_DEFAULT_{name.upper()} {_c_number(getattr(settings, name))}"
                 for name in AGENT_DEFAULTS

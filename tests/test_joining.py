@@ -14,6 +14,7 @@ from uavmpc.geometry import Workspace
 from uavmpc.scenarios import AgentSpec, Scenario, ScenarioError
 from uavmpc.sim.metrics import check_success
 from uavmpc.sim.simulator import simulate
+from uavmpc.sweep.trials import SETTLE, trial_scenario
 
 W = Workspace.square(20.0)
 #: Three deploying agents; agents 4 and 5 start symmetric about W's diagonal, outside the
@@ -53,3 +54,12 @@ def test_joining_setting_is_checked() -> None:
         dataclasses.replace(CORNER, joining="straight")
     data = dataclasses.replace(CORNER, joining="cells").to_dict()
     assert Scenario.from_dict(data).joining == "cells"
+
+
+def test_a_joiner_by_a_corner_of_the_crazyflie_lab_joins() -> None:
+    """The joining agents' box scales with W (``JOINING_BOX_SHARE``): with a margin of 5 m
+    about the lab's 4 m square this trial's last joiner, by a corner of W, had its Chebyshev
+    center so far outside W that its contracted cell never reached in, and it waited outside
+    the corner to the end."""
+    sc = dataclasses.replace(trial_scenario("crazyflie-incoming", 10, 43), joining="cells")
+    assert check_success(simulate(sc, settle=SETTLE)) == []

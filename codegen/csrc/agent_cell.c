@@ -417,6 +417,7 @@ void uavmpc_agent_safety_region(uavmpc_agent_work *work, const uavmpc_real self[
 void uavmpc_agent_joining_cell(uavmpc_agent_work *work, const uavmpc_real self[2],
                                uavmpc_agent_output *out, uavmpc_real box[4]) {
     uavmpc_real lo[2] = {self[0], self[1]}, hi[2] = {self[0], self[1]}, buf[2];
+    uavmpc_real W_lo[2] = {work->W_v[0], work->W_v[1]}, W_hi[2] = {work->W_v[0], work->W_v[1]};
     const int n = work->nb.n;
     for (int k = 0; k < n + work->m_W; ++k) {
         const uavmpc_real *p =
@@ -425,10 +426,14 @@ void uavmpc_agent_joining_cell(uavmpc_agent_work *work, const uavmpc_real self[2
         for (int a = 0; a < 2; ++a) {
             if (p[a] < lo[a]) lo[a] = p[a];
             if (p[a] > hi[a]) hi[a] = p[a];
+            if (k >= n && p[a] < W_lo[a]) W_lo[a] = p[a];
+            if (k >= n && p[a] > W_hi[a]) W_hi[a] = p[a];
         }
     }
+    const uavmpc_real extent =
+        W_hi[0] - W_lo[0] > W_hi[1] - W_lo[1] ? W_hi[0] - W_lo[0] : W_hi[1] - W_lo[1];
     uavmpc_real v[8], H[8], theta[4];
-    uavmpc_joining_box(lo, hi, v, H, theta, box);
+    uavmpc_joining_box(lo, hi, UAVMPC_R(UAVMPC_JOINING_BOX_SHARE) * extent, v, H, theta, box);
     uavmpc_polygon_ref B = {v, H, theta, 4};
     uavmpc_site_scan scan;
     uavmpc_agent_scan_sites(work, self, UAVMPC_SITES_JOINING, &B, out, &scan);

@@ -5,9 +5,9 @@
 
 #define HCAP UAVMPC_HALFPLANES_CAPACITY
 
-void uavmpc_joining_box(const uavmpc_real lo[2], const uavmpc_real hi[2], uavmpc_real v[8],
-                        uavmpc_real H[8], uavmpc_real theta[4], uavmpc_real box[4]) {
-    const uavmpc_real margin = UAVMPC_R(UAVMPC_JOINING_BOX_MARGIN);
+void uavmpc_joining_box(const uavmpc_real lo[2], const uavmpc_real hi[2], uavmpc_real margin,
+                        uavmpc_real v[8], uavmpc_real H[8], uavmpc_real theta[4],
+                        uavmpc_real box[4]) {
     box[0] = lo[0] - margin, box[1] = lo[1] - margin;
     box[2] = hi[0] + margin, box[3] = hi[1] + margin;
     const uavmpc_real corners[8] = {box[0], box[1], box[2], box[1], box[2], box[3], box[0], box[3]};

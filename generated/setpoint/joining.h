@@ -3,10 +3,10 @@
  * uavmpc.agent.neighbourhood.Neighbourhoods.joining and uavmpc.agent.controller.joining_target).
  *
  * A joining agent's terminal set (23f) is its Voronoi cell among the joining agents and the
- * others not yet LEFT, in a box UAVMPC_JOINING_BOX_MARGIN around W and all of them, with the
- * faces it shares with another agent moved in by half the safety distance; its objective is
- * the point closest to it of that cell, contracted about its Chebyshev center, and of W
- * shrunk by UAVMPC_JOIN_MARGIN (where the two do not meet, the point of the contracted cell
+ * others not yet LEFT, in a box around W and all of them (its margin UAVMPC_JOINING_BOX_SHARE of
+ * W's extent), with the faces it shares with another agent moved in by half the safety distance;
+ * its objective is the point closest to it of that cell, contracted about its Chebyshev center, and
+ * of W shrunk by UAVMPC_JOIN_MARGIN (where the two do not meet, the point of the contracted cell
  * closest to W's closest point). The cell itself is the agent's (agent.c clips the box with
  * the sites as it clips W); this file holds the rule's geometry. No heap, no global state.
  */
@@ -19,11 +19,13 @@
 extern "C" {
 #endif
 
-/* The box [lo - UAVMPC_JOINING_BOX_MARGIN, hi + UAVMPC_JOINING_BOX_MARGIN] (lo, hi: the
- * corners of the sites and W): its CCW vertices v (4 x 2), rows H (4 x 2) and theta, and its
- * bounds box = {x_min, y_min, x_max, y_max}. */
-void uavmpc_joining_box(const uavmpc_real lo[2], const uavmpc_real hi[2], uavmpc_real v[8],
-                        uavmpc_real H[8], uavmpc_real theta[4], uavmpc_real box[4]);
+/* The box [lo - margin, hi + margin] (lo, hi: the corners of the sites and W; margin:
+ * UAVMPC_JOINING_BOX_SHARE of W's extent, the larger side of its bounding box): its CCW
+ * vertices v (4 x 2), rows H (4 x 2) and theta, and its bounds box = {x_min, y_min, x_max,
+ * y_max}. */
+void uavmpc_joining_box(const uavmpc_real lo[2], const uavmpc_real hi[2], uavmpc_real margin,
+                        uavmpc_real v[8], uavmpc_real H[8], uavmpc_real theta[4],
+                        uavmpc_real box[4]);
 
 /* Moves the faces of a cell (theta, owner, f) shared with another agent (owner >= 0) in by
  * half. */

@@ -46,8 +46,17 @@ GhostsOf = Callable[..., tuple[np.ndarray, np.ndarray]]
 #: where i takes it to be (not projected) and its exit target.
 LeavingOf = Callable[[int], list[tuple[int, np.ndarray, np.ndarray]]]
 
-#: Margin of the box of the joining agents' tessellation around them and W [m].
-JOINING_BOX_MARGIN = 5.0
+#: Margin of the box of the joining agents' tessellation around them and W, as a share of W's
+#: extent (the larger side of its bounding box): 5 m about the paper's 20 m square. A margin
+#: fixed in metres (5 m about the Crazyflie's 4 m square) put a joiner's Chebyshev center, and
+#: so its contracted cell, so far outside W near a corner that the cell never reached into W
+#: (6 of 100 lab-scale trials ended with a joiner outside).
+JOINING_BOX_SHARE = 0.25
+
+
+def joining_box_margin(W: Workspace) -> float:
+    """The margin [m] of the joining agents' box about them and W (``JOINING_BOX_SHARE``)."""
+    return JOINING_BOX_SHARE * float(np.ptp(W.vertices, axis=0).max())
 
 
 class Probe:
@@ -330,8 +339,8 @@ class Neighbourhoods:
         self, joining: list[int], others: list[int], measured: np.ndarray, W: Workspace
     ) -> dict[int, Neighbourhood]:
         """With ``joining = "cells"``: each joining agent's cell among the joining agents
-        and ``others`` (the present agents not yet LEFT), in a box ``JOINING_BOX_MARGIN``
-        around W and all of them, buffered by half the safety distance on the faces it
+        and ``others`` (the present agents not yet LEFT), in a box around W and all of them
+        (:func:`joining_box_margin`), buffered by half the safety distance on the faces it
         shares with another agent (its terminal set, ``ControllerSettings.joining``)."""
         if self.settings.joining != "cells" or not joining:
             return {}
@@ -339,8 +348,8 @@ class Neighbourhoods:
         sites = joining + others
         positions = measured[sites, :2]
         corners = np.vstack([positions, W.vertices])
-        lo = corners.min(axis=0) - JOINING_BOX_MARGIN
-        hi = corners.max(axis=0) + JOINING_BOX_MARGIN
+        margin = joining_box_margin(W)
+        lo, hi = corners.min(axis=0) - margin, corners.max(axis=0) + margin
         box = Workspace.from_vertices([lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]])
         cells = tessellate(positions, box, self.library)
         n = len(joining)
