@@ -172,10 +172,13 @@ def builtin(name: str, seed: int = DEFAULT_SEED) -> Scenario:
 
 def lab_scale(paper: Scenario, name: str) -> Scenario:
     """``paper`` (a built-in at the paper's scale) at the Crazyflie's (``LAB_SCALE``, the
-    module's notes): the outgoing one with the ``"regions"`` avoidance."""
+    module's notes): the outgoing one with the ``"regions"`` avoidance, the incoming one
+    with the ``"cells"`` joining (at 0.3 m of safety distance, the paper's direct flight
+    brought two joiners 0.25 m close in 1 of 100 trials, the cells none)."""
     from uavmpc.airframe import builtin_airframe
 
     k, ks = LAB_SCALE, LAB_SAFETY_DISTANCE / paper.safety_distance
+    joiners = not paper.workspace.contains([a.position for a in paper.agents]).all()
     agents = tuple(
         dataclasses.replace(a, position=tuple(k * float(c) for c in a.position),
                             join_time=LAB_TIME * a.join_time)
@@ -193,6 +196,7 @@ def lab_scale(paper: Scenario, name: str) -> Scenario:
         corridor=ks * paper.corridor, exit_radius=k * paper.exit_radius,
         side_margin=ks * paper.side_margin,
         avoidance="regions" if paper.faults else paper.avoidance,
+        joining="cells" if joiners else paper.joining,
     )  # fmt: skip
 
 
