@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.metadata
-import time
 import warnings
 
 import numpy as np
@@ -252,15 +251,13 @@ def test_a_delayed_input_is_the_same_loop_either_side_of_a_whole_sample() -> Non
 
 
 def test_another_airframe_flies_on_a_tree_generated_on_demand() -> None:
-    """The Hummingbird's paper design: generated into the cache on first use within 10 s,
-    then the deploy meets its criteria on the builtin plant."""
+    """The Hummingbird's paper design: generated into the cache on first use (how long that
+    takes is measured in ``bench/test_bench_codegen.py``, not here: a loaded machine made a
+    10 s bound fail), then the deploy meets its criteria on the builtin plant."""
     af = builtin_airframe("hummingbird")
     design = design_for("paper", af)
-    fresh = not (cache_tree(design) / "manifest.json").exists()
-    t0 = time.perf_counter()
     lib = library_for(design)
-    if fresh:
-        assert time.perf_counter() - t0 < 10.0
+    assert (cache_tree(design) / "manifest.json").exists()
     assert lib.design == design and lib.design.airframe == "hummingbird"
     traj = simulate(builtin("deploy").with_overrides(airframe=af))
     assert check_success(traj) == []
