@@ -178,7 +178,6 @@ def lab_scale(paper: Scenario, name: str) -> Scenario:
     from uavmpc.airframe import builtin_airframe
 
     k, ks = LAB_SCALE, LAB_SAFETY_DISTANCE / paper.safety_distance
-    joiners = not paper.workspace.contains([a.position for a in paper.agents]).all()
     agents = tuple(
         dataclasses.replace(a, position=tuple(k * float(c) for c in a.position),
                             join_time=LAB_TIME * a.join_time)
@@ -196,7 +195,7 @@ def lab_scale(paper: Scenario, name: str) -> Scenario:
         corridor=ks * paper.corridor, exit_radius=k * paper.exit_radius,
         side_margin=ks * paper.side_margin,
         avoidance="regions" if paper.faults else paper.avoidance,
-        joining="cells" if joiners else paper.joining,
+        joining="cells" if paper.joining_agents else paper.joining,
     )  # fmt: skip
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from uavmpc.agent.settings import SETTING_RULES, ControllerSettings
+from uavmpc.agent.settings import ENTER_TOL, SETTING_RULES, ControllerSettings
 from uavmpc.airframe import DEFAULT_AIRFRAME, Airframe, builtin_airframe
 from uavmpc.design import MpcDesign
 from uavmpc.geometry import Workspace, WorkspaceSchedule, is_finite_real
@@ -232,6 +232,16 @@ class Scenario:
             self.prediction_limit,
             self.hold_time,
             self.gate,
+        )
+
+    @property
+    def joining_agents(self) -> tuple[int, ...]:
+        """The agents that appear outside W (IV-C's joining agents, INCOMING from the start),
+        by the simulator's rule: farther out than ``ENTER_TOL`` from W at their join time."""
+        return tuple(
+            i
+            for i, a in enumerate(self.agents)
+            if not bool(self.workspace_at(a.join_time).contains(a.position, ENTER_TOL))
         )
 
     def altitude_at(self, t: float) -> float | None:

@@ -258,11 +258,9 @@ class TrialSpec:
 
 def describe(scenario: Scenario) -> dict[str, Any]:
     """The columns that say what a trial was: N, joining agents, fault, duration."""
-    W = scenario.workspace
-    outside = [not bool(W.contains(np.asarray(a.position), tol=0.0)) for a in scenario.agents]
     row: dict[str, Any] = {
         "n_agents": len(scenario.agents),
-        "n_joining": sum(outside),
+        "n_joining": len(scenario.joining_agents),
         "duration": scenario.duration,
     }
     if scenario.faults and scenario.faults[0].kind != "rotor":
